@@ -1,0 +1,36 @@
+"""Exception types of the public API. The CLI turns any of them into one `error: ...` line."""
+
+
+class CrossroadsError(Exception):
+    """Base class of every error this package raises on bad input or an impossible request."""
+
+
+class NetworkError(CrossroadsError):
+    """A network file is missing, malformed, or cannot be built."""
+
+
+class UnknownRoadError(NetworkError, KeyError):
+    """A road (edge) name that the network does not have."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class NoRouteError(NetworkError):
+    """No route connects the departure road to the destination road."""
+
+
+class GeometryError(CrossroadsError, ValueError):
+    """An infeasible or invalid geometric request (turn, lane change, path)."""
+
+
+class PlanningError(CrossroadsError):
+    """A route cannot be turned into a drivable continuous-curvature path."""
+
+
+class ControlError(CrossroadsError):
+    """The controller cannot produce a valid input (empty bounds, failed solve)."""
+
+
+class SimulationError(CrossroadsError):
+    """SUMO failed to start, or reported an error during a run."""
