@@ -11,6 +11,7 @@ from .errors import CrossroadsError
 # Each module provides `register(subparsers)`, adding its subcommand(s) with `set_defaults(func=...)`;
 # `func(args)` returns an exit status (0 on success).
 _COMMAND_MODULES = [
+    ".network.cli",
 ]
 
 

@@ -1,0 +1,43 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<edges>
+    <edge id="r1" from="n-1_0" to="n0_0" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r2" from="n0_0" to="n1_0" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r3" from="n2_0" to="n3_0" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r4" from="n4_1" to="n3_1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r5" from="n2_1" to="n1_1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r6" from="n0_2" to="n1_2" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r7" from="n0_1" to="n-1_1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r8" from="n-1_2" to="n0_2" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r9" from="n1_2" to="n2_2" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r10" from="n1_1" to="n0_1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r11" from="n1_0" to="n2_0" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r12" from="n3_2" to="n4_2" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r13" from="n3_1" to="n2_1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r14" from="n3_0" to="n4_0" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r15" from="n0_1" to="n0_2" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r16" from="n2_2" to="n3_2" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r17" from="n4_3" to="n3_3" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r18" from="n3_3" to="n2_3" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r19" from="n2_3" to="n1_3" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r20" from="n0_3" to="n-1_3" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r21" from="n1_3" to="n0_3" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r22" from="n1_4" to="n1_3" numLanes="1" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r23" from="n0_-1" to="n0_0" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r24" from="n0_0" to="n0_1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r25" from="n0_2" to="n0_3" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r26" from="n0_3" to="n0_4" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r27" from="n1_3" to="n1_2" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r28" from="n1_2" to="n1_1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r29" from="n1_1" to="n1_0" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r30" from="n1_0" to="n1_-1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r31" from="n2_-1" to="n2_0" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r32" from="n2_0" to="n2_1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r33" from="n2_1" to="n2_2" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r34" from="n2_2" to="n2_3" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r35" from="n2_3" to="n2_4" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r36" from="n3_4" to="n3_3" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r37" from="n3_3" to="n3_2" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r38" from="n3_2" to="n3_1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r39" from="n3_1" to="n3_0" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+    <edge id="r40" from="n3_0" to="n3_-1" numLanes="2" width="3.00" speed="13.89" spreadType="center"/>
+</edges>

@@ -1,0 +1,94 @@
+"""`sumo-crossroads network fig1|grid` and `sumo-crossroads route`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from .build import DEFAULT_JUNCTION_RADIUS_M, JUNCTION_TYPES, build_network, grid_spec
+from .fig1 import build_fig1
+from .roads import load_network
+from .routing import shortest_route
+
+
+def register(subparsers) -> None:
+    net = subparsers.add_parser("network", help="build a network of one-way roads with netconvert")
+    kinds = net.add_subparsers(dest="network_kind", metavar="KIND", required=True)
+
+    fig1 = kinds.add_parser(
+        "fig1",
+        help="the paper's Fig. 1 map (reconstruction): sources and fig1.net.xml",
+        description="Write fig1.nod.xml, fig1.edg.xml, fig1.con.xml, fig1.netccfg and fig1.net.xml.",
+    )
+    fig1.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    fig1.set_defaults(func=_cmd_fig1)
+
+    grid = kinds.add_parser(
+        "grid",
+        help="a Manhattan grid of one-way roads r1..rN",
+        description=(
+            "A ROWS x COLS grid of four-way crossroads joined by one-way roads in alternating "
+            "directions; each street continues one road past the outer crossroads to a dead end. "
+            "Writes grid<R>x<C>.{nod,edg,con}.xml, .netccfg and .net.xml into DIR."
+        ),
+    )
+    grid.add_argument("--rows", type=int, required=True, help="number of crossroads rows (>= 1)")
+    grid.add_argument("--cols", type=int, required=True, help="number of crossroads columns (>= 1)")
+    grid.add_argument("--length", type=float, default=100.0, help="road length, crossroads centre to centre, m (default 100)")
+    grid.add_argument("--lanes", type=int, default=2, help="lanes per road (default 2)")
+    grid.add_argument("--lane-width", type=float, default=3.0, help="lane width, m (default 3)")
+    grid.add_argument(
+        "--junction-type",
+        choices=JUNCTION_TYPES,
+        default="traffic_light",
+        help="SUMO junction type of the crossroads (default traffic_light)",
+    )
+    grid.add_argument(
+        "--junction-radius",
+        type=float,
+        default=DEFAULT_JUNCTION_RADIUS_M,
+        help=f"netconvert's junction turning radius, m (default {DEFAULT_JUNCTION_RADIUS_M})",
+    )
+    grid.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    grid.set_defaults(func=_cmd_grid)
+
+    route = subparsers.add_parser(
+        "route",
+        help="shortest road sequence between two roads (Dijkstra)",
+        description="Shortest route from road FROM to road TO; the cost is the sum of the departure roads' lengths.",
+    )
+    route.add_argument("origin", metavar="FROM", help="departure road, e.g. r11")
+    route.add_argument("destination", metavar="TO", help="destination road, e.g. r15")
+    route.add_argument("--net", metavar="NET", help="SUMO .net.xml (default: the bundled Fig. 1 map)")
+    route.add_argument("--json", action="store_true", help='print {"route": [...], "turns": [...], "cost": ...}')
+    route.set_defaults(func=_cmd_route)
+
+
+def _cmd_fig1(args: argparse.Namespace) -> int:
+    print(build_fig1(args.out))
+    return 0
+
+
+def _cmd_grid(args: argparse.Namespace) -> int:
+    spec = grid_spec(
+        args.rows,
+        args.cols,
+        length=args.length,
+        lanes=args.lanes,
+        lane_width=args.lane_width,
+        junction_type=args.junction_type,
+        junction_radius=args.junction_radius,
+    )
+    print(build_network(spec, args.out))
+    return 0
+
+
+def _cmd_route(args: argparse.Namespace) -> int:
+    route = shortest_route(load_network(args.net), args.origin, args.destination)
+    if args.json:
+        print(json.dumps(route.to_json_dict()))
+    else:
+        steps = " ".join(f"{a} -{t}->" for a, t in zip(route.roads, route.turns))
+        print(f"{steps} {route.roads[-1]}".strip())
+        print(f"cost {route.cost:g} m")
+    return 0
