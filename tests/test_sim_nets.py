@@ -49,3 +49,58 @@ def test_crossroads_has_the_eight_roads_and_real_junction(tmp_path):
         assert names == {f"{a}C" for a in _ARMS} | {f"C{a}" for a in _ARMS}
         assert net.getNode("C").getType() == ("traffic_light" if tls else "priority")
         assert {e.getID() for e in net.getEdge("WC").getOutgoing()} == {"CE", "CN", "CS"}
+
+
+class PolylinePath:
+    """A test path through lane centre lines (corners in heading; enough to place an ego): the
+    `length` / `evaluate(s) -> (x, y, theta, kappa)` interface of geometry.Path."""
+
+    def __init__(self, points):
+        import numpy as np
+
+        p = np.asarray(points, dtype=float)
+        keep = np.r_[True, np.hypot(*np.diff(p, axis=0).T) > 1e-6]
+        self.p = p[keep]
+        seg = np.diff(self.p, axis=0)
+        self.s = np.r_[0.0, np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))]
+        self.heading = np.arctan2(seg[:, 1], seg[:, 0])
+        self.length = float(self.s[-1])
+
+    def evaluate(self, s):
+        import numpy as np
+
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        i = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.heading) - 1)
+        u = s - self.s[i]
+        th = self.heading[i]
+        return self.p[i, 0] + u * np.cos(th), self.p[i, 1] + u * np.sin(th), th, np.zeros_like(s)
+
+
+def lane_path(net_file, edges, lane_index: int = 0, start_m: float = 0.0, end_m: float | None = None) -> PolylinePath:
+    """The centre line of lane `lane_index` along `edges` with the junctions' internal lanes,
+    from start_m (on the first edge) to end_m (on the last edge, default its end)."""
+    net = sumolib.net.readNet(str(net_file), withInternal=True)
+    lanes = []
+    for a, b in zip(edges, edges[1:]):
+        conns = [c for c in net.getEdge(a).getConnections(net.getEdge(b)) if c.getFromLane().getIndex() == lane_index]
+        conn = conns[0] if conns else net.getEdge(a).getConnections(net.getEdge(b))[0]
+        lanes.append(conn.getFromLane())
+        via = conn.getViaLaneID()
+        while via:
+            lane = net.getLane(via)
+            lanes.append(lane)
+            nxt = [c.getViaLaneID() for c in lane.getOutgoing() if c.getViaLaneID()]
+            via = nxt[0] if nxt and nxt[0].startswith(":") else ""
+    lanes.append(net.getEdge(edges[-1]).getLane(min(lane_index, net.getEdge(edges[-1]).getLaneNumber() - 1)))
+    pts = [xy for lane in lanes for xy in lane.getShape()]
+    full = PolylinePath(pts)
+    first_len = lanes[0].getLength()
+    last_len = lanes[-1].getLength()
+    s0 = start_m
+    s1 = full.length - last_len + (last_len if end_m is None else end_m)
+    import numpy as np
+
+    s = np.r_[s0, full.s[(full.s > s0) & (full.s < s1)], s1]
+    x, y, _, _ = full.evaluate(s)
+    assert first_len > start_m
+    return PolylinePath(np.c_[x, y])

@@ -1,0 +1,160 @@
+"""The ego vehicle inside a user's own libsumo / traci loop: each `step()` picks a safe speed from
+SUMO's knowledge, asks its driver for the next state and places the ego with moveToXY."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from traci import constants as tc
+
+from ..errors import SimulationError
+from .placement import EgoBody, front_bumper_scalar
+from .safety import LongitudinalSafety, SpeedParams
+from .sumo import FCD_DEVICE_PARAM, traci_errors
+
+KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the exact position (2)
+TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
+
+
+@dataclass(frozen=True, slots=True)
+class EgoState:
+    """Guiding point (mid rear axle) x, y [m], yaw theta [rad], progress s along the path [m],
+    steering phi [rad]."""
+
+    x: float
+    y: float
+    theta: float
+    s: float
+    phi: float = 0.0
+
+
+class Driver(Protocol):
+    """What the ego asks each step for its next state: a path tracker plus the vehicle model
+    integrated over one period (the MPC driver), or `PathFollower` (perfect tracking)."""
+
+    length: float  # path length [m]: the ego has arrived when its state's s reaches it
+
+    def start(self) -> EgoState: ...
+
+    def step(self, state: EgoState, v: float, dt: float) -> EgoState: ...
+
+
+class PathFollower:
+    """Perfect tracking: the guiding point exactly on the path at progress s + v dt, yaw = the
+    path's tangent (rear-axle reference). `path` needs `length` and `evaluate(s) -> (x, y,
+    theta, kappa)` over an array of s, as geometry.Path has."""
+
+    def __init__(self, path):
+        self.path = path
+        self.length = float(path.length)
+
+    def _at(self, s: float) -> EgoState:
+        x, y, theta, _kappa = self.path.evaluate(np.array([s]))
+        return EgoState(float(x[0]), float(y[0]), float(theta[0]), s)
+
+    def start(self) -> EgoState:
+        return self._at(0.0)
+
+    def step(self, state: EgoState, v: float, dt: float) -> EgoState:
+        return self._at(min(state.s + v * dt, self.length))
+
+
+class EgoVehicle:
+    """One externally driven ego in a running simulation `sim` (the libsumo module or a traci
+    Connection). Construct it between simulation steps; then call `step()` once after every
+    `sim.simulationStep()` of the user's loop. It adds the vType `type_id` (once per simulation)
+    and the vehicle `veh_id` with the full route `route_edges`, and places it at the driver's
+    start. `step()` returns False once the ego has arrived (s >= driver.length) and left SUMO."""
+
+    def __init__(
+        self,
+        sim,
+        veh_id: str,
+        route_edges: Sequence[str],
+        driver: Driver,
+        *,
+        body=EgoBody(),
+        speed: SpeedParams = SpeedParams(),
+        depart_speed: float | None = None,
+        type_id: str = "ego",
+        color: tuple[int, int, int, int] = (220, 30, 30, 255),
+    ):
+        self.sim = sim
+        self.veh_id = veh_id
+        self.route_edges = tuple(route_edges)
+        self.driver = driver
+        self.body = body
+        self.params = speed
+        self.front_offset_m = float(body.front_bumper_offset_m)
+        self.dt = float(sim.simulation.getDeltaT())
+        self._errors = traci_errors(sim)
+        self.safety = LongitudinalSafety(sim, veh_id, speed, body.length_m)
+        self.v = speed.set_speed_mps if depart_speed is None else float(depart_speed)
+        if not (math.isfinite(self.v) and self.v >= 0):
+            raise ValueError(f"depart speed must be a finite number >= 0 m/s, got {depart_speed!r}")
+        if not self.route_edges:
+            raise ValueError("the ego needs a route of at least one edge")
+        self.arrived = False
+        self._log: list[tuple[float, ...]] = []
+        self.state = driver.start()
+        try:
+            self._add(type_id, color)
+            self._place(self.state)
+        except self._errors as exc:
+            raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
+
+    def _add(self, type_id: str, color) -> None:
+        sim, body, p = self.sim, self.body, self.params
+        if type_id not in sim.vehicletype.getIDList():
+            sim.vehicletype.copy("DEFAULT_VEHTYPE", type_id)
+            sim.vehicletype.setLength(type_id, body.length_m)
+            sim.vehicletype.setWidth(type_id, body.width_m)
+            sim.vehicletype.setMinGap(type_id, p.min_gap_m)
+            sim.vehicletype.setAccel(type_id, p.accel_mps2)
+            sim.vehicletype.setDecel(type_id, p.decel_mps2)
+            sim.vehicletype.setEmergencyDecel(type_id, p.emergency_decel_mps2)
+            sim.vehicletype.setMaxSpeed(type_id, max(2.0 * p.set_speed_mps, 5.0))  # front bumper is faster in curves
+            sim.vehicletype.setColor(type_id, color)
+            sim.vehicletype.setParameter(type_id, FCD_DEVICE_PARAM, "true")
+        route_id = f"{self.veh_id}__route"
+        sim.route.add(route_id, list(self.route_edges))
+        sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departSpeed="0")
+        sim.vehicle.setSpeedMode(self.veh_id, 0)
+
+    def _place(self, state: EgoState) -> None:
+        xf, yf, angle = front_bumper_scalar(state.x, state.y, state.theta, self.front_offset_m)
+        vehicle = self.sim.vehicle
+        vehicle.moveToXY(self.veh_id, "", -1, xf, yf, angle, KEEP_ROUTE)
+        vehicle.setSpeed(self.veh_id, self.v)
+        s = state
+        self._log.append((self.sim.simulation.getTime(), s.x, s.y, s.theta, s.s, self.v, s.phi))
+
+    def step(self) -> bool:
+        """Advance the ego by one simulation period; False once it has arrived and left."""
+        if self.arrived:
+            return False
+        try:
+            if self.state.s >= self.driver.length - 1e-9:
+                self.sim.vehicle.remove(self.veh_id, tc.REMOVE_ARRIVED)
+                self.arrived = True
+                return False
+            self.v = self.safety.speed(self.v, self.dt)
+            self.state = self.driver.step(self.state, self.v, self.dt)
+            self._place(self.state)
+        except self._errors as exc:
+            if self.veh_id in self.sim.simulation.getArrivedIDList():
+                self.arrived = True
+                return False
+            t = self.sim.simulation.getTime()
+            raise SimulationError(f"SUMO error at t={t:.2f} s driving ego {self.veh_id!r}: {exc}") from None
+        return True
+
+    def trajectory(self) -> dict[str, np.ndarray]:
+        """The placed states: t (SUMO time at which fcd-output reports the pose), guiding point x,
+        y, theta, progress s, speed v, steering phi; one row per placement."""
+        rows = np.array(self._log, dtype=float).reshape(-1, len(TRAJECTORY_FIELDS))
+        return {name: rows[:, i] for i, name in enumerate(TRAJECTORY_FIELDS)}

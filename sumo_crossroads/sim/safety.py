@@ -1,0 +1,132 @@
+"""The ego's longitudinal speed each step from SUMO's own knowledge: the leader (getLeader +
+getFollowSpeed), traffic lights (getNextTLS + getStopSpeed) and right of way at the next junction
+(getNextLinks: a link without priority yields to the incoming lanes lane.getFoes names)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+_STOP_STATES = frozenset("rRu")  # red, red-yellow
+_YELLOW_STATES = frozenset("yY")
+_FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
+
+
+@dataclass(frozen=True)
+class SpeedParams:
+    """Set speed (the paper's constant 3 m/s) and the ego's longitudinal limits."""
+
+    set_speed_mps: float = 3.0
+    accel_mps2: float = 1.5
+    decel_mps2: float = 3.0
+    emergency_decel_mps2: float = 7.5
+    min_gap_m: float = 2.5
+    lookahead_m: float = 100.0
+    yield_margin_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.set_speed_mps) and self.set_speed_mps >= 0):
+            raise ValueError(f"set speed must be a finite number >= 0 m/s, got {self.set_speed_mps!r}")
+        for name in ("accel_mps2", "decel_mps2", "emergency_decel_mps2", "lookahead_m"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"SpeedParams.{name} must be positive, got {getattr(self, name)!r}")
+        if self.emergency_decel_mps2 < self.decel_mps2:
+            raise ValueError("SpeedParams: emergency_decel_mps2 must be >= decel_mps2")
+        if not (self.min_gap_m >= 0 and self.yield_margin_s >= 0):
+            raise ValueError("SpeedParams: min_gap_m and yield_margin_s must be >= 0")
+
+
+def _time_to_cover(d: float, v: float, accel: float, v_max: float) -> float:
+    """Time to drive d metres from speed v accelerating at `accel` up to v_max."""
+    if d <= 0:
+        return 0.0
+    v_max = max(v_max, 0.1)
+    v = min(v, v_max)
+    d_acc = (v_max * v_max - v * v) / (2.0 * accel)
+    if d <= d_acc:
+        return (math.sqrt(v * v + 2.0 * accel * d) - v) / accel
+    return (v_max - v) / accel + (d - d_acc) / v_max
+
+
+class LongitudinalSafety:
+    """Chooses the ego's speed for the next step: `speed(v, dt)`.
+
+    Never faster than the set speed or the acceleration limit allows, never into the leader
+    (SUMO's car-following safe speed), stops at red (and at yellow when it can), and at a link
+    without priority stops at the line while a vehicle on a prioritised incoming lane would reach
+    the junction before the ego has crossed it (plus yield_margin_s). Inside a junction it does
+    not stop for crossing traffic (committed); vehicles with priority then see it on the junction.
+    """
+
+    def __init__(self, sim, veh_id: str, params: SpeedParams = SpeedParams(), length_m: float = 4.5):
+        self.sim = sim
+        self.veh_id = veh_id
+        self.params = params
+        self.length_m = length_m
+        self._prio_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
+        self._lane_length: dict[str, float] = {}
+        self.reason = "cruise"  # what limited the last speed (for logs and tests)
+
+    def _lane_len(self, lane: str) -> float:
+        length = self._lane_length.get(lane)
+        if length is None:
+            length = self._lane_length[lane] = self.sim.lane.getLength(lane)
+        return length
+
+    def speed(self, v: float, dt: float) -> float:
+        p = self.params
+        vehicle = self.sim.vehicle
+        ego = self.veh_id
+        v_next = min(p.set_speed_mps, v + p.accel_mps2 * dt)
+        reason = "cruise"
+        leader = vehicle.getLeader(ego, p.lookahead_m)
+        if leader and leader[0]:
+            lid, gap = leader
+            v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
+            if v_follow < v_next:
+                v_next, reason = v_follow, "leader"
+        for _tls, _index, dist, state in vehicle.getNextTLS(ego):
+            if dist > p.lookahead_m:
+                break
+            if state in _STOP_STATES or (state in _YELLOW_STATES and dist >= v * v / (2.0 * p.decel_mps2)):
+                v_stop = vehicle.getStopSpeed(ego, v, max(dist, 0.0))
+                if v_stop < v_next:
+                    v_next, reason = v_stop, "light"
+                break
+        v_yield = self._yield_speed(v)
+        if v_yield is not None and v_yield < v_next:
+            v_next, reason = v_yield, "yield"
+        self.reason = reason
+        return max(v_next, v - p.emergency_decel_mps2 * dt, 0.0)
+
+    def _yield_speed(self, v: float) -> float | None:
+        """Stop speed at the next stop line while a prioritised vehicle is due, else None."""
+        sim, p, ego = self.sim, self.params, self.veh_id
+        lane = sim.vehicle.getLaneID(ego)
+        if not lane or lane[0] == ":":
+            return None
+        dist = self._lane_len(lane) - sim.vehicle.getLanePosition(ego)
+        if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
+            return None
+        links = sim.vehicle.getNextLinks(ego)
+        if not links:
+            return None
+        to_lane, has_prio, _open, _has_foe, _via, _state, _direction, length = links[0]
+        if has_prio:
+            return None
+        key = (lane, to_lane)
+        prio_lanes = self._prio_lanes.get(key)
+        if prio_lanes is None:
+            prio_lanes = self._prio_lanes[key] = tuple(sim.lane.getFoes(lane, to_lane))
+        if not prio_lanes:
+            return None
+        t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
+        horizon = t_clear + p.yield_margin_s
+        for foe_lane in prio_lanes:
+            foe_lane_length = self._lane_len(foe_lane)
+            for foe in sim.lane.getLastStepVehicleIDs(foe_lane):
+                foe_dist = foe_lane_length - sim.vehicle.getLanePosition(foe)
+                foe_v = sim.vehicle.getSpeed(foe)
+                if foe_dist <= 1.2 * foe_v * horizon + _FOE_MARGIN_M:
+                    return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0))
+        return None
