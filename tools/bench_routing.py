@@ -13,6 +13,8 @@ import statistics
 import tempfile
 import time
 
+import networkx as nx
+
 from sumo_crossroads.network import build_grid, load_network, shortest_route
 
 
@@ -25,10 +27,8 @@ def run(quick: bool) -> dict:
         network = load_network(path)
         t2 = time.perf_counter()
     rng = random.Random(1)
-    graph = network.graph
-    origins = sorted(r for r in graph if graph.out_degree(r))  # not a road into a dead end
-    destinations = sorted(r for r in graph if graph.in_degree(r))  # not a road out of a dead end
-    pairs = [(rng.choice(origins), rng.choice(destinations)) for _ in range(queries)]
+    roads = sorted(max(nx.strongly_connected_components(network.graph), key=len))  # all pairs routable
+    pairs = [tuple(rng.sample(roads, 2)) for _ in range(queries)]
     per_query = []
     for origin, destination in pairs:
         t = time.perf_counter()
