@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 from pathlib import Path
 
@@ -92,7 +93,12 @@ def lane_path(net_file, edges, lane_index: int = 0, start_m: float = 0.0, end_m:
             nxt = [c.getViaLaneID() for c in lane.getOutgoing() if c.getViaLaneID()]
             via = nxt[0] if nxt and nxt[0].startswith(":") else ""
     lanes.append(net.getEdge(edges[-1]).getLane(min(lane_index, net.getEdge(edges[-1]).getLaneNumber() - 1)))
-    pts = [xy for lane in lanes for xy in lane.getShape()]
+    pts = []
+    for lane in lanes:
+        shape = list(lane.getShape())
+        if pts and math.dist(pts[-1], shape[0]) > 0.5:
+            shape = shape[1:]  # another lane of the same road: drift across it over its length
+        pts += shape
     full = PolylinePath(pts)
     first_len = lanes[0].getLength()
     last_len = lanes[-1].getLength()

@@ -1,0 +1,77 @@
+"""Guiding point <-> front bumper conversion, and SUMO placing the ego exactly where asked."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from test_sim_nets import build_crossroads, lane_path
+
+from sumo_crossroads.sim.ego import EgoVehicle, PathFollower
+from sumo_crossroads.sim.placement import EgoBody, front_bumper_scalar, from_front_bumper, sumo_angle, to_front_bumper, yaw
+from sumo_crossroads.sim.sumo import FCD_FILE, close_sumo, start_sumo, sumo_command
+
+coord = st.floats(-1e4, 1e4, allow_nan=False)
+angle = st.floats(-10.0, 10.0, allow_nan=False)
+
+
+@given(coord, coord, angle, st.floats(0.0, 10.0))
+def test_front_bumper_round_trip(x, y, theta, offset):
+    xf, yf, a = to_front_bumper(x, y, theta, offset)
+    assert math.hypot(xf - x, yf - y) == pytest.approx(offset, abs=1e-9)
+    x2, y2, th2 = from_front_bumper(xf, yf, a, offset)
+    assert (x2, y2) == (pytest.approx(x, abs=1e-8), pytest.approx(y, abs=1e-8))
+    assert math.remainder(th2 - theta, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    assert -math.pi < th2 <= math.pi
+    assert 0.0 <= a < 360.0
+    assert np.allclose(front_bumper_scalar(x, y, theta, offset)[:2], (xf, yf))
+    assert math.remainder(front_bumper_scalar(x, y, theta, offset)[2] - a, 360.0) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_sumo_angle_is_navigational():
+    assert np.allclose(sumo_angle(np.array([0.0, math.pi / 2, math.pi, -math.pi / 2])), [90.0, 0.0, 270.0, 180.0])
+    assert np.allclose(yaw([90.0, 0.0, 270.0, 180.0]), [0.0, math.pi / 2, math.pi, -math.pi / 2])
+
+
+def test_body_rejects_an_axle_outside_the_body():
+    with pytest.raises(ValueError):
+        EgoBody(wheelbase_m=4.0, length_m=4.5, rear_overhang_m=0.9)
+    assert EgoBody().front_bumper_offset_m == pytest.approx(4.5 - 0.9)
+
+
+def _fcd(path, veh_id):
+    rows = []
+    for ts in ET.parse(path).getroot().iter("timestep"):
+        for v in ts.iter("vehicle"):
+            if v.get("id") == veh_id:
+                rows.append((float(ts.get("time")), float(v.get("x")), float(v.get("y")), float(v.get("angle"))))
+    return np.array(rows)
+
+
+def test_fcd_reports_the_requested_front_bumper_through_a_turn(tmp_path):
+    net = build_crossroads(tmp_path, lanes=2)
+    path = lane_path(net, ["WC", "CN"], lane_index=1, start_m=3.0, end_m=40.0)
+    sim = start_sumo(sumo_command(net, tmp_path, fcd="ego"))
+    try:
+        body = EgoBody()
+        ego = EgoVehicle(sim, "ego", ["WC", "CN"], PathFollower(path), body=body)
+        while True:
+            sim.simulationStep()
+            assert sim.vehicle.getLaneID("ego") if "ego" in sim.vehicle.getIDList() else True
+            if not ego.step():
+                break
+    finally:
+        close_sumo(sim)
+    tr = ego.trajectory()
+    fcd = _fcd(tmp_path / FCD_FILE, "ego")
+    assert len(fcd) == len(tr["t"]) and np.allclose(fcd[:, 0], tr["t"])
+    xf, yf, a = to_front_bumper(tr["x"], tr["y"], tr["theta"], body.front_bumper_offset_m)
+    assert np.max(np.hypot(fcd[:, 1] - xf, fcd[:, 2] - yf)) < 0.01
+    assert np.max(np.abs((fcd[:, 3] - a + 180.0) % 360.0 - 180.0)) < 0.01
+    x, y, _ = from_front_bumper(fcd[:, 1], fcd[:, 2], fcd[:, 3], body.front_bumper_offset_m)
+    assert np.max(np.hypot(x - tr["x"], y - tr["y"])) < 0.01
+    assert tr["s"][-1] == pytest.approx(path.length)
