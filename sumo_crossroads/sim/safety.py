@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
+_V_STOP = 1e-6  # m/s: slower than this is standing
 _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
 
 
@@ -97,7 +98,8 @@ class LongitudinalSafety:
         if v_yield is not None and v_yield < v_next:
             v_next, reason = v_yield, "yield"
         self.reason = reason
-        return max(v_next, v - p.emergency_decel_mps2 * dt, 0.0)
+        v_next = max(v_next, v - p.emergency_decel_mps2 * dt)
+        return v_next if v_next > _V_STOP else 0.0
 
     def _yield_speed(self, v: float) -> float | None:
         """Stop speed at the next stop line while a prioritised vehicle is due, else None."""
