@@ -6,6 +6,7 @@ import math
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import sumolib
 
 # Arms of one crossroads: name -> (x, y) of the outer node; the centre node C is at (0, 0).
@@ -57,8 +58,6 @@ class PolylinePath:
     `length` / `evaluate(s) -> (x, y, theta, kappa)` interface of geometry.Path."""
 
     def __init__(self, points):
-        import numpy as np
-
         p = np.asarray(points, dtype=float)
         keep = np.r_[True, np.hypot(*np.diff(p, axis=0).T) > 1e-6]
         self.p = p[keep]
@@ -68,8 +67,6 @@ class PolylinePath:
         self.length = float(self.s[-1])
 
     def evaluate(self, s):
-        import numpy as np
-
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
         i = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.heading) - 1)
         u = s - self.s[i]
@@ -92,20 +89,21 @@ def lane_path(net_file, edges, lane_index: int = 0, start_m: float = 0.0, end_m:
             lanes.append(lane)
             nxt = [c.getViaLaneID() for c in lane.getOutgoing() if c.getViaLaneID()]
             via = nxt[0] if nxt and nxt[0].startswith(":") else ""
-    lanes.append(net.getEdge(edges[-1]).getLane(min(lane_index, net.getEdge(edges[-1]).getLaneNumber() - 1)))
+    lanes.append(conn.getToLane() if len(edges) > 1 else net.getEdge(edges[0]).getLane(lane_index))
     pts = []
     for lane in lanes:
         shape = list(lane.getShape())
-        if pts and math.dist(pts[-1], shape[0]) > 0.5:
-            shape = shape[1:]  # another lane of the same road: drift across it over its length
+        if pts and math.dist(pts[-1], shape[0]) > 0.5:  # change to another lane within 15 m
+            offsets = np.r_[0.0, np.cumsum(np.hypot(*np.diff(np.array(shape), axis=0).T))]
+            shape = [sumolib.geomhelper.positionAtShapeOffset(shape, 15.0)] + [
+                p for p, o in zip(shape, offsets) if o > 15.0
+            ]
         pts += shape
     full = PolylinePath(pts)
     first_len = lanes[0].getLength()
     last_len = lanes[-1].getLength()
     s0 = start_m
     s1 = full.length - last_len + (last_len if end_m is None else end_m)
-    import numpy as np
-
     s = np.r_[s0, full.s[(full.s > s0) & (full.s < s1)], s1]
     x, y, _, _ = full.evaluate(s)
     assert first_len > start_m
