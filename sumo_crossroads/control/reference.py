@@ -1,0 +1,69 @@
+"""The virtual reference vehicle on a Path, indexed by progress s (arc length), not by time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ControlError
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A dense uniform sampling of the path (built once) with the chosen model's reference.
+
+    Arrays over s = 0, ds, ..., length: path pose (x, y, psi unwrapped), kappa, and the reference
+    state theta_ref = psi - slip(phi_ref) with phi_ref from the model's own curvature relation.
+    Lookups interpolate linearly and clamp s to [0, length].
+    """
+
+    model_name: str
+    ds: float
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    psi: np.ndarray
+    kappa: np.ndarray
+    phi_ref: np.ndarray
+    theta_ref: np.ndarray
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+    @classmethod
+    def from_samples(cls, model, s, x, y, psi, kappa) -> "Reference":
+        """From a path sampled at uniformly spaced s starting at 0 (psi may wrap; it is unwrapped)."""
+        s = np.asarray(s, dtype=float)
+        if s.ndim != 1 or s.size < 2 or s[0] != 0.0:
+            raise ControlError("reference samples need at least two points starting at s = 0")
+        ds = (s[-1] - s[0]) / (s.size - 1)
+        if not (ds > 0) or not np.allclose(np.diff(s), ds, rtol=1e-9, atol=1e-12):
+            raise ControlError("reference samples must be uniformly spaced in s")
+        kappa = np.asarray(kappa, dtype=float)
+        with np.errstate(invalid="ignore"):
+            phi_ref = np.asarray(model.steering(kappa), dtype=float)
+        if not np.all(np.isfinite(phi_ref)):
+            raise ControlError(f"the path's curvature (max |kappa| {np.max(np.abs(kappa)):.4g}) has no "
+                               f"steering angle in the {model.name} model")
+        psi = np.unwrap(np.asarray(psi, dtype=float))
+        return cls(model.name, float(ds), s, np.asarray(x, dtype=float), np.asarray(y, dtype=float),
+                   psi, kappa, phi_ref, psi - model.slip(phi_ref))
+
+    @classmethod
+    def from_path(cls, path, model, ds: float = 0.05) -> "Reference":
+        """Sample `path` (a geometry Path) every ~ds metres (uniform, ending exactly at its end)."""
+        if not (ds > 0):
+            raise ValueError(f"reference spacing ds must be > 0, got {ds!r}")
+        length = float(path.length)
+        n = max(2, int(np.ceil(length / ds)) + 1)
+        s = np.linspace(0.0, length, n)
+        x, y, psi, kappa = path.evaluate(s)
+        return cls.from_samples(model, s, x, y, psi, kappa)
+
+    def at(self, s):
+        """(x_ref, y_ref, theta_ref, phi_ref, kappa_ref, psi) at progress s (array or scalar)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        return tuple(np.interp(s, self.s, a) for a in
+                     (self.x, self.y, self.theta_ref, self.phi_ref, self.kappa, self.psi))

@@ -1,0 +1,122 @@
+"""Closed-loop path tracking without SUMO: the MPC steering the RK4-integrated plant along a Path."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .mpc import MpcController, MpcParams
+from .vehicle import ActuatorParams, VehicleParams, rk4_step
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """Arrays over the steps k = 0..n-1 (state at t[k], steering applied over [t[k], t[k+1])).
+
+    lateral_error: signed offset of the guiding point from the path (Path.project, left
+    positive); s: its progress. phi: the commanded steering; phi_actual: the wheels' angle
+    (equal to phi without an actuator). kappa: the curvature the model gives for phi_actual.
+    """
+
+    model: str
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    phi: np.ndarray
+    phi_actual: np.ndarray
+    v: np.ndarray
+    s: np.ndarray
+    x_ref: np.ndarray
+    y_ref: np.ndarray
+    theta_ref: np.ndarray
+    phi_ref: np.ndarray
+    kappa_ref: np.ndarray
+    kappa: np.ndarray
+    lateral_error: np.ndarray
+    max_abs_error: float
+    rms_error: float
+    failed_solves: int
+    reached_end: bool
+
+
+def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str = "paper",
+          vehicle: VehicleParams = VehicleParams(), mpc: MpcParams = MpcParams(),
+          initial_offset: float = 0.0, initial_heading_error: float = 0.0,
+          actuator: ActuatorParams | None = None, max_time_s: float | None = None,
+          strict: bool = False, controller: MpcController | None = None) -> TrackResult:
+    """Drive `path` from its start (shifted `initial_offset` m to the left, heading off by
+    `initial_heading_error` rad) until the guiding point's progress reaches the path's end.
+
+    speed: m/s, constant or a function (t, s) -> v. The plant is the model integrated with RK4
+    over each period T (with the steering actuator if given); the controller sees the progress
+    s = Path.project of the guiding point, hinted with the previous s.
+    """
+    ctl = controller if controller is not None else MpcController(path, vehicle, mpc, model, strict)
+    ctl.reset()
+    ref, m, T = ctl.reference, ctl.model, ctl.mpc.sampling_period_s
+    speed_of = speed if callable(speed) else (lambda t, s, v=float(speed): v)
+    if max_time_s is None:
+        v0 = float(speed) if not callable(speed) else 1.0
+        max_time_s = 3.0 * path.length / max(v0, 0.1) + 30.0
+    n_max = int(math.ceil(max_time_s / T))
+
+    x0, y0, th0, phi0, _, psi0 = (float(a) for a in ref.at(0.0))
+    state = np.array([x0 - initial_offset * math.sin(psi0), y0 + initial_offset * math.cos(psi0),
+                      th0 + initial_heading_error])
+    phi_act = phi0 if actuator is not None else None
+    rec = {k: [] for k in ("t", "x", "y", "theta", "phi", "phi_actual", "v", "s", "e")}
+    s, end = 0.0, path.length
+    s, e = path.project(state[:2], s_hint=s)
+    reached = False
+    for k in range(n_max):
+        t = k * T
+        if s >= end:
+            reached = True
+            break
+        v = float(speed_of(t, s))
+        phi = ctl.step((float(state[0]), float(state[1]), float(state[2])), s, v)
+        for key, val in zip(rec, (t, state[0], state[1], state[2], phi,
+                                  phi if actuator is None else phi_act, v, s, e)):
+            rec[key].append(float(val))
+        if actuator is None:
+            state = rk4_step(m, state, phi, v, T)
+        else:
+            state, phi_act = rk4_step(m, state, phi, v, T, actuator, phi_act)
+        s, e = path.project(state[:2], s_hint=s)
+
+    arr = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+    x_ref, y_ref, theta_ref, phi_ref, kappa_ref, _ = ref.at(arr["s"])
+    err = arr.pop("e")
+    return TrackResult(
+        model=m.name, **arr, x_ref=x_ref, y_ref=y_ref, theta_ref=theta_ref, phi_ref=phi_ref,
+        kappa_ref=kappa_ref, kappa=np.asarray(m.curvature(arr["phi_actual"]), dtype=float),
+        lateral_error=err,
+        max_abs_error=float(np.max(np.abs(err))) if err.size else 0.0,
+        rms_error=float(np.sqrt(np.mean(err ** 2))) if err.size else 0.0,
+        failed_solves=ctl.failed_solves, reached_end=reached)
+
+
+def r11_r15_like_path(kappa_max: float = 0.2, xc: float = 5.0):
+    """A hand-built stand-in for the r11 -> r15 path of Figs. 11-14 (about 450 m): straights,
+    lane changes (3 m over 15 m) and 90-degree turns left and right (xc 5 m)."""
+    from ..geometry import Path, Pose, lane_change, turn
+
+    pieces = [("line", 80.0), ("lc", 3.0), ("line", 20.0), ("turn", math.pi / 2), ("line", 95.0),
+              ("turn", -math.pi / 2), ("line", 70.0), ("lc", -3.0), ("line", 20.0),
+              ("turn", -math.pi / 2), ("line", 100.0)]
+    path = None
+    pose = Pose(-50.0, 100.0, 0.0)
+    for kind, value in pieces:
+        if kind == "line":
+            part = Path.line(pose, value)
+        elif kind == "lc":
+            part = lane_change(pose, value, 15.0, kappa_max)
+        else:
+            part = turn(pose, value, xc, kappa_max)
+        path = part if path is None else path + part
+        pose = path.end_pose
+    return path

@@ -1,0 +1,198 @@
+"""Vehicle parameters and the two kinematic models (guiding point = middle of the rear axle).
+
+A model is the continuous f(theta, phi, v) of x' = f; neither model depends on x or y and only
+x', y' depend on theta, so the Euler Jacobians are A = I + T v [0 0 jt_x; 0 0 jt_y; 0 0 0] and
+B = T v jp, with jt and jp the per-unit-speed derivatives returned by `jac_theta` / `jac_phi`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ControlError
+
+MODELS = ("paper", "bicycle")
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Table 1 (D, l, kappa_max) plus the body size SUMO needs."""
+
+    wheelbase_m: float = 2.5772
+    rear_track_m: float = 1.5103
+    kappa_max: float = 0.2
+    length_m: float = 4.5
+    width_m: float = 1.8
+    rear_overhang_m: float = 0.9
+
+    def __post_init__(self) -> None:
+        for name in ("wheelbase_m", "rear_track_m", "kappa_max", "length_m", "width_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"VehicleParams.{name} must be a positive finite number, got {value!r}")
+        if not (0 <= self.rear_overhang_m and self.rear_overhang_m + self.wheelbase_m <= self.length_m):
+            raise ValueError(
+                "VehicleParams: need 0 <= rear_overhang_m and rear_overhang_m + wheelbase_m <= length_m, "
+                f"got {self.rear_overhang_m!r} + {self.wheelbase_m!r} > {self.length_m!r}"
+            )
+
+    @property
+    def front_bumper_offset_m(self) -> float:
+        """Distance from the guiding point (mid rear axle) forward to the front bumper (SUMO's x, y)."""
+        return self.length_m - self.rear_overhang_m
+
+
+@dataclass(frozen=True)
+class ActuatorParams:
+    """Steering actuator in the plant (beyond the paper): first-order lag with a rate limit."""
+
+    rate_limit_rad_s: float = 0.5
+    time_constant_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (self.rate_limit_rad_s > 0):
+            raise ValueError(f"ActuatorParams.rate_limit_rad_s must be > 0, got {self.rate_limit_rad_s!r}")
+        if not (math.isfinite(self.time_constant_s) and self.time_constant_s > 0):
+            raise ValueError(f"ActuatorParams.time_constant_s must be > 0, got {self.time_constant_s!r}")
+
+
+@dataclass(frozen=True)
+class PaperModel:
+    """Eq. 8 as printed: the guiding point moves along theta + phi, theta' = (2 v / D) sin(phi)."""
+
+    wheelbase_m: float
+    name: str = "paper"
+
+    def f(self, theta, phi, v):
+        a = theta + phi
+        return v * np.cos(a), v * np.sin(a), (2.0 * v / self.wheelbase_m) * np.sin(phi)  # Eq. 8
+
+    def curvature(self, phi):
+        return 2.0 * np.sin(phi) / self.wheelbase_m
+
+    def steering(self, kappa):
+        return np.arcsin(np.asarray(kappa) * self.wheelbase_m / 2.0)
+
+    def slip(self, phi):
+        """Angle from the heading theta to the guiding point's direction of motion."""
+        return phi
+
+    def jac_theta(self, theta, phi):
+        a = theta + phi
+        return -np.sin(a), np.cos(a)  # Eq. 14 column 3, divided by v T
+
+    def jac_phi(self, theta, phi):
+        a = theta + phi
+        return -np.sin(a), np.cos(a), 2.0 * np.cos(phi) / self.wheelbase_m  # Eq. 15 divided by v T
+
+
+@dataclass(frozen=True)
+class BicycleModel:
+    """Rear-axle kinematic bicycle: x' = v cos(theta), y' = v sin(theta), theta' = v tan(phi) / D."""
+
+    wheelbase_m: float
+    name: str = "bicycle"
+
+    def f(self, theta, phi, v):
+        return v * np.cos(theta), v * np.sin(theta), v * np.tan(phi) / self.wheelbase_m
+
+    def curvature(self, phi):
+        return np.tan(phi) / self.wheelbase_m  # Eq. 10
+
+    def steering(self, kappa):
+        return np.arctan(np.asarray(kappa) * self.wheelbase_m)  # Eq. 11
+
+    def slip(self, phi):
+        return np.zeros_like(np.asarray(phi, dtype=float))
+
+    def jac_theta(self, theta, phi):
+        return -np.sin(theta), np.cos(theta)
+
+    def jac_phi(self, theta, phi):
+        zero = np.zeros_like(np.asarray(theta + phi, dtype=float))
+        return zero, zero, 1.0 / (self.wheelbase_m * np.cos(phi) ** 2)
+
+
+def vehicle_model(name: str, vehicle: VehicleParams = VehicleParams()) -> PaperModel | BicycleModel:
+    """The model called `name` ("paper" or "bicycle") for this vehicle."""
+    if name == "paper":
+        return PaperModel(vehicle.wheelbase_m)
+    if name == "bicycle":
+        return BicycleModel(vehicle.wheelbase_m)
+    raise ValueError(f"unknown vehicle model {name!r}; choose one of {', '.join(MODELS)}")
+
+
+def steering_limit(model, vehicle: VehicleParams) -> float:
+    """u_max: the steering that gives kappa_max in this model."""
+    if model.name == "paper" and vehicle.kappa_max * vehicle.wheelbase_m / 2.0 >= 1.0:
+        raise ControlError(
+            f"kappa_max {vehicle.kappa_max} 1/m is beyond the paper model's reach 2/D = "
+            f"{2.0 / vehicle.wheelbase_m:.4f} 1/m"
+        )
+    return float(model.steering(vehicle.kappa_max))
+
+
+def euler_step(model, state, phi, v, T):
+    """The discrete model the MPC linearises: x(k+1) = x(k) + T f(x(k), u(k))."""
+    x, y, theta = state
+    dx, dy, dth = model.f(theta, phi, v)
+    return np.array([x + T * dx, y + T * dy, theta + T * dth])
+
+
+def euler_jacobians(model, theta_ref, phi_ref, v, T):
+    """A(k), B(k) of the Euler-discretised model at (theta_ref, phi_ref): arrays (n, 3, 3), (n, 3)."""
+    theta_ref = np.atleast_1d(np.asarray(theta_ref, dtype=float))
+    phi_ref = np.broadcast_to(np.asarray(phi_ref, dtype=float), theta_ref.shape)
+    n = theta_ref.shape[0]
+    A = np.tile(np.eye(3), (n, 1, 1))
+    jt_x, jt_y = model.jac_theta(theta_ref, phi_ref)
+    A[:, 0, 2] = v * T * jt_x
+    A[:, 1, 2] = v * T * jt_y
+    B = v * T * np.stack(np.broadcast_arrays(*model.jac_phi(theta_ref, phi_ref)), axis=-1)
+    return A, B
+
+
+def rk4_step(model, state, phi, v, T, actuator: ActuatorParams | None = None, phi_actual=None):
+    """The plant: RK4 of the continuous model over one period with the command phi held.
+
+    Without an actuator the wheels take phi at once and (x, y, theta) is returned. With one, the
+    steering angle is a fourth state following phi with a first-order lag and a rate limit, and
+    ((x, y, theta), phi_actual_new) is returned.
+    """
+    if actuator is None:
+        def g(z):
+            return np.array(model.f(z[2], phi, v))
+
+        z = np.asarray(state, dtype=float)
+    else:
+        tau, rate = actuator.time_constant_s, actuator.rate_limit_rad_s
+
+        def g(z):
+            dx, dy, dth = model.f(z[2], z[3], v)
+            return np.array([dx, dy, dth, min(max((phi - z[3]) / tau, -rate), rate)])
+
+        z = np.array([*state, phi if phi_actual is None else phi_actual], dtype=float)
+    k1 = g(z)
+    k2 = g(z + 0.5 * T * k1)
+    k3 = g(z + 0.5 * T * k2)
+    k4 = g(z + T * k3)
+    z = z + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    if actuator is None:
+        return z
+    return z[:3], float(z[3])
+
+
+def ackermann_angles(phi, model, vehicle: VehicleParams):
+    """(phi_left, phi_right) front wheel angles for steering phi: corrected Eq. 21.
+
+    phi_inner = atan(D / (R - l/2)), phi_outer = atan(D / (R + l/2)) with R = 1 / kappa(phi),
+    written with the signed kappa so that straight driving (R infinite) is exact.
+    """
+    kappa = model.curvature(np.asarray(phi, dtype=float))
+    D, half_l = vehicle.wheelbase_m, vehicle.rear_track_m / 2.0
+    phi_left = np.arctan(D * kappa / (1.0 - kappa * half_l))
+    phi_right = np.arctan(D * kappa / (1.0 + kappa * half_l))
+    return phi_left, phi_right
