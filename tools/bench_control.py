@@ -44,7 +44,7 @@ def _cvxpy_times(ctl, result, stride):
         U = cp.Variable(qp.H.shape[0])
         problem = cp.Problem(cp.Minimize(0.5 * cp.quad_form(U, cp.psd_wrap(qp.H)) + qp.f @ U),
                              [qp.C @ U >= qp.l, qp.C @ U <= qp.u])
-        problem.solve(solver=cp.OSQP, eps_abs=1e-7, eps_rel=1e-7, polish=False)
+        problem.solve(solver=cp.OSQP, eps_abs=1e-7, eps_rel=1e-7, polishing=False)
         times.append(time.perf_counter_ns() - t0)
         diffs.append(abs(qp.phi_ref[0] + U.value[0] - ours))
     return np.asarray(times, dtype=float) / 1e3, float(np.max(diffs))

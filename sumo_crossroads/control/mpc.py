@@ -122,7 +122,7 @@ class _OsqpSolver:
         self.nnz = P.nnz
         A = sp.csc_matrix(C)
         self.solver = osqp.OSQP()
-        self.solver.setup(P, np.zeros(N), A, l, u, verbose=False, polish=False, warm_starting=True,
+        self.solver.setup(P, np.zeros(N), A, l, u, verbose=False, polishing=False, warm_starting=True,
                           scaling=0, rho=1.0, check_termination=5,
                           eps_abs=mpc.eps_abs, eps_rel=mpc.eps_rel, max_iter=mpc.max_iter)
         self.H = self.lb = self.ub = None

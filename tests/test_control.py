@@ -1,0 +1,231 @@
+"""Vehicle models, linearisation, condensed QP and its OSQP solution (KKT / brute force)."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sumo_crossroads.control import (MODELS, ActuatorParams, MpcController, MpcParams, Reference, VehicleParams,
+                                     ackermann_angles, condense, condensed_qp, euler_jacobians, euler_step,
+                                     rk4_step, steering_limit, vehicle_model)
+from sumo_crossroads.errors import ControlError
+from sumo_crossroads.geometry import Path, Pose, lane_change, turn
+
+VEHICLE = VehicleParams()
+angles = st.floats(-math.pi, math.pi)
+steer = st.floats(-0.25, 0.25)
+speeds = st.floats(0.5, 15.0)
+
+
+@pytest.fixture(scope="module")
+def turn_path():
+    p = Path.line(Pose(0.0, 0.0, 0.3), 20.0)
+    p = p + lane_change(p.end_pose, 3.0, 15.0, 0.2)
+    p = p + turn(p.end_pose, math.pi / 2, 5.0, 0.2)
+    p = p + turn(p.end_pose, -math.pi / 2, 5.0, 0.2)
+    return p + Path.line(p.end_pose, 30.0)
+
+
+@pytest.mark.parametrize("name", MODELS)
+@settings(max_examples=60)
+@given(theta=angles, phi=steer, v=speeds)
+def test_euler_jacobians_match_finite_differences(name, theta, phi, v):
+    model, T, h = vehicle_model(name), 0.05, 1e-6
+    A, B = euler_jacobians(model, theta, phi, v, T)
+    x = np.array([1.0, -2.0, theta])
+    fd_A = np.column_stack([(euler_step(model, x + h * e, phi, v, T) - euler_step(model, x - h * e, phi, v, T))
+                            / (2 * h) for e in np.eye(3)])
+    fd_B = (euler_step(model, x, phi + h, v, T) - euler_step(model, x, phi - h, v, T)) / (2 * h)
+    np.testing.assert_allclose(A[0], fd_A, atol=1e-8)
+    np.testing.assert_allclose(B[0], fd_B, atol=1e-8)
+
+
+def test_paper_jacobians_are_eqs_14_15():
+    model, theta, phi, v, T = vehicle_model("paper"), 0.7, 0.1, 3.0, 0.05
+    A, B = euler_jacobians(model, theta, phi, v, T)
+    a = theta + phi
+    np.testing.assert_allclose(A[0], [[1, 0, -v * T * math.sin(a)], [0, 1, v * T * math.cos(a)], [0, 0, 1]])
+    np.testing.assert_allclose(B[0], [-v * T * math.sin(a), v * T * math.cos(a),
+                                      2 * v * T / VEHICLE.wheelbase_m * math.cos(phi)])
+
+
+@pytest.mark.parametrize("name", MODELS)
+@settings(max_examples=30)
+@given(phi=st.floats(-0.25, 0.25).filter(lambda p: abs(p) > 1e-3), theta=angles)
+def test_rk4_constant_steering_drives_the_models_curvature(name, phi, theta):
+    """A constant steering drives a circle of radius 1 / curvature(phi); steering inverts curvature."""
+    model, v, T = vehicle_model(name), 3.0, 0.05
+    kappa = float(model.curvature(phi))
+    assert float(model.steering(kappa)) == pytest.approx(phi, abs=1e-12)
+    x = np.array([0.0, 0.0, theta])
+    motion = theta + float(model.slip(phi))
+    centre = np.array([-math.sin(motion), math.cos(motion)]) / kappa
+    for _ in range(100):
+        x = rk4_step(model, x, phi, v, T)
+    assert np.hypot(*(x[:2] - centre)) == pytest.approx(1 / abs(kappa), rel=1e-7)
+
+
+def test_steering_limit_gives_kappa_max():
+    for name in MODELS:
+        model = vehicle_model(name)
+        assert float(model.curvature(steering_limit(model, VEHICLE))) == pytest.approx(VEHICLE.kappa_max)
+    with pytest.raises(ControlError):
+        steering_limit(vehicle_model("paper"), VehicleParams(kappa_max=1.0))
+
+
+@given(phi=st.floats(-0.4, 0.4))
+def test_ackermann_angles_corrected_eq21(phi):
+    """Inner wheel steers more; for the bicycle the mean of the cotangents is the bicycle's (R / D)."""
+    left, right = ackermann_angles(phi, vehicle_model("bicycle"), VEHICLE)
+    if abs(phi) < 1e-9:
+        assert abs(left) < 1e-9 and abs(right) < 1e-9
+        return
+    inner, outer = (left, right) if phi > 0 else (right, left)
+    assert abs(inner) > abs(outer) and np.sign(inner) == np.sign(outer) == np.sign(phi)
+    assert (1 / math.tan(left) + 1 / math.tan(right)) / 2 == pytest.approx(1 / math.tan(phi), rel=1e-9)
+
+
+def test_actuator_lags_and_rate_limits():
+    model, act = vehicle_model("bicycle"), ActuatorParams(rate_limit_rad_s=0.5, time_constant_s=0.1)
+    x, phi_act = np.zeros(3), 0.0
+    for _ in range(4):
+        x, new = rk4_step(model, x, 0.2, 3.0, 0.05, act, phi_act)
+        assert 0.0 < new - phi_act <= 0.5 * 0.05 + 1e-12
+        phi_act = new
+    assert phi_act < 0.2
+
+
+def test_params_are_validated():
+    for bad in (dict(wheelbase_m=0.0), dict(kappa_max=-0.2), dict(length_m=2.0)):
+        with pytest.raises(ValueError):
+            VehicleParams(**bad)
+    for bad in (dict(horizon=0), dict(r=0.0), dict(q_diag=(1.0, 2.0)), dict(steering_rate_limit_rad_s=-1.0)):
+        with pytest.raises(ValueError):
+            MpcParams(**bad)
+    with pytest.raises(ValueError):
+        vehicle_model("unicycle")
+    with pytest.raises(ValueError):
+        ActuatorParams(time_constant_s=0.0)
+
+
+@settings(max_examples=40)
+@given(A_ref=st.lists(st.tuples(angles, steer), min_size=1, max_size=7), seed=st.integers(0, 2**31))
+def test_condensed_prediction_equals_rollout(A_ref, seed):
+    theta, phi = np.array(A_ref).T
+    A, B = euler_jacobians(vehicle_model("paper"), theta, phi, 3.0, 0.05)
+    rng = np.random.default_rng(seed)
+    x0, U = rng.normal(size=3), rng.normal(size=len(A_ref))
+    Abar, Bbar = condense(A, B)
+    x, rollout = x0, []
+    for j in range(len(A_ref)):
+        x = A[j] @ x + B[j] * U[j]
+        rollout.append(x)
+    np.testing.assert_allclose(Abar @ x0 + Bbar @ U, np.concatenate(rollout), atol=1e-12)
+
+
+def _states_near(path, rng, n, spread=0.6):
+    s = rng.uniform(0.0, path.length - 5.0, n)
+    x, y, th, _ = path.evaluate(s)
+    return s, np.column_stack([x + rng.normal(0, spread, n), y + rng.normal(0, spread, n),
+                               th + rng.normal(0, 0.3, n)])
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_controller_qp_is_the_condensed_qp_of_section_6(turn_path, name):
+    """The controller's closed-form H, f equal H = 2(Bbar'QbarBbar + Rbar), f = 2Bbar'QbarAbar x0."""
+    mpc = MpcParams()
+    ctl = MpcController(turn_path, VEHICLE, mpc, name)
+    rng = np.random.default_rng(1)
+    for s, state in zip(*_states_near(turn_path, rng, 40)):
+        v = rng.uniform(0.5, 10.0)
+        qp = ctl.qp(state, s, v)
+        Abar, Bbar = condense(qp.A, qp.B)
+        H, f = condensed_qp(Abar, Bbar, qp.x0, mpc.q_diag, mpc.r, mpc.weight_base)
+        np.testing.assert_allclose(qp.H, H, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(qp.f, f, rtol=1e-12, atol=1e-9)
+        # the linearisation is the model's, at the reference horizon points s + v T j
+        x_r, y_r, th_r, phi_r, _, _ = ctl.reference.at(s + v * mpc.sampling_period_s * np.arange(mpc.horizon))
+        A, B = euler_jacobians(ctl.model, th_r, phi_r, v, mpc.sampling_period_s)
+        np.testing.assert_allclose(qp.A, A, atol=1e-5)
+        np.testing.assert_allclose(qp.B, B, atol=1e-5)
+        np.testing.assert_allclose(qp.x0[:2], state[:2] - [x_r[0], y_r[0]], atol=1e-9)
+
+
+def _box_qp_by_enumeration(H, f, lb, ub):
+    """Exact minimiser of 1/2 U'HU + f'U on a box: try every free/lower/upper assignment (3^N)."""
+    n = f.size
+    for assign in itertools.product((0, -1, 1), repeat=n):
+        a = np.array(assign)
+        U = np.where(a == -1, lb, np.where(a == 1, ub, 0.0))
+        free = a == 0
+        if free.any():
+            U[free] = np.linalg.solve(H[np.ix_(free, free)], -(f[free] + H[np.ix_(free, ~free)] @ U[~free]))
+        g = H @ U + f
+        if (np.all(U >= lb - 1e-12) and np.all(U <= ub + 1e-12)
+                and np.all(g[a == -1] >= -1e-9) and np.all(g[a == 1] <= 1e-9)):
+            return U
+    raise AssertionError("no KKT point found")
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_osqp_step_matches_brute_force_box_qp(turn_path, name):
+    """u0 from OSQP equals the exact box-QP minimiser to 1e-6, with bounds active and inactive."""
+    ctl = MpcController(turn_path, VEHICLE, MpcParams(), name, strict=True)
+    rng = np.random.default_rng(2)
+    active = 0
+    for s, state in zip(*_states_near(turn_path, rng, 60, spread=1.5)):
+        qp = ctl.qp(state, s, 3.0)
+        U = _box_qp_by_enumeration(qp.H, qp.f, qp.l, qp.u)
+        g = qp.H @ U + qp.f  # KKT: stationarity where free, sign of the multiplier where active
+        free = (U > qp.l + 1e-9) & (U < qp.u - 1e-9)
+        assert np.all(np.abs(g[free]) <= 1e-6 * np.abs(qp.H).max())
+        active += int(not free.all())
+        phi = ctl.step(state, s, 3.0)
+        assert phi - qp.phi_ref[0] == pytest.approx(U[0], abs=1e-6)
+    assert 5 <= active <= 55  # the sample exercises both cases
+
+
+def test_empty_bounds_raise_control_error(turn_path):
+    with pytest.raises(ControlError, match="empty steering bounds"):
+        MpcController(turn_path, VehicleParams(kappa_max=0.02), MpcParams(), "paper")
+
+
+def test_failed_solve_falls_back_to_feedforward_or_raises(turn_path):
+    """OSQP stopped after one iteration at a tiny tolerance reports no solution: counted, phi_ref used."""
+    mpc = MpcParams(max_iter=1, eps_abs=1e-12, eps_rel=0.0)
+    ctl = MpcController(turn_path, VEHICLE, mpc, "paper")
+    s = 40.0
+    x, y, th, _ = turn_path.evaluate(s)
+    phi = ctl.step((x, y + 1.0, th), s, 3.0)
+    assert ctl.failed_solves == 1 and ctl.last_status != 1
+    assert phi == pytest.approx(float(ctl.reference.at(s)[3]))
+    strict = MpcController(turn_path, VEHICLE, mpc, "paper", strict=True)
+    with pytest.raises(ControlError, match="OSQP"):
+        strict.step((x, y + 1.0, th), s, 3.0)
+
+
+def test_standstill_holds_the_steering(turn_path):
+    ctl = MpcController(turn_path, VEHICLE, MpcParams(), "bicycle")
+    x, y, th, _ = turn_path.evaluate(45.0)
+    phi = ctl.step((x, y + 0.3, th), 45.0, 3.0)
+    assert ctl.step((x + 5.0, y - 2.0, th + 1.0), 45.0, 0.0) == phi
+    with pytest.raises(ValueError):
+        ctl.step((x, y, th), 45.0, -1.0)
+
+
+def test_reference_is_indexed_by_progress(turn_path):
+    """The horizon spacing is v T: at v = 0 all points sit at s; the reference never runs ahead."""
+    model = vehicle_model("paper")
+    ref = Reference.from_path(turn_path, model, 0.05)
+    s = np.linspace(0, turn_path.length, 997)
+    x, y, psi, kappa = turn_path.evaluate(s)
+    rx, ry, th, phi, k, ps = ref.at(s)
+    assert np.max(np.hypot(rx - x, ry - y)) < 1e-4
+    np.testing.assert_allclose(phi, np.arcsin(k * VEHICLE.wheelbase_m / 2), atol=1e-5)  # interpolated
+    np.testing.assert_allclose(th, ps - phi, atol=1e-12)  # theta_ref = psi - phi_ref under Eq. 8
+    ctl = MpcController(ref, VEHICLE, MpcParams(min_speed_mps=0.0), "paper")
+    qp = ctl.qp((x[500], y[500], th[500]), s[500], 1e-9)
+    assert np.ptp(qp.phi_ref) < 1e-9

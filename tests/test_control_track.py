@@ -1,0 +1,95 @@
+"""Closed-loop tracking without SUMO: the paper's experiment (Figs. 11-14), convergence, bounds."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sumo_crossroads.control import (MODELS, ActuatorParams, MpcController, MpcParams, VehicleParams,
+                                     r11_r15_like_path, steering_limit, track)
+from sumo_crossroads.control.plot import write_track_result_figures
+
+
+def _paper_path():
+    """The planner's r11 -> r15 path on the Fig. 1 network when the planner exists, else the
+    hand-built path of the same shape (straights, lane changes, 90-degree turns, xc 5 m)."""
+    try:
+        from sumo_crossroads.network import fig1_net_path, load_network
+        from sumo_crossroads.planning import plan
+    except ImportError:
+        return r11_r15_like_path()
+    return plan(load_network(fig1_net_path()), "r11", "r15").path
+
+
+@pytest.fixture(scope="module")
+def path():
+    return _paper_path()
+
+
+@pytest.fixture(scope="module")
+def runs(path):
+    return {m: track(path, speed=3.0, model=m) for m in MODELS}
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_r11_r15_at_3_mps_within_0_4_m(runs, path, name):
+    r = runs[name]
+    assert r.reached_end and r.failed_solves == 0
+    assert r.max_abs_error <= 0.4
+    assert r.s[-1] > path.length - 0.2 and r.t.size * 0.05 == pytest.approx(path.length / 3.0, rel=0.01)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_bounds_hold_at_every_step(runs, name):
+    r = runs[name]
+    u_max = steering_limit(MpcController(r11_r15_like_path(), model=name).model, VehicleParams())
+    assert np.all(np.abs(r.phi) <= u_max + 1e-9)
+    assert np.all(np.abs(r.phi - r.phi_ref) <= MpcParams().du_max_rad + 1e-9)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_half_metre_start_offset_converges(name):
+    path = r11_r15_like_path()
+    for offset in (0.5, -0.5):
+        r = track(path, speed=3.0, model=name, initial_offset=offset)
+        e = np.abs(r.lateral_error)
+        assert e[0] == pytest.approx(0.5, abs=1e-9)
+        first_curve = np.argmax(np.abs(r.kappa_ref) > 0)
+        assert e[first_curve] < 0.02  # settled before the lane change at 80 m
+        assert np.max(e[first_curve:]) < 0.4
+
+
+def test_speed_may_vary_and_stop(path):
+    """The ego stops for 5 s halfway and drives on: the progress-indexed reference waits for it."""
+    def speed(t, s):
+        return 0.0 if 150.0 <= s and 55.0 <= t < 60.0 else (1.0 if t < 10.0 else 4.0)
+
+    r = track(path, speed=speed, model="paper")
+    assert r.reached_end and r.max_abs_error <= 0.4
+    stopped = r.v == 0.0
+    assert stopped.sum() > 50 and np.ptp(r.s[stopped]) < 1e-9 and np.ptp(r.phi[stopped]) == 0.0
+
+
+def test_steering_actuator_with_and_without_rate_constraint():
+    """The plant's wheels obey the rate limit; the rate-aware MPC's commands do too; the lag
+    (not modelled by the MPC) costs the bicycle accuracy."""
+    path = r11_r15_like_path()
+    rate = 0.5
+    act = ActuatorParams(rate_limit_rad_s=rate, time_constant_s=0.1)
+    plain = track(path, model="bicycle")
+    lagged = track(path, model="bicycle", actuator=act)
+    aware = track(path, model="bicycle", actuator=act, mpc=MpcParams(steering_rate_limit_rad_s=rate))
+    for r in (lagged, aware):
+        assert r.reached_end and r.failed_solves == 0
+        assert np.all(np.abs(np.diff(r.phi_actual)) <= rate * 0.05 + 1e-9)
+        assert np.max(np.abs(r.phi - r.phi_actual)) > 0.0
+    assert lagged.max_abs_error > plain.max_abs_error
+    assert np.all(np.abs(np.diff(aware.phi)) <= rate * 0.05 + 1e-7)
+
+
+def test_figures_11_to_14_are_written(runs, path, tmp_path):
+    files = write_track_result_figures(runs["paper"], path, tmp_path)
+    assert len(files) == 4
+    for f in files:
+        with open(f, "rb") as fh:
+            assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
