@@ -6,6 +6,7 @@ import math
 import re
 from pathlib import Path
 
+import networkx as nx
 import pytest
 import sumolib
 
@@ -96,6 +97,8 @@ def test_four_way_crossroads_with_traffic_lights(network, edges):
         assert node.getType() == "traffic_light", node.getID()
         headings = {round(math.degrees(network.roads[e.getID()].direction)) % 360 for e in incoming + outgoing}
         assert len(headings) == 2  # two crossing one-way streets
+    programs = re.findall(r'<tlLogic id="[^"]+" type="(\w+)"', network.path.read_text())
+    assert programs == ["actuated"] * 16
 
 
 def test_lane_connections_follow_the_turn_rule(edges):
@@ -139,6 +142,7 @@ def test_paper_routes_exist_with_left_right_turns_and_lane_changes(network):
     assert sum(_lane_changes(r.turns) for r in routes) >= 1
     for (a, b), r in zip(PAPER_ROUTES, routes):
         assert (r.roads[0], r.roads[-1]) == (a, b)
+        assert len(list(nx.all_shortest_paths(network.graph, a, b, weight="weight"))) == 1  # no tie
         assert r.cost == pytest.approx(sum(network.roads[x].length for x in r.roads[:-1]))
         for x, y, t in zip(r.roads, r.roads[1:], r.turns):
             assert network.graph[x][y]["direction"] == t

@@ -391,100 +391,100 @@
         <lane id="r9_1" index="1" speed="13.89" length="83.00" width="3.00" shape="98.50,208.50 98.50,291.50"/>
     </edge>
 
-    <tlLogic id="n0_0" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n0_0" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n0_1" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n0_1" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n0_2" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n0_2" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n0_3" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n0_3" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n1_0" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n1_0" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n1_1" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n1_1" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n1_2" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n1_2" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n1_3" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n1_3" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n2_0" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n2_0" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n2_1" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n2_1" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n2_2" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n2_2" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n2_3" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n2_3" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n3_0" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n3_0" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n3_1" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n3_1" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n3_2" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n3_2" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
-    <tlLogic id="n3_3" type="static" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr"/>
+    <tlLogic id="n3_3" type="actuated" programID="0" offset="0">
+        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG"/>
+        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
     </tlLogic>
 

@@ -22,6 +22,7 @@ from xml.sax.saxutils import quoteattr
 from ..errors import NetworkError
 
 JUNCTION_TYPES = ("traffic_light", "priority", "right_before_left", "allway_stop")
+TLS_TYPES = ("actuated", "static")
 
 # The turn planner starts a 90 degree turn 7.07 m before the corner of the two lane centre lines
 # (xc = 5 m), i.e. 8.57 m from the junction centre; this radius makes SUMO's junction end there too.
@@ -52,6 +53,7 @@ class NetworkSpec:
     lane_width: float = 3.0
     speed_mps: float = 13.89
     junction_type: str = "traffic_light"
+    tls_type: str = "actuated"  # traffic-light programs: gap-actuated phases, or SUMO's fixed 90 s cycle
     junction_radius: float = DEFAULT_JUNCTION_RADIUS_M
 
     def __post_init__(self) -> None:
@@ -59,6 +61,8 @@ class NetworkSpec:
             raise ValueError(f"network name {self.name!r}: use letters, digits, '_', '-', '.'")
         if self.junction_type not in JUNCTION_TYPES:
             raise ValueError(f"junction type {self.junction_type!r}: one of {', '.join(JUNCTION_TYPES)}")
+        if self.tls_type not in TLS_TYPES:
+            raise ValueError(f"traffic light type {self.tls_type!r}: one of {', '.join(TLS_TYPES)}")
         if not self.lane_width > 0:
             raise ValueError(f"lane width must be > 0 m, got {self.lane_width}")
         if not self.speed_mps > 0:
@@ -92,6 +96,7 @@ def grid_spec(
     lane_width: float = 3.0,
     origin: tuple[float, float] = (0.0, 0.0),
     junction_type: str = "traffic_light",
+    tls_type: str = "actuated",
     junction_radius: float = DEFAULT_JUNCTION_RADIUS_M,
     name: str | None = None,
 ) -> NetworkSpec:
@@ -137,6 +142,7 @@ def grid_spec(
         roads=tuple(roads),
         lane_width=lane_width,
         junction_type=junction_type,
+        tls_type=tls_type,
         junction_radius=junction_radius,
     )
 
@@ -223,6 +229,9 @@ def plain_xml(spec: NetworkSpec) -> dict[str, str]:
         "    <junctions>",
         f'        <default.junctions.radius value="{_fmt(spec.junction_radius)}"/>',
         "    </junctions>",
+        "    <tls_building>",
+        f'        <tls.default-type value="{spec.tls_type}"/>',
+        "    </tls_building>",
         "</configuration>",
     ]
     files = {

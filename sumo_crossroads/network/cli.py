@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from .build import DEFAULT_JUNCTION_RADIUS_M, JUNCTION_TYPES, build_network, grid_spec
+from .build import DEFAULT_JUNCTION_RADIUS_M, JUNCTION_TYPES, TLS_TYPES, build_network, grid_spec
 from .fig1 import build_fig1
 from .roads import load_network
 from .routing import shortest_route
@@ -44,6 +44,12 @@ def register(subparsers) -> None:
         help="SUMO junction type of the crossroads (default traffic_light)",
     )
     grid.add_argument(
+        "--tls-type",
+        choices=TLS_TYPES,
+        default="actuated",
+        help="traffic-light programs when --junction-type is traffic_light: actuated (default) or static",
+    )
+    grid.add_argument(
         "--junction-radius",
         type=float,
         default=DEFAULT_JUNCTION_RADIUS_M,
@@ -77,6 +83,7 @@ def _cmd_grid(args: argparse.Namespace) -> int:
         lanes=args.lanes,
         lane_width=args.lane_width,
         junction_type=args.junction_type,
+        tls_type=args.tls_type,
         junction_radius=args.junction_radius,
     )
     print(build_network(spec, args.out))
