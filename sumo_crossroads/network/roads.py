@@ -12,7 +12,7 @@ import difflib
 import math
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import networkx as nx
@@ -68,12 +68,14 @@ class RoadNetwork:
     Arc a -> b of `.graph` exists iff a lane of a connects to a lane of b; its attributes are
     `direction` (SUMO's s, l, r, t, L, R), `lanes` ((from SUMO index, to SUMO index), ...),
     `weight` (length of the departure road a, Fig. 2) and `lane_length` (a's SUMO lane length).
+    Treat `.graph` as read-only: routing caches a sparse copy of it.
     """
 
     path: Path
     net: object
     roads: dict[str, Road]
     graph: nx.DiGraph
+    _routing_cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def road(self, name: str) -> Road:
         """The road called `name`; UnknownRoadError (with close names) if there is none."""

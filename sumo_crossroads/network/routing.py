@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import networkx as nx
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from ..errors import NoRouteError
 from .roads import RoadNetwork
@@ -26,6 +28,22 @@ class Route:
         return {"route": list(self.roads), "turns": list(self.turns), "cost": self.cost}
 
 
+def _sparse_graph(network: RoadNetwork, weight: str) -> tuple[list[str], dict[str, int], csr_matrix]:
+    """The road digraph as a CSR matrix of arc costs (built once per network and weight)."""
+    graph = network.graph
+    key = (weight, graph.number_of_nodes(), graph.number_of_edges())
+    cached = network._routing_cache.get(weight)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    names = list(graph)
+    index = {name: i for i, name in enumerate(names)}
+    arcs = [(index[a], index[b], max(w, 1e-12)) for a, b, w in graph.edges(data=weight)]  # 0 = no arc in csgraph
+    rows, cols, costs = (np.array(v) for v in zip(*arcs)) if arcs else (np.array([], int),) * 2 + (np.array([]),)
+    matrix = csr_matrix((costs, (rows, cols)), shape=(len(names), len(names)))
+    network._routing_cache[weight] = (key, (names, index, matrix))
+    return names, index, matrix
+
+
 def shortest_route(network: RoadNetwork, origin: str, destination: str, weight: str = "weight") -> Route:
     """The shortest route from road `origin` to road `destination` (Dijkstra).
 
@@ -38,9 +56,18 @@ def shortest_route(network: RoadNetwork, origin: str, destination: str, weight: 
     network.road(origin)
     network.road(destination)
     graph = network.graph
-    try:
-        cost, roads = nx.bidirectional_dijkstra(graph, origin, destination, weight=weight)
-    except nx.NetworkXNoPath:
-        raise NoRouteError(f"no route from {origin} to {destination} in {network.path.name}") from None
-    turns = tuple(graph[a][b]["direction"] for a, b in zip(roads, roads[1:]))
-    return Route(roads=tuple(roads), turns=turns, cost=float(cost))
+    names, index, matrix = _sparse_graph(network, weight)
+    source, target = index[origin], index[destination]
+    dist, predecessors = dijkstra(matrix, directed=True, indices=source, return_predecessors=True)
+    if not np.isfinite(dist[target]):
+        raise NoRouteError(f"no route from {origin} to {destination} in {network.path.name}")
+    sequence = [target]
+    while sequence[-1] != source:
+        sequence.append(int(predecessors[sequence[-1]]))
+    roads = tuple(names[i] for i in reversed(sequence))
+    arcs = [graph[a][b] for a, b in zip(roads, roads[1:])]
+    return Route(
+        roads=roads,
+        turns=tuple(arc["direction"] for arc in arcs),
+        cost=float(sum(arc[weight] for arc in arcs)),  # sum of departure-road lengths (Fig. 2)
+    )
