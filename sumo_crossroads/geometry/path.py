@@ -25,7 +25,7 @@ _TWO_PI = 2.0 * math.pi
 _SQRT_PI = math.sqrt(math.pi)
 _JOIN_TOL = 1e-9  # position (m) and heading (rad) tolerance when concatenating paths
 _SERIES_PHASE = 0.1  # a clothoid turning less than this (|kappa0| L + |sigma| L^2 / 2) uses the series
-_SERIES_ORDER = 12  # 0.1^13 / 13! ~ 2e-23
+_SERIES_TERMS = 24  # the sigma term alone contributes (sigma L^2 / 2)^(m/2) / (m/2)!: < 1e-17 at m = 22
 _SMALL = 24  # evaluate arrays up to this size point by point
 _KIND_LINE, _KIND_ARC, _KIND_FADDEEVA, _KIND_SERIES = 0, 1, 2, 3
 
@@ -118,13 +118,14 @@ class _Kernel:
     """Per-primitive constants of the closed forms, as arrays indexed like the primitives."""
 
     def __init__(self, kappa0: list, sigma: list, length: list):
-        kind, sqa, pref, u0, b0, h0, cross = [], [], [], [], [], [], []
+        kind, sqa, pref, u0, b0, h0, cross, series = [], [], [], [], [], [], [], []
         for k, sig, n in zip(kappa0, sigma, length):
             phase = abs(k) * n + 0.5 * abs(sig) * n * n
             if sig == 0.0:
                 kind.append(_KIND_LINE if k == 0.0 else _KIND_ARC)
             else:
                 kind.append(_KIND_SERIES if phase < _SERIES_PHASE else _KIND_FADDEEVA)
+            series.append(_series_coefficients(k, sig) if kind[-1] == _KIND_SERIES else None)
             if kind[-1] != _KIND_FADDEEVA:
                 sqa.append(0j), pref.append(0j), u0.append(0.0), b0.append(1.0), h0.append(0j), cross.append(0j)
                 continue
@@ -134,9 +135,12 @@ class _Kernel:
             b = 1.0 if v0 >= 0.0 else -1.0  # branch of sqrt(a) putting the Faddeeva argument in Im z >= 0
             sqa.append(r), pref.append(p), u0.append(v0), b0.append(b)
             h0.append(-b * p * complex(wofz(1j * r * b * v0)))
-            # switching branch at the inflection point adds a constant: -2 P exp(i theta_inflection)
-            cross.append(-2.0 * p * cmath.exp(-0.5j * sig * v0 * v0) if k * (k + sig * n) <= 0.0 else 0j)
-        self._lists = (kind, kappa0, sigma, sqa, pref, u0, b0, h0, cross)
+            # switching branch at the inflection point adds a constant: -2 P exp(i theta_inflection);
+            # used only when a point lies past the inflection point, where |theta_inflection| is small
+            theta_inflection = -0.5 * sig * v0 * v0
+            cross.append(-2.0 * p * cmath.exp(1j * theta_inflection) if abs(theta_inflection) < 1e12 else 0j)
+        self._lists = (kind, kappa0, sigma, sqa, pref, u0, b0, h0, cross, series)
+        self.series = np.array([c if c is not None else [0j] * _SERIES_TERMS for c in series], complex)
         self.kind, self.kappa0, self.sigma = np.array(kind), np.array(kappa0, float), np.array(sigma, float)
         self.sqa, self.pref, self.h0, self.cross = (np.array(v, complex) for v in (sqa, pref, h0, cross))
         self.u0, self.b0 = np.array(u0), np.array(b0)
@@ -159,7 +163,11 @@ class _Kernel:
         m = kind == _KIND_SERIES
         if m.any():
             jm, um = j[m], u[m]
-            out[m] = _series(self.kappa0[jm], self.sigma[jm], um)
+            coef = self.series[jm]
+            acc = np.zeros(um.shape, complex)
+            for i in range(_SERIES_TERMS - 1, -1, -1):
+                acc = acc * um + coef[:, i]
+            out[m] = acc * um
         return out
 
     def _faddeeva(self, j, u):
@@ -172,7 +180,7 @@ class _Kernel:
 
     def displacement1(self, j: int, u: float) -> complex:
         """I(u) for one primitive and one float (no array overhead)."""
-        kind, kappa0, sigma, sqa, pref, u0, b0, h0, cross = self._lists
+        kind, kappa0, sigma, sqa, pref, u0, b0, h0, cross, series = self._lists
         if kind[j] == _KIND_LINE:
             return complex(u)
         k = kappa0[j]
@@ -181,23 +189,23 @@ class _Kernel:
             return complex(math.sin(phi), 2.0 * math.sin(0.5 * phi) ** 2) / k
         sig = sigma[j]
         if kind[j] == _KIND_SERIES:
-            return complex(_series(np.array([k]), np.array([sig]), np.array([u]))[0])
+            acc = 0j
+            for c in reversed(series[j]):
+                acc = acc * u + c
+            return acc * u
         v1 = u0[j] + u
         b1 = 1.0 if v1 > 0.0 else (-1.0 if v1 < 0.0 else b0[j])
         h1 = -b1 * pref[j] * cmath.exp(1j * (u * (k + 0.5 * sig * u))) * complex(wofz(1j * sqa[j] * b1 * v1))
         return h1 - h0[j] - 0.5 * (b1 - b0[j]) * cross[j]
 
 
-def _series(kappa0: np.ndarray, sigma: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """I(u) = sum_n i^n / n! int_0^u (kappa0 t + sigma t^2 / 2)^n dt, expanded binomially."""
-    total = np.zeros(u.shape, complex)
-    half_sigma = 0.5 * sigma
-    for n in range(_SERIES_ORDER + 1):
-        term = np.zeros(u.shape)
-        for j in range(n + 1):
-            term += math.comb(n, j) * kappa0 ** (n - j) * half_sigma**j * u ** (n + j + 1) / (n + j + 1)
-        total += (1j**n / math.factorial(n)) * term
-    return total
+def _series_coefficients(kappa0: float, sigma: float) -> list:
+    """b_m with I(u) = sum_m b_m u^(m+1): exp(i phi(t)) = sum_m a_m t^m where phi' = kappa0 + sigma t,
+    so (m + 1) a_(m+1) = i (kappa0 a_m + sigma a_(m-1)); b_m = a_m / (m + 1)."""
+    a = [1.0 + 0j, 1j * kappa0]
+    for m in range(1, _SERIES_TERMS - 1):
+        a.append(1j * (kappa0 * a[m] + sigma * a[m - 1]) / (m + 1))
+    return [a_m / (m + 1) for m, a_m in enumerate(a)]
 
 
 class Path:
@@ -209,7 +217,8 @@ class Path:
     """
 
     __slots__ = ("_start", "_primitives", "_length", "_bp", "_s0", "_x0", "_y0", "_t0", "_c0", "_sn0",
-                 "_kernel", "_end", "_dense", "_scalar")
+                 "_kernel", "_end", "_dense", "_dense_lists", "_scalar", "_len_ext", "_k1_ext",
+                 "_send_ext")
 
     def __init__(self, start: Pose, primitives: Sequence[Primitive]):
         if not isinstance(start, Pose):
@@ -244,11 +253,17 @@ class Path:
         self._x0, self._y0, self._t0 = x0, y0, t0
         self._c0, self._sn0 = np.cos(t0), np.sin(t0)
         self._kernel = kernel
+        # at a primitive's end s (only the path's end, s = length) use its exact length and kappa_end:
+        # the rounding of s - s0 would leave kappa off by sigma * ulp(s)
+        self._len_ext = np.array([math.inf] + lengths + [math.inf])
+        self._send_ext = np.concatenate([[math.inf], s0[2:], [math.inf]])
+        self._k1_ext = np.array([0.0] + [p.kappa_end for p in prims] + [0.0])
         self._end = Pose(x, y, t)
         self._dense = None
         # plain-float copies for the one-point fast paths
         self._scalar = (self._bp.tolist(), self._s0.tolist(), x0.tolist(), y0.tolist(), t0.tolist(),
-                        self._c0.tolist(), self._sn0.tolist(), kernel.kappa0.tolist(), kernel.sigma.tolist())
+                        self._c0.tolist(), self._sn0.tolist(), kernel.kappa0.tolist(), kernel.sigma.tolist(),
+                        self._len_ext.tolist(), self._k1_ext.tolist(), self._send_ext.tolist())
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod
@@ -313,7 +328,8 @@ class Path:
             out = np.array([self._evaluate1(v) for v in flat.tolist()]).reshape(flat.size, 4)
             return tuple(out[:, i].reshape(s.shape) for i in range(4))
         j = self._index(flat)
-        u = flat - self._s0[j]
+        at_end = flat >= self._send_ext[j]
+        u = np.where(at_end, self._len_ext[j], flat - self._s0[j])
         k = self._kernel
         d = k.displacement(j, u)
         c, sn = self._c0[j], self._sn0[j]
@@ -321,17 +337,18 @@ class Path:
         y = self._y0[j] + sn * d.real + c * d.imag
         k0, sig = k.kappa0[j], k.sigma[j]
         theta = self._t0[j] + u * (k0 + 0.5 * sig * u)  # heading: integral of kappa0 + sigma u
-        kappa = k0 + sig * u
+        kappa = np.where(at_end, self._k1_ext[j], k0 + sig * u)
         return tuple(a.reshape(s.shape) for a in (x, y, theta, kappa))
 
     def _evaluate1(self, s: float) -> tuple[float, float, float, float]:
-        bp, s0, x0, y0, t0, c0, sn0, kappa0, sigma = self._scalar
+        bp, s0, x0, y0, t0, c0, sn0, kappa0, sigma, len_ext, k1_ext, send_ext = self._scalar
         j = len(self._primitives) + 1 if s > self._length else bisect.bisect_right(bp, s)
-        u = s - s0[j]
+        at_end = s >= send_ext[j]
+        u = len_ext[j] if at_end else s - s0[j]
         d = self._kernel.displacement1(j, u)
         c, sn, k0, sig = c0[j], sn0[j], kappa0[j], sigma[j]
         return (x0[j] + c * d.real - sn * d.imag, y0[j] + sn * d.real + c * d.imag,
-                t0[j] + u * (k0 + 0.5 * sig * u), k0 + sig * u)
+                t0[j] + u * (k0 + 0.5 * sig * u), k1_ext[j] if at_end else k0 + sig * u)
 
     def sample(self, ds: float):
         """Arrays (s, x, y, theta, kappa) at s = 0, ds, 2 ds, ... and at `length` (the last step may be
@@ -356,6 +373,7 @@ class Path:
             s = np.linspace(0.0, self._length, m + 1)
             x, y, theta, kappa = self.evaluate(s)
             self._dense = (self._length / m, s, x, y, theta, kappa)
+            self._dense_lists = (x.tolist(), y.tolist())
         return self._dense
 
     def project(self, points, s_hint=None):
@@ -377,46 +395,68 @@ class Path:
         px, py = p[:, 0], p[:, 1]
         m = ds_.size
         if s_hint is None:
-            best = np.empty(px.size, dtype=np.intp)
+            # start from the nearest few local minima of the sample distance: a path passing near
+            # itself (a spiral, a hairpin) has several, and the nearest sample may sit on the wrong one
+            k = min(_CANDIDATES, m)
+            cand = np.empty((px.size, k), dtype=np.intp)
             chunk = max(1, 2_000_000 // m)
             for a in range(0, px.size, chunk):
                 d2 = (px[a:a + chunk, None] - dx[None, :]) ** 2 + (py[a:a + chunk, None] - dy[None, :]) ** 2
-                best[a:a + chunk] = np.argmin(d2, axis=1)
+                if m > 2:
+                    interior = (d2[:, 1:-1] <= d2[:, :-2]) & (d2[:, 1:-1] <= d2[:, 2:])
+                    minima = np.concatenate([d2[:, :1] <= d2[:, 1:2], interior, d2[:, -1:] <= d2[:, -2:-1]], axis=1)
+                    d2 = np.where(minima, d2, np.inf)
+                part = np.argpartition(d2, k - 1, axis=1)[:, :k] if k < m else np.broadcast_to(np.arange(m), d2.shape)
+                # non-minima (inf) fall back to the overall nearest sample
+                nearest = np.argmin(d2, axis=1)[:, None]
+                cand[a:a + chunk] = np.where(np.isfinite(np.take_along_axis(d2, part, axis=1)), part, nearest)
         else:
             hint = np.broadcast_to(np.asarray(s_hint, dtype=float), px.shape)
             w = _WINDOW
             centre = np.clip(np.rint(hint / h).astype(np.intp), 0, m - 1)
             idx = np.clip(centre[:, None] + np.arange(-w, w + 1)[None, :], 0, m - 1)
             d2 = (px[:, None] - dx[idx]) ** 2 + (py[:, None] - dy[idx]) ** 2
-            best = idx[np.arange(px.size), np.argmin(d2, axis=1)]
+            cand = idx[np.arange(px.size), np.argmin(d2, axis=1)][:, None]
+        k = cand.shape[1]
+        best = cand.ravel()
+        qx, qy = np.repeat(px, k), np.repeat(py, k)
         s = ds_[best]
-        x, y, th, k = dx[best], dy[best], dth[best], dk[best]
+        x, y, th, kap = dx[best], dy[best], dth[best], dk[best]
         for _ in range(_NEWTON_MAX):
-            s, step, off = _newton_step(s, x, y, th, k, px, py, h)
+            s, step, off = _newton_step(s, x, y, th, kap, qx, qy, h)
             if np.all(np.abs(step) < _NEWTON_TOL):
                 break
-            x, y, th, k = self.evaluate(s)
+            x, y, th, kap = self.evaluate(s)
         else:
-            x, y, th, k = self.evaluate(s)
-            off = -np.sin(th) * (px - x) + np.cos(th) * (py - y)
-        return s, off
+            x, y, th, kap = self.evaluate(s)
+            off = -np.sin(th) * (qx - x) + np.cos(th) * (qy - y)
+        if k == 1:
+            return s, off
+        s, off = s.reshape(-1, k), off.reshape(-1, k)
+        x, y = x.reshape(-1, k), y.reshape(-1, k)
+        pick = np.argmin((x - px[:, None]) ** 2 + (y - py[:, None]) ** 2, axis=1)[:, None]
+        return np.take_along_axis(s, pick, axis=1)[:, 0], np.take_along_axis(off, pick, axis=1)[:, 0]
 
     def _project1(self, px: float, py: float, s_hint: float) -> tuple[float, float]:
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(s_hint)):
             raise GeometryError(f"point and s_hint must be finite, got ({px}, {py}), {s_hint}")
         h, ds_, dx, dy, dth, dk = self._dense_samples()
-        m = ds_.size
+        lx, ly = self._dense_lists
+        m = len(lx)
         centre = min(max(int(round(s_hint / h)), 0), m - 1)
-        lo, hi = max(centre - _WINDOW, 0), min(centre + _WINDOW + 1, m)
-        xs, ys = dx[lo:hi], dy[lo:hi]
-        i = lo + int(np.argmin((xs - px) ** 2 + (ys - py) ** 2))
-        s, x, y, th, k = float(ds_[i]), float(dx[i]), float(dy[i]), float(dth[i]), float(dk[i])
+        best, i = math.inf, centre
+        for n in range(max(centre - _WINDOW, 0), min(centre + _WINDOW + 1, m)):
+            d2 = (lx[n] - px) ** 2 + (ly[n] - py) ** 2
+            if d2 < best:
+                best, i = d2, n
+        s, x, y, th, k = float(ds_[i]), lx[i], ly[i], float(dth[i]), float(dk[i])
         for _ in range(_NEWTON_MAX):
             c, sn = math.cos(th), math.sin(th)
             ex, ey = px - x, py - y
             along, off = c * ex + sn * ey, -sn * ex + c * ey
             step = along / max(1.0 - k * off, 0.05)
-            step = min(max(step, -2.0 * h), 2.0 * h)
+            limit = 2.0 * h + (0.5 / abs(k) if k != 0.0 else math.inf)  # half a radian of arc at most
+            step = min(max(step, -limit), limit)
             s += step
             if abs(step) < _NEWTON_TOL:
                 return s, off
@@ -425,6 +465,7 @@ class Path:
         return s, -sn * (px - x) + c * (py - y)
 
 
+_CANDIDATES = 4  # starting points of a projection without hint
 _WINDOW = 8  # dense samples either side of the hint searched for the initial guess
 _NEWTON_MAX = 12
 _NEWTON_TOL = 1e-9  # m; the step after this is below 1e-15 m (quadratic convergence)
@@ -435,5 +476,7 @@ def _newton_step(s, x, y, th, k, px, py, h):
     c, sn = np.cos(th), np.sin(th)
     ex, ey = px - x, py - y
     along, off = c * ex + sn * ey, -sn * ex + c * ey
-    step = np.clip(along / np.maximum(1.0 - k * off, 0.05), -2.0 * h, 2.0 * h)
+    with np.errstate(divide="ignore", over="ignore"):
+        limit = 2.0 * h + 0.5 / np.abs(k)  # half a radian of arc at most
+    step = np.clip(along / np.maximum(1.0 - k * off, 0.05), -limit, limit)
     return s + step, step, off
