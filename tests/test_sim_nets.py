@@ -90,15 +90,18 @@ def lane_path(net_file, edges, lane_index: int = 0, start_m: float = 0.0, end_m:
             nxt = [c.getViaLaneID() for c in lane.getOutgoing() if c.getViaLaneID()]
             via = nxt[0] if nxt and nxt[0].startswith(":") else ""
     lanes.append(conn.getToLane() if len(edges) > 1 else net.getEdge(edges[0]).getLane(lane_index))
-    pts = []
+    pts, changes, prev = [], [], None
     for lane in lanes:
         shape = list(lane.getShape())
         if pts and math.dist(pts[-1], shape[0]) > 0.5:  # change to another lane within 15 m
+            side = 1 if lane.getIndex() > prev.getIndex() else -1
+            changes.append((float(PolylinePath(pts).length), side))
             offsets = np.r_[0.0, np.cumsum(np.hypot(*np.diff(np.array(shape), axis=0).T))]
             shape = [sumolib.geomhelper.positionAtShapeOffset(shape, 15.0)] + [
                 p for p, o in zip(shape, offsets) if o > 15.0
             ]
         pts += shape
+        prev = lane
     full = PolylinePath(pts)
     first_len = lanes[0].getLength()
     last_len = lanes[-1].getLength()
@@ -107,4 +110,6 @@ def lane_path(net_file, edges, lane_index: int = 0, start_m: float = 0.0, end_m:
     s = np.r_[s0, full.s[(full.s > s0) & (full.s < s1)], s1]
     x, y, _, _ = full.evaluate(s)
     assert first_len > start_m
-    return PolylinePath(np.c_[x, y])
+    path = PolylinePath(np.c_[x, y])
+    path.lane_changes = tuple((c - s0, c - s0 + 15.0, side) for c, side in changes)
+    return path

@@ -51,7 +51,9 @@ def test_ego_crosses_fig1_among_traffic_without_collisions(tmp_path, seed):
     routes = background_traffic(net_file, tmp_path, 80, seed=seed, duration_s=80.0)
     sim = start_sumo(sumo_command(net_file, tmp_path, seed=seed, routes=[routes], fcd="none"))
     try:
-        ego = EgoVehicle(sim, "ego", route, PathFollower(lane_path(net_file, route, start_m=5.0, end_m=50.0)))
+        path = lane_path(net_file, route, start_m=5.0, end_m=50.0)
+        assert path.lane_changes  # r11 -> r15 changes lanes before its left turn
+        ego = EgoVehicle(sim, "ego", route, PathFollower(path, path.lane_changes))
         steps = departed = 0
         while ego.step() and steps < 8000:
             sim.simulationStep()

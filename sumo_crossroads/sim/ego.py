@@ -37,6 +37,7 @@ class Driver(Protocol):
     integrated over one period (the MPC driver), or `PathFollower` (perfect tracking)."""
 
     length: float  # path length [m]: the ego has arrived when its state's s reaches it
+    lane_changes: tuple  # (s_start, s_end, side) of each lane change, side +1 left / -1 right; may be ()
 
     def start(self) -> EgoState: ...
 
@@ -48,9 +49,10 @@ class PathFollower:
     path's tangent (rear-axle reference). `path` needs `length` and `evaluate(s) -> (x, y,
     theta, kappa)` over an array of s, as geometry.Path has."""
 
-    def __init__(self, path):
+    def __init__(self, path, lane_changes=()):
         self.path = path
         self.length = float(path.length)
+        self.lane_changes = tuple(lane_changes)
 
     def _at(self, s: float) -> EgoState:
         x, y, theta, _kappa = self.path.evaluate(np.array([s]))
@@ -101,9 +103,11 @@ class EgoVehicle:
         self.arrived = False
         self._log: list[tuple[float, ...]] = []
         self.state = driver.start()
+        self._lane_changes = tuple(getattr(driver, "lane_changes", ()))
+        self._t_placed = math.nan
         try:
             self._add(type_id, color)
-            self._place(self.state)
+            self._place(self.state, sim.simulation.getTime())
         except self._errors as exc:
             raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
 
@@ -125,26 +129,31 @@ class EgoVehicle:
         sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departSpeed="0")
         sim.vehicle.setSpeedMode(self.veh_id, 0)
 
-    def _place(self, state: EgoState) -> None:
+    def _place(self, state: EgoState, t: float) -> None:
         xf, yf, angle = front_bumper_scalar(state.x, state.y, state.theta, self.front_offset_m)
         vehicle = self.sim.vehicle
         vehicle.moveToXY(self.veh_id, "", -1, xf, yf, angle, KEEP_ROUTE)
         vehicle.setSpeed(self.veh_id, self.v)
         s = state
-        self._log.append((self.sim.simulation.getTime(), s.x, s.y, s.theta, s.s, self.v, s.phi))
+        self._log.append((t, s.x, s.y, s.theta, s.s, self.v, s.phi))
+        self._t_placed = t
 
     def step(self) -> bool:
-        """Advance the ego by one simulation period; False once it has arrived and left."""
+        """Advance the ego by one simulation period; False once it has arrived and left. A second
+        call within the same simulation step does nothing."""
         if self.arrived:
             return False
         try:
+            t = self.sim.simulation.getTime()
+            if t == self._t_placed:
+                return True
             if self.state.s >= self.driver.length - 1e-9:
                 self.sim.vehicle.remove(self.veh_id, tc.REMOVE_ARRIVED)
                 self.arrived = True
                 return False
-            self.v = self.safety.speed(self.v, self.dt)
+            self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
             self.state = self.driver.step(self.state, self.v, self.dt)
-            self._place(self.state)
+            self._place(self.state, t)
         except self._errors as exc:
             if self.veh_id in self.sim.simulation.getArrivedIDList():
                 self.arrived = True

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
+_LANE_CHANGE_OFFSET_M = 0.3  # lateral offset from the lane centre that means a lane change
+_LANE_CHANGE_GAP_M = 3.0  # least gap to the target lane's follower / leader
 _V_STOP = 1e-6  # m/s: slower than this is standing
 _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
 
@@ -74,7 +76,10 @@ class LongitudinalSafety:
             length = self._lane_length[lane] = self.sim.lane.getLength(lane)
         return length
 
-    def speed(self, v: float, dt: float) -> float:
+    def speed(self, v: float, dt: float, s: float = 0.0, lane_changes=()) -> float:
+        """The speed for the next step from speed v; `s` is the ego's progress along its path and
+        `lane_changes` the path's lane changes as (s_start, s_end, side), side +1 left, -1 right:
+        the ego waits before one until the target lane has a gap."""
         p = self.params
         vehicle = self.sim.vehicle
         ego = self.veh_id
@@ -86,6 +91,12 @@ class LongitudinalSafety:
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason = v_follow, "leader"
+        lateral = vehicle.getLateralLanePosition(ego)
+        if abs(lateral) > _LANE_CHANGE_OFFSET_M:  # drifting into a neighbour lane: mind its leaders too
+            for lid, gap in vehicle.getNeighbors(ego, 3 if lateral > 0 else 2):
+                v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
+                if v_follow < v_next:
+                    v_next, reason = v_follow, "leader"
         for _tls, _index, dist, state in vehicle.getNextTLS(ego):
             if dist > p.lookahead_m:
                 break
@@ -94,12 +105,35 @@ class LongitudinalSafety:
                 if v_stop < v_next:
                     v_next, reason = v_stop, "light"
                 break
+        for s_start, s_end, side in lane_changes:
+            if s < s_start <= s + p.lookahead_m:
+                if not self._gap_free(v, (s_end - s_start), side):
+                    v_stop = vehicle.getStopSpeed(ego, v, s_start - s)
+                    if v_stop < v_next:
+                        v_next, reason = v_stop, "gap"
+                break
         v_yield = self._yield_speed(v)
         if v_yield is not None and v_yield < v_next:
             v_next, reason = v_yield, "yield"
         self.reason = reason
         v_next = max(v_next, v - p.emergency_decel_mps2 * dt)
         return v_next if v_next > _V_STOP else 0.0
+
+    def _gap_free(self, v: float, length: float, side: int) -> bool:
+        """Whether a lane change of `length` metres to `side` can start now: the nearest follower
+        on the target lane stays behind and the nearest leader there stays ahead for its duration."""
+        p, vehicle, ego = self.params, self.sim.vehicle, self.veh_id
+        t_lc = length / max(p.set_speed_mps, 0.5) + p.set_speed_mps / p.accel_mps2 + p.yield_margin_s
+        left = side > 0
+        if not vehicle.couldChangeLane(ego, 1 if left else -1):  # SUMO's lane-change safety check
+            return False
+        for fid, gap in vehicle.getNeighbors(ego, 1 if left else 0):
+            if gap < max(vehicle.getSpeed(fid) - v, 0.0) * t_lc + _LANE_CHANGE_GAP_M:
+                return False
+        for lid, gap in vehicle.getNeighbors(ego, 3 if left else 2):
+            if gap < max(v - vehicle.getSpeed(lid), 0.0) * t_lc + _LANE_CHANGE_GAP_M:
+                return False
+        return True
 
     def _yield_speed(self, v: float) -> float | None:
         """Stop speed at the next stop line while a prioritised vehicle is due, else None."""
