@@ -1,0 +1,27 @@
+"""The SUMO bridge: starting SUMO, background traffic, and the ego vehicle stepped once per
+simulation step inside a user's own libsumo / traci loop."""
+
+from .ego import Driver, EgoState, EgoVehicle, PathFollower
+from .placement import EgoBody, from_front_bumper, sumo_angle, to_front_bumper, yaw
+from .safety import LongitudinalSafety, SpeedParams
+from .sumo import close_sumo, start_sumo, sumo_command
+from .traffic import background_traffic, read_background
+
+__all__ = [
+    "Driver",
+    "EgoBody",
+    "EgoState",
+    "EgoVehicle",
+    "LongitudinalSafety",
+    "PathFollower",
+    "SpeedParams",
+    "background_traffic",
+    "close_sumo",
+    "from_front_bumper",
+    "read_background",
+    "start_sumo",
+    "sumo_angle",
+    "sumo_command",
+    "to_front_bumper",
+    "yaw",
+]
