@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from test_sim_nets import build_crossroads, lane_path
 
 from sumo_crossroads.sim.ego import EgoVehicle, PathFollower
-from sumo_crossroads.sim.placement import EgoBody, front_bumper_scalar, from_front_bumper, sumo_angle, to_front_bumper, yaw
+from sumo_crossroads.control import VehicleParams
+from sumo_crossroads.sim.placement import front_bumper_scalar, from_front_bumper, sumo_angle, to_front_bumper, yaw
 from sumo_crossroads.sim.sumo import FCD_FILE, close_sumo, start_sumo, sumo_command
 
 coord = st.floats(-1e4, 1e4, allow_nan=False)
@@ -39,8 +40,8 @@ def test_sumo_angle_is_navigational():
 
 def test_body_rejects_an_axle_outside_the_body():
     with pytest.raises(ValueError):
-        EgoBody(wheelbase_m=4.0, length_m=4.5, rear_overhang_m=0.9)
-    assert EgoBody().front_bumper_offset_m == pytest.approx(4.5 - 0.9)
+        VehicleParams(wheelbase_m=4.0, length_m=4.5, rear_overhang_m=0.9)
+    assert VehicleParams().front_bumper_offset_m == pytest.approx(4.5 - 0.9)
 
 
 def _fcd(path, veh_id):
@@ -57,7 +58,7 @@ def test_fcd_reports_the_requested_front_bumper_through_a_turn(tmp_path):
     path = lane_path(net, ["WC", "CN"], lane_index=1, start_m=3.0, end_m=40.0)
     sim = start_sumo(sumo_command(net, tmp_path, fcd="ego"))
     try:
-        body = EgoBody()
+        body = VehicleParams()
         ego = EgoVehicle(sim, "ego", ["WC", "CN"], PathFollower(path), body=body)
         while True:
             sim.simulationStep()

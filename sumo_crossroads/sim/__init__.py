@@ -2,14 +2,13 @@
 simulation step inside a user's own libsumo / traci loop."""
 
 from .ego import Driver, EgoState, EgoVehicle, PathFollower
-from .placement import EgoBody, from_front_bumper, sumo_angle, to_front_bumper, yaw
+from .placement import from_front_bumper, sumo_angle, to_front_bumper, yaw
 from .safety import LongitudinalSafety, SpeedParams
 from .sumo import close_sumo, start_sumo, sumo_command
 from .traffic import background_traffic, read_background
 
 __all__ = [
     "Driver",
-    "EgoBody",
     "EgoState",
     "EgoVehicle",
     "LongitudinalSafety",

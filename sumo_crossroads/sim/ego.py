@@ -12,7 +12,8 @@ import numpy as np
 from traci import constants as tc
 
 from ..errors import SimulationError
-from .placement import EgoBody, front_bumper_scalar
+from ..control.vehicle import VehicleParams
+from .placement import front_bumper_scalar
 from .safety import LongitudinalSafety, SpeedParams
 from .sumo import FCD_DEVICE_PARAM, traci_errors
 
@@ -79,7 +80,7 @@ class EgoVehicle:
         route_edges: Sequence[str],
         driver: Driver,
         *,
-        body=EgoBody(),
+        body: VehicleParams = VehicleParams(),
         speed: SpeedParams = SpeedParams(),
         depart_speed: float | None = None,
         type_id: str = "ego",

@@ -4,32 +4,8 @@ front bumper, navigational angle in degrees: 0 = north, clockwise)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
-
-@dataclass(frozen=True)
-class EgoBody:
-    """The ego's body in SUMO, with the field names of control.VehicleParams (either can be used):
-    the mid rear axle is rear_overhang_m behind the rear bumper."""
-
-    wheelbase_m: float = 2.5772  # Table 1
-    length_m: float = 4.5
-    width_m: float = 1.8
-    rear_overhang_m: float = 0.9
-
-    def __post_init__(self) -> None:
-        for name in ("wheelbase_m", "length_m", "width_m"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
-                raise ValueError(f"EgoBody.{name} must be a positive finite number, got {getattr(self, name)!r}")
-        if not 0 <= self.rear_overhang_m <= self.length_m - self.wheelbase_m:
-            raise ValueError("EgoBody: need 0 <= rear_overhang_m <= length_m - wheelbase_m")
-
-    @property
-    def front_bumper_offset_m(self) -> float:
-        """Distance from the guiding point (mid rear axle) forward to the front bumper."""
-        return self.length_m - self.rear_overhang_m
-
 
 def sumo_angle(theta):
     """Yaw theta (rad, counter-clockwise from +x) -> SUMO angle (deg, clockwise from north)."""
