@@ -121,10 +121,12 @@ class _Kernel:
         kind, sqa, pref, u0, b0, h0, cross, series = [], [], [], [], [], [], [], []
         for k, sig, n in zip(kappa0, sigma, length):
             phase = abs(k) * n + 0.5 * abs(sig) * n * n
-            if sig == 0.0:
-                kind.append(_KIND_LINE if k == 0.0 else _KIND_ARC)
+            if sig == 0.0 and k == 0.0:
+                kind.append(_KIND_LINE)
+            elif phase < _SERIES_PHASE:  # also arcs of tiny curvature, where sin(kappa u) / kappa fails
+                kind.append(_KIND_SERIES)
             else:
-                kind.append(_KIND_SERIES if phase < _SERIES_PHASE else _KIND_FADDEEVA)
+                kind.append(_KIND_ARC if sig == 0.0 else _KIND_FADDEEVA)
             series.append(_series_coefficients(k, sig) if kind[-1] == _KIND_SERIES else None)
             if kind[-1] != _KIND_FADDEEVA:
                 sqa.append(0j), pref.append(0j), u0.append(0.0), b0.append(1.0), h0.append(0j), cross.append(0j)
