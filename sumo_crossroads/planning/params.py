@@ -1,0 +1,38 @@
+"""The planner's parameters: the paper's values as defaults (Section 5: xc 5 m, lane change 15 m,
+|kappa| <= 0.2 1/m)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """turn_xc: xc of a junction turn, m (the turn starts xc / cos(deflection / 2) before the corner);
+    lane_change_length: longitudinal length of one lane change, m; lane_change_gap: straight line
+    between consecutive lane changes and after the last one before the turn, m (shrunk to 0 on a
+    short road before the lane changes are shortened); kappa_max: curvature bound, 1/m;
+    vclass: the SUMO vehicle class whose lanes may be driven."""
+
+    turn_xc: float = 5.0
+    lane_change_length: float = 15.0
+    lane_change_gap: float = 5.0
+    kappa_max: float = 0.2
+    vclass: str = "passenger"
+
+    def __post_init__(self) -> None:
+        for name in ("turn_xc", "lane_change_length", "kappa_max"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
+                raise ValueError(f"PlannerParams.{name} must be a finite number > 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        gap = self.lane_change_gap
+        if not (isinstance(gap, (int, float)) and not isinstance(gap, bool) and math.isfinite(gap) and gap >= 0):
+            raise ValueError(f"PlannerParams.lane_change_gap must be a finite number >= 0, got {gap!r}")
+        object.__setattr__(self, "lane_change_gap", float(gap))
+        if not (isinstance(self.vclass, str) and self.vclass):
+            raise ValueError(f"PlannerParams.vclass must be a SUMO vehicle class name, got {self.vclass!r}")
+
+    def to_json_dict(self) -> dict:
+        return asdict(self)

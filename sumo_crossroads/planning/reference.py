@@ -1,0 +1,464 @@
+"""Route geometry from the network: lane centre lines (SUMO lane shapes) -> straight legs joined at
+corners -> one G2 Path (a turn at each corner, lane changes on the legs before the turns).
+
+A leg is one straight segment of a driven lane. Consecutive legs meet at a corner: a vertex of a
+lane's polyline, or at a junction the intersection of the incoming lane's last segment line and
+the outgoing lane's first segment line. Where those lines are (nearly) parallel, or cross far from
+the junction, a straight connector through the junction joins them (an S curve). Every corner
+gets the symmetric turn (paper Fig. 4) for its deflection; its distance T = xc / cos(delta) from
+the corner is shrunk (down to what kappa_max allows) where neighbouring corners are too close.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..errors import GeometryError, PlanningError
+from ..geometry import Path, Pose, lane_change, turn
+from .lanes import LanePlan, RoadLanes
+from .params import PlannerParams
+
+_DEDUP_M = 0.01  # points of a lane shape closer than this are one point
+_SIMPLIFY_M = 0.02  # Douglas-Peucker tolerance (SUMO writes coordinates to 0.01 m)
+_COLLINEAR_RAD = 1e-7  # a smaller deflection is no turn
+_COLLINEAR_M = 1e-3  # parallel lines closer than this are one line
+_PARALLEL_M = 0.05  # lanes whose offset varies less than this over a segment are parallel there
+_XC_MARGIN = 1.001  # xc stays this factor above sin(delta) / kappa_max (a pure arc is refused)
+_EPS = 1e-9
+
+
+def simplify(points) -> np.ndarray:
+    """A lane shape without near-duplicate points and with nearly collinear points dropped
+    (Douglas-Peucker, 2 cm): an (n, 2) array, n >= 2."""
+    p = np.asarray(points, dtype=float)[:, :2]
+    keep = [0]
+    for i in range(1, len(p)):
+        if math.dist(p[i], p[keep[-1]]) >= _DEDUP_M:
+            keep.append(i)
+    if len(keep) == 1:
+        raise PlanningError(f"lane shape {points!r} has no length")
+    p = p[keep]
+    if len(p) == 2:
+        return p
+    mask = np.zeros(len(p), bool)
+    mask[0] = mask[-1] = True
+    stack = [(0, len(p) - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        d = p[b] - p[a]
+        norm = math.hypot(*d)
+        rel = p[a + 1:b] - p[a]
+        dist = np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0]) / norm if norm > 0 else np.hypot(rel[:, 0], rel[:, 1])
+        k = int(np.argmax(dist))
+        if dist[k] > _SIMPLIFY_M:
+            m = a + 1 + k
+            mask[m] = True
+            stack += [(a, m), (m, b)]
+    return p[mask]
+
+
+@dataclass
+class Leg:
+    """A straight piece of the reference: lines parallel to `u` through origin + offsets[i] * n
+    (lane changes go from one to the next; the last offset is 0), along-track t from origin.
+    `t0`, `t1` are the along-track positions of the corners at its ends (set by the joints)."""
+
+    origin: np.ndarray
+    u: np.ndarray
+    road: str | None
+    lanes: tuple[int, ...]
+    offsets: tuple[float, ...]
+    raw_start: float  # along-track of the lane segment's start (entry line) and end (exit line)
+    raw_end: float
+    junction: str | None = None  # set for a connector through a junction
+    par: tuple[float, float] = (-math.inf, math.inf)  # where lane changes may go
+    t0: float = 0.0
+    t1: float = 0.0
+    lane_change_lengths: tuple[float, ...] = ()
+    lane_change_min: float = 0.0  # each lane change at least this long
+
+    def __post_init__(self) -> None:
+        self.angle = math.atan2(self.u[1], self.u[0])
+        self.n = np.array([-self.u[1], self.u[0]])
+        self.t0, self.t1 = self.raw_start, self.raw_end
+
+    def point(self, t: float, line: int) -> np.ndarray:
+        return self.origin + t * self.u + self.offsets[line] * self.n
+
+    def along(self, p: np.ndarray) -> float:
+        return float((p - self.origin) @ self.u)
+
+    @property
+    def num_lane_changes(self) -> int:
+        return len(self.offsets) - 1
+
+
+@dataclass
+class Joint:
+    """The corner between legs[i] and legs[i + 1]: kind 'turn' (junction), 'smoothing' (lane shape
+    vertex) or 's_curve' (connector through a junction); deflection rad, T m from the corner."""
+
+    kind: str
+    deflection: float
+    road: str | None
+    junction: str | None
+    T: float = 0.0
+    T_min: float = 0.0
+
+
+def _unit(v) -> tuple[np.ndarray, float]:
+    n = math.hypot(v[0], v[1])
+    return np.asarray(v, float) / n, n
+
+
+def _wrap(a: float) -> float:
+    return math.remainder(a, 2.0 * math.pi)
+
+
+def _lane_shape(network, road: str, index: int, cache: dict) -> np.ndarray:
+    key = (road, index)
+    if key not in cache:
+        lane = network.net.getEdge(network.road(road).edge_id).getLane(index)
+        cache[key] = simplify(lane.getShape())
+    return cache[key]
+
+
+def _segment_legs(road: str, lane: int, p: np.ndarray, first: int, last: int) -> list[Leg]:
+    legs = []
+    for i in range(first, last):
+        u, length = _unit(p[i + 1] - p[i])
+        legs.append(Leg(p[i].copy(), u, road, (lane,), (0.0,), 0.0, length))
+    return legs
+
+
+def min_lane_change_length(offset: float, kappa_max: float) -> float:
+    """The shortest lane change of lateral `offset` m within kappa_max (geometry.lane_change's bound)."""
+    w = abs(offset)
+    return max(math.sqrt(max(4.0 * w / kappa_max - w * w, 0.0)) * _XC_MARGIN, 0.1)
+
+
+def _parallel_segment(q: np.ndarray, origin: np.ndarray, u: np.ndarray, lo: float, hi: float):
+    """The segment of polyline q parallel to the line (origin, u) overlapping [lo, hi] along it:
+    (segment index, lateral offset, overlap lo, overlap hi) or None."""
+    n = np.array([-u[1], u[0]])
+    for j in range(len(q) - 1):
+        a, b = q[j] - origin, q[j + 1] - origin
+        oa, ob = float(a @ n), float(b @ n)
+        ta, tb = float(a @ u), float(b @ u)
+        if abs(oa - ob) > _PARALLEL_M or tb <= ta:
+            continue
+        o_lo, o_hi = max(lo, ta), min(hi, tb)
+        if o_hi > o_lo:
+            return j, 0.5 * (oa + ob), o_lo, o_hi, ta
+    return None
+
+
+def _road_legs(network, rl: RoadLanes, params: PlannerParams, cache: dict) -> list[Leg]:
+    """The legs of one road: the entry lane's segments, the lane-change leg, the exit lane's."""
+    px = _lane_shape(network, rl.road, rl.exit_lane, cache)
+    if rl.num_lane_changes == 0:
+        return _segment_legs(rl.road, rl.exit_lane, px, 0, len(px) - 1)
+    m = rl.num_lane_changes
+    pe = _lane_shape(network, rl.road, rl.entry_lane, cache)
+    t90 = params.turn_xc / math.cos(math.pi / 4)
+    wanted = m * (params.lane_change_length + params.lane_change_gap) + 2.0 * t90
+    best = None
+    for i in range(len(px) - 2, -1, -1):  # the exit lane's segments, last first
+        u, length = _unit(px[i + 1] - px[i])
+        lo, hi, offsets, j_entry, t_entry = 0.0, length, [], None, 0.0
+        for lane in rl.lanes[:-1]:
+            found = _parallel_segment(_lane_shape(network, rl.road, lane, cache), px[i], u, lo, hi)
+            if found is None:
+                break
+            j, off, lo, hi, ta = found
+            offsets.append(off)
+            if lane == rl.entry_lane:
+                j_entry, t_entry = j, ta
+        else:
+            cand = (i, u, length, tuple(offsets), lo, hi, j_entry, t_entry)
+            if hi - lo >= wanted:
+                best = cand
+                break
+            if best is None or hi - lo > best[5] - best[4]:
+                best = cand
+    if best is None:
+        raise PlanningError(
+            f"road {rl.road}: no straight stretch where lanes {rl.entry_lane} to {rl.exit_lane} run parallel "
+            "for the lane changes"
+        )
+    i, u, length, offsets, lo, hi, j_entry, t_entry = best
+    widths = [b - a for a, b in zip(offsets, offsets[1:] + (0.0,))]
+    leg = Leg(px[i].copy(), u, rl.road, rl.lanes, offsets + (0.0,), t_entry, length, par=(lo, hi))
+    leg.lane_change_min = max(min_lane_change_length(w, params.kappa_max) for w in widths)
+    return _segment_legs(rl.road, rl.entry_lane, pe, 0, j_entry) + [leg] + _segment_legs(rl.road, rl.exit_lane, px, i + 1, len(px) - 1)
+
+
+def _corner(a: Leg, b: Leg, t_pref: float):
+    """The corner point between a's exit line and b's entry line, or None when a connector is needed
+    (parallel and offset, or crossing far from the lanes' ends). For collinear legs the midpoint."""
+    A, B = a.point(a.raw_end, -1), b.point(b.raw_start, 0)
+    d = _wrap(b.angle - a.angle)
+    gap = B - A
+    if abs(d) < _COLLINEAR_RAD:
+        if abs(float(gap @ a.n)) < _COLLINEAR_M and float(gap @ a.u) >= -_COLLINEAR_M:
+            return 0.5 * (A + B)
+        return None
+    cross = a.u[0] * b.u[1] - a.u[1] * b.u[0]
+    s = (gap[0] * b.u[1] - gap[1] * b.u[0]) / cross
+    C = A + s * a.u
+    reach = math.hypot(*gap) + 2.0 * t_pref + 1.0
+    if math.dist(C, A) > reach or math.dist(C, B) > reach:
+        return None
+    if a.along(C) <= a.raw_start or b.along(C) >= b.raw_end:
+        return None
+    return C
+
+
+def _connector(a: Leg, b: Leg, junction: str, params: PlannerParams) -> Leg:
+    """A straight connector from a's exit line to b's entry line, reaching back and ahead by half a
+    lane change length (less on short lanes)."""
+    h_a = min(0.5 * params.lane_change_length, 0.45 * (a.raw_end - a.raw_start))
+    h_b = min(0.5 * params.lane_change_length, 0.45 * (b.raw_end - b.raw_start))
+    A = a.point(a.raw_end - h_a, -1)
+    B = b.point(b.raw_start + h_b, 0)
+    u, length = _unit(B - A)
+    return Leg(A, u, None, (), (0.0,), 0.0, length, junction=junction)
+
+
+def _half(deflection: float) -> float:
+    return 0.5 * abs(deflection)
+
+
+def build_legs(network, lanes: LanePlan, params: PlannerParams) -> tuple[list[Leg], list[Joint]]:
+    """Legs and joints of the whole route, corners set (t0, t1), T not yet fitted."""
+    cache: dict = {}
+    per_road = [_road_legs(network, rl, params, cache) for rl in lanes.roads]
+    t_pref = params.turn_xc / math.cos(math.pi / 4)
+    legs: list[Leg] = []
+    joints: list[Joint] = []
+
+    def add_joint(a: Leg, b: Leg, C: np.ndarray, kind: str, road, junction) -> None:
+        a.t1 = a.along(C)
+        b.t0 = b.along(C)
+        d = _wrap(b.angle - a.angle)
+        joints.append(Joint(kind, d if abs(d) >= _COLLINEAR_RAD else 0.0, road, junction))
+
+    def join(a: Leg, b: Leg, kind: str, road, junction) -> None:
+        C = _corner(a, b, t_pref)
+        if C is not None:
+            add_joint(a, b, C, kind, road, junction)
+            return
+        if kind == "smoothing":  # consecutive segments of one simplified lane shape meet at a vertex
+            raise PlanningError(f"road {road}: lane shape segments do not meet (internal error)")
+        c = _connector(a, b, junction, params)
+        add_joint(a, c, c.point(0.0, 0), "s_curve", None, junction)
+        legs.append(c)
+        add_joint(c, b, c.point(c.raw_end, 0), "s_curve", None, junction)
+
+    for k, road_legs in enumerate(per_road):
+        for i, leg in enumerate(road_legs):
+            if legs:
+                if i == 0:
+                    jl = lanes.junctions[k - 1]
+                    join(legs[-1], leg, "turn", None, jl.junction)
+                else:
+                    join(legs[-1], leg, "smoothing", leg.road, None)
+            legs.append(leg)
+    return legs, joints
+
+
+def _leg_name(leg: Leg) -> str:
+    return f"road {leg.road}" if leg.road is not None else f"the connector through junction {leg.junction}"
+
+
+def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
+    """Set each joint's T: xc = turn_xc where the neighbouring corners leave room, else shrunk
+    (never below sin(delta) / kappa_max); each leg keeps room for its lane changes at their
+    shortest. Raises PlanningError naming the road and the lengths."""
+    kappa_max = params.kappa_max
+    for j in joints:
+        delta = _half(j.deflection)
+        if delta == 0.0:
+            j.T = j.T_min = 0.0
+            continue
+        if delta >= 0.5 * math.pi - 1e-6:
+            where = f"junction {j.junction}" if j.junction else f"road {j.road}"
+            raise PlanningError(f"{where}: a deflection of {math.degrees(j.deflection):.1f} degrees (a hairpin) cannot be turned")
+        c = math.cos(delta)
+        j.T = params.turn_xc / c
+        j.T_min = _XC_MARGIN * math.sin(delta) / kappa_max / c
+    n = len(legs)
+    for _ in range(4 * n + 10):
+        changed = False
+        for i, leg in enumerate(legs):
+            jin = joints[i - 1] if i > 0 else None
+            jout = joints[i] if i < n - 1 else None
+            t_in, t_out = (jin.T if jin else 0.0), (jout.T if jout else 0.0)
+            reserve = leg.num_lane_changes * leg.lane_change_min
+            room = leg.t1 - leg.t0 - reserve
+            if t_in + t_out <= room + _EPS:
+                continue
+            min_in, min_out = (jin.T_min if jin else 0.0), (jout.T_min if jout else 0.0)
+            if min_in + min_out > room + _EPS:
+                need = f"turns needing at least {min_in:.2f} m + {min_out:.2f} m"
+                if reserve:
+                    need += f" and {leg.num_lane_changes} lane change(s) of at least {leg.lane_change_min:.2f} m each"
+                raise PlanningError(
+                    f"{_leg_name(leg)}: {leg.t1 - leg.t0:.2f} m between corners is too short for {need} "
+                    f"(kappa_max = {kappa_max} 1/m)"
+                )
+            f = room / (t_in + t_out)
+            new_in, new_out = max(min_in, t_in * f), max(min_out, t_out * f)
+            if new_in + new_out > room:
+                if new_in == min_in:
+                    new_out = room - min_in
+                else:
+                    new_in = room - min_out
+            if jin:
+                jin.T = new_in
+            if jout:
+                jout.T = new_out
+            changed = True
+        if not changed:
+            return
+    raise PlanningError("turn sizes did not settle (internal error)")
+
+
+def place_lane_changes(leg: Leg, lo: float, hi: float, params: PlannerParams) -> list[tuple[float, float]]:
+    """(start, length) along the leg of each lane change: lane_change_length each with
+    lane_change_gap after each, the last ending gap before `hi`; on a short leg the gaps shrink
+    first, then the lane changes (not below what kappa_max allows)."""
+    m = leg.num_lane_changes
+    lo, hi = max(lo, leg.par[0]), min(hi, leg.par[1])
+    room = hi - lo
+    length, gap = params.lane_change_length, params.lane_change_gap
+    if room < m * (length + gap):
+        if room >= m * length:
+            gap = (room - m * length) / m
+        else:
+            gap, length = 0.0, room / m
+            if length < leg.lane_change_min - _EPS:
+                raise PlanningError(
+                    f"road {leg.road}: {max(room, 0.0):.2f} m of straight lane for {m} lane change(s), each needing "
+                    f"at least {leg.lane_change_min:.2f} m (kappa_max = {params.kappa_max} 1/m)"
+                )
+    start = hi - m * (length + gap)
+    return [(start + k * (length + gap), length) for k in range(m)]
+
+
+@dataclass(frozen=True)
+class Maneuver:
+    """One piece of the plan. kind: 'straight', 'lane_change', 'turn' (at a junction), 'smoothing'
+    (a bend of a lane's shape) or 's_curve' (through a junction between offset lanes). `road` for
+    maneuvers on a road, `junction` for those through a junction; lanes are SUMO indices, from_lane
+    on from_road and to_lane on to_road; s in m along the path; peak_kappa = max |kappa|, 1/m."""
+
+    kind: str
+    road: str | None
+    junction: str | None
+    from_road: str
+    to_road: str
+    from_lane: int
+    to_lane: int
+    s_start: float
+    s_end: float
+    peak_kappa: float
+
+
+def _peak(primitives) -> float:
+    return max(max(abs(p.kappa_start), abs(p.kappa_end)) for p in primitives)
+
+
+def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: LanePlan) -> tuple[Path, list[Maneuver]]:
+    """The Path through the fitted legs and joints, and its maneuvers."""
+    kappa_max = params.kappa_max
+    prims: list = []
+    out: list[Maneuver] = []
+    s = 0.0
+    ends: list = []  # ((road, lane) at the leg's start, (road, lane) at its end); connectors None
+    for leg in legs:
+        ends.append(((leg.road, leg.lanes[0]), (leg.road, leg.lanes[-1])) if leg.road is not None else None)
+    for i, leg in enumerate(legs):
+        if ends[i] is None:
+            ends[i] = (ends[i - 1][1], ends[i + 1][0])  # a connector lies between two road legs
+
+    def emit(kind, road, junction, frm, to, new_prims) -> None:
+        nonlocal s
+        length = sum(p.length for p in new_prims)
+        peak = _peak(new_prims)
+        prev = out[-1] if out else None
+        if prev and kind in ("straight", "s_curve") and prev.kind == kind and prev.road == road \
+                and prev.junction == junction and (prev.to_road, prev.to_lane) == frm and abs(prev.s_end - s) < 1e-9:
+            out[-1] = Maneuver(kind, road, junction, prev.from_road, to[0], prev.from_lane, to[1], prev.s_start,
+                               s + length, max(prev.peak_kappa, peak))
+        else:
+            out.append(Maneuver(kind, road, junction, frm[0], to[0], frm[1], to[1], s, s + length, peak))
+        prims.extend(new_prims)
+        s += length
+
+    first = legs[0]
+    p0 = first.point(first.t0, 0)
+    start = Pose(float(p0[0]), float(p0[1]), first.angle)
+    pose = start
+    heading = first.angle
+    carry = 0.0  # deflections too small to turn, added to the next turn
+    for i, leg in enumerate(legs):
+        jin = joints[i - 1] if i > 0 else None
+        jout = joints[i] if i < len(legs) - 1 else None
+        t = leg.t0 + (jin.T if jin else 0.0)
+        t_end = leg.t1 - (jout.T if jout else 0.0)
+        frm = ends[i][0]
+        kind = "straight" if leg.road is not None else "s_curve"
+        lane_k = 0
+        changes = place_lane_changes(leg, t, t_end, params) if leg.num_lane_changes else []
+
+        def straight(t_a: float, t_b: float, lane: tuple) -> None:
+            nonlocal pose
+            if t_b - t_a < -1e-6:
+                raise PlanningError(f"{_leg_name(leg)}: negative straight length {t_b - t_a:.3g} m (internal error)")
+            if t_b - t_a > _EPS:
+                p = Path.line(pose, t_b - t_a)
+                emit(kind, leg.road, leg.junction, lane, lane, p.primitives)
+                pose = p.end_pose
+
+        for t_lc, length in changes:
+            here = (leg.road, leg.lanes[lane_k])
+            straight(t, t_lc, here)
+            w = leg.offsets[lane_k + 1] - leg.offsets[lane_k]
+            try:
+                p = lane_change(pose, w, length, kappa_max)
+            except GeometryError as exc:
+                raise PlanningError(f"road {leg.road}: lane change: {exc}") from None
+            emit("lane_change", leg.road, None, here, (leg.road, leg.lanes[lane_k + 1]), p.primitives)
+            pose = p.end_pose
+            lane_k += 1
+            t = t_lc + length
+        straight(t, t_end, ends[i][1] if leg.road is not None else frm)
+        if jout is None:
+            continue
+        # the pose at the turn's start, from the geometry (not the accumulated primitives)
+        q = leg.point(t_end, -1)
+        pose = Pose(float(q[0]), float(q[1]), heading)
+        d = jout.deflection + carry
+        if jout.T == 0.0 or abs(d) < _COLLINEAR_RAD:
+            carry = d
+            nxt = ends[i + 1][0]
+            if out and (out[-1].to_road, out[-1].to_lane) != nxt:  # straight on through a junction
+                out[-1] = replace(out[-1], to_road=nxt[0], to_lane=nxt[1])
+            continue
+        carry = 0.0
+        xc = jout.T * math.cos(_half(jout.deflection))
+        try:
+            p = turn(pose, d, xc, kappa_max)
+        except GeometryError as exc:
+            where = f"junction {jout.junction}" if jout.junction else f"road {jout.road}"
+            raise PlanningError(f"{where}: turn: {exc}") from None
+        heading += d
+        emit(jout.kind, jout.road, jout.junction, ends[i][1], ends[i + 1][0], p.primitives)
+        pose = p.end_pose
+    return Path(start, prims), out

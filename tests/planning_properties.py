@@ -1,0 +1,87 @@
+"""Properties every planned path must have (shared by the planning tests)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.path import Path as MplPath
+
+KAPPA_TOL = 1e-9
+
+
+def _polyline(lane) -> np.ndarray:
+    return np.asarray(lane.getShape(), float)[:, :2]
+
+
+def distance_to_polyline(points: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of each point to the polyline and the direction (rad) of the nearest segment."""
+    a, b = poly[:-1], poly[1:]
+    d = b - a
+    length2 = np.maximum((d**2).sum(axis=1), 1e-18)
+    rel = points[:, None, :] - a[None, :, :]
+    t = np.clip((rel * d[None]).sum(axis=2) / length2[None], 0.0, 1.0)
+    near = a[None] + t[..., None] * d[None]
+    dist = np.hypot(*(points[:, None, :] - near).transpose(2, 0, 1))
+    k = np.argmin(dist, axis=1)
+    return dist[np.arange(len(points)), k], np.arctan2(d[k, 1], d[k, 0])
+
+
+def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e-6) -> None:
+    """Assert the planned path's properties: curvature bounded and continuous, starts on the
+    departure lane, ends at the end of a lane of the destination road, stays on the route's lanes
+    or in its junctions, heading along the lane on straight parts."""
+    net, path, params = network.net, plan.path, plan.params
+    prims = path.primitives
+    # curvature: bounded, zero at both ends, continuous at every joint
+    kappas = [(p.kappa_start, p.kappa_end) for p in prims]
+    assert max(max(abs(a), abs(b)) for a, b in kappas) <= params.kappa_max + KAPPA_TOL
+    assert abs(kappas[0][0]) <= KAPPA_TOL and abs(kappas[-1][1]) <= KAPPA_TOL
+    jumps = [abs(kappas[i][1] - kappas[i + 1][0]) for i in range(len(kappas) - 1)]
+    assert max(jumps, default=0.0) <= KAPPA_TOL, max(jumps)
+    s, x, y, theta, kappa = path.sample(0.1)
+    assert np.abs(kappa).max() <= params.kappa_max + KAPPA_TOL
+    # position and heading continuous between samples (no jumps): steps of about ds
+    steps = np.hypot(np.diff(x), np.diff(y))
+    assert np.all(steps <= np.diff(s) + 1e-9) and np.all(steps >= 0.99 * np.diff(s) - 1e-9)
+    assert np.abs(np.diff(theta)).max() <= params.kappa_max * 0.1 + 1e-9
+    # ends: on the departure lane, at the end of a lane of the destination road
+    roads = plan.route.roads
+    first = net.getEdge(network.road(roads[0]).edge_id).getLane(plan.lane_plan.roads[0].entry_lane)
+    start = np.array([[x[0], y[0]]])
+    dist, direction = distance_to_polyline(start, _polyline(first))
+    assert dist[0] <= on_lane_tol, dist
+    assert abs(math.remainder(theta[0] - direction[0], 2 * math.pi)) <= max(heading_tol, 1e-9)
+    last_lanes = net.getEdge(network.road(roads[-1]).edge_id).getLanes()
+    end = np.array([x[-1], y[-1]])
+    assert min(math.dist(end, _polyline(lane)[-1]) for lane in last_lanes) <= on_lane_tol
+    # every sample on a lane of the route's roads (within half a width) or inside a junction crossed
+    pts = np.c_[x, y]
+    inside = np.zeros(len(pts), bool)
+    for name in roads:
+        for lane in net.getEdge(network.road(name).edge_id).getLanes():
+            d, _ = distance_to_polyline(pts, _polyline(lane))
+            inside |= d <= 0.5 * lane.getWidth() + 1e-6
+    for j in plan.lane_plan.junctions:
+        node = net.getNode(j.junction)
+        shape = np.asarray(node.getShape(), float)[:, :2]
+        if len(shape) >= 3:
+            inside |= MplPath(shape).contains_points(pts, radius=0.05) | MplPath(shape[::-1]).contains_points(pts, radius=0.05)
+        for conn in net.getEdge(network.road(j.from_road).edge_id).getOutgoing().get(
+                net.getEdge(network.road(j.to_road).edge_id), []):
+            via = conn.getViaLaneID()
+            if via:
+                lane = net.getLane(via)
+                d, _ = distance_to_polyline(pts, _polyline(lane))
+                inside |= d <= 0.5 * lane.getWidth() + 1e-6
+    assert inside.all(), f"samples off the route's lanes and junctions at s = {s[~inside][:5]} ..."
+    # straight parts on a road: heading along the driven lane
+    for m in plan.maneuvers:
+        if m.kind != "straight" or m.road is None or m.s_end - m.s_start < 0.5:
+            continue
+        lane = net.getEdge(network.road(m.road).edge_id).getLane(m.from_lane)
+        sel = (s > m.s_start + 0.05) & (s < m.s_end - 0.05)
+        d, direction = distance_to_polyline(pts[sel], _polyline(lane))
+        err = np.abs(np.remainder(theta[sel] - direction + math.pi, 2 * math.pi) - math.pi)
+        on = d <= 0.5 * lane.getWidth()
+        assert np.all(err[on] <= heading_tol), (m, err.max())
