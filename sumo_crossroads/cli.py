@@ -12,6 +12,7 @@ from .errors import CrossroadsError
 # `func(args)` returns an exit status (0 on success).
 _COMMAND_MODULES = [
     ".network.cli",
+    ".planning.cli",
 ]
 
 
