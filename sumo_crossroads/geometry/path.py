@@ -115,7 +115,8 @@ Primitive = Line | Arc | Clothoid
 
 
 class _Kernel:
-    """Per-primitive constants of the closed forms, as arrays indexed like the primitives."""
+    """Per-primitive constants of the closed forms, as lists (one-point path) and, built on first
+    use, arrays (vectorised path), indexed like the primitives."""
 
     def __init__(self, kappa0: list, sigma: list, length: list):
         kind, sqa, pref, u0, b0, h0, cross, series = [], [], [], [], [], [], [], []
@@ -142,13 +143,20 @@ class _Kernel:
             theta_inflection = -0.5 * sig * v0 * v0
             cross.append(-2.0 * p * cmath.exp(1j * theta_inflection) if abs(theta_inflection) < 1e12 else 0j)
         self._lists = (kind, kappa0, sigma, sqa, pref, u0, b0, h0, cross, series)
+        self._arrays = False
+
+    def _build_arrays(self) -> None:
+        kind, kappa0, sigma, sqa, pref, u0, b0, h0, cross, series = self._lists
         self.series = np.array([c if c is not None else [0j] * _SERIES_TERMS for c in series], complex)
         self.kind, self.kappa0, self.sigma = np.array(kind), np.array(kappa0, float), np.array(sigma, float)
         self.sqa, self.pref, self.h0, self.cross = (np.array(v, complex) for v in (sqa, pref, h0, cross))
         self.u0, self.b0 = np.array(u0), np.array(b0)
+        self._arrays = True
 
     def displacement(self, j: np.ndarray, u: np.ndarray) -> np.ndarray:
         """I(u) (complex, start frame) for primitive indices j at local arc lengths u."""
+        if not self._arrays:
+            self._build_arrays()
         out = np.empty(u.shape, complex)
         kind = self.kind[j]
         m = kind == _KIND_LINE
@@ -218,9 +226,8 @@ class Path:
     Immutable: build a new Path to change it.
     """
 
-    __slots__ = ("_start", "_primitives", "_length", "_bp", "_s0", "_x0", "_y0", "_t0", "_c0", "_sn0",
-                 "_kernel", "_end", "_dense", "_dense_lists", "_scalar", "_len_ext", "_k1_ext",
-                 "_send_ext")
+    __slots__ = ("_start", "_primitives", "_length", "_kernel", "_end", "_dense", "_dense_lists", "_scalar",
+                 "_arr")
 
     def __init__(self, start: Pose, primitives: Sequence[Primitive]):
         if not isinstance(start, Pose):
@@ -247,25 +254,21 @@ class Path:
             t = t + lengths[i] * (kappa0[i] + 0.5 * sigma[i] * lengths[i])
             s0.append(s0[-1] + lengths[i])
         x0.append(x), y0.append(y), t0.append(t)
-        s0 = np.array(s0)
-        x0, y0, t0 = np.array(x0), np.array(y0), np.array(t0)
-        self._length = float(s0[-1])
-        self._bp = s0[1:-1].copy()  # starts of primitives 1..n (searchsorted breakpoints)
-        self._s0 = s0  # local arc length origin of each extended primitive
-        self._x0, self._y0, self._t0 = x0, y0, t0
-        self._c0, self._sn0 = np.cos(t0), np.sin(t0)
+        self._length = s0[-1]
         self._kernel = kernel
-        # at a primitive's end s (only the path's end, s = length) use its exact length and kappa_end:
-        # the rounding of s - s0 would leave kappa off by sigma * ulp(s)
-        self._len_ext = np.array([math.inf] + lengths + [math.inf])
-        self._send_ext = np.concatenate([[math.inf], s0[2:], [math.inf]])
-        self._k1_ext = np.array([0.0] + [p.kappa_end for p in prims] + [0.0])
         self._end = Pose(x, y, t)
         self._dense = None
-        # plain-float copies for the one-point fast paths
-        self._scalar = (self._bp.tolist(), self._s0.tolist(), x0.tolist(), y0.tolist(), t0.tolist(),
-                        self._c0.tolist(), self._sn0.tolist(), kernel.kappa0.tolist(), kernel.sigma.tolist(),
-                        self._len_ext.tolist(), self._k1_ext.tolist(), self._send_ext.tolist())
+        self._arr = None
+        # one-point fast path: plain floats. At a primitive's end s (only the path's end, s = length)
+        # its exact length and kappa_end are used: s - s0 would leave kappa off by sigma * ulp(s)
+        self._scalar = (s0[1:-1], s0, x0, y0, t0, [math.cos(v) for v in t0], [math.sin(v) for v in t0],
+                        [0.0] + kappa0 + [0.0], [0.0] + sigma + [0.0], [math.inf] + lengths + [math.inf],
+                        [0.0] + [p.kappa_end for p in prims] + [0.0], [math.inf] + s0[2:] + [math.inf])
+
+    def _arrays(self):
+        if self._arr is None:
+            self._arr = tuple(np.array(v) for v in self._scalar)
+        return self._arr
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod
@@ -309,17 +312,12 @@ class Path:
     @property
     def breakpoints(self) -> np.ndarray:
         """Arc lengths of the joints: 0, the start of each following primitive, and `length`."""
-        return np.append(self._bp, self._length)
+        return np.array(self._scalar[1][1:])
 
     def __repr__(self) -> str:
         return f"Path(start={self._start}, primitives={list(self._primitives)})"
 
     # ---- evaluation ---------------------------------------------------------------------------
-    def _index(self, s: np.ndarray) -> np.ndarray:
-        j = np.searchsorted(self._bp, s, side="right")
-        j[s > self._length] = len(self._primitives) + 1
-        return j
-
     def evaluate(self, s):
         """(x, y, theta, kappa) at arc length(s) s: arrays of s's shape, or floats for a scalar s."""
         if isinstance(s, float) or np.ndim(s) == 0:
@@ -329,17 +327,18 @@ class Path:
         if flat.size <= _SMALL:  # numpy's per-call overhead dominates: one point at a time
             out = np.array([self._evaluate1(v) for v in flat.tolist()]).reshape(flat.size, 4)
             return tuple(out[:, i].reshape(s.shape) for i in range(4))
-        j = self._index(flat)
-        at_end = flat >= self._send_ext[j]
-        u = np.where(at_end, self._len_ext[j], flat - self._s0[j])
-        k = self._kernel
-        d = k.displacement(j, u)
-        c, sn = self._c0[j], self._sn0[j]
-        x = self._x0[j] + c * d.real - sn * d.imag
-        y = self._y0[j] + sn * d.real + c * d.imag
-        k0, sig = k.kappa0[j], k.sigma[j]
-        theta = self._t0[j] + u * (k0 + 0.5 * sig * u)  # heading: integral of kappa0 + sigma u
-        kappa = np.where(at_end, self._k1_ext[j], k0 + sig * u)
+        bp, s0, x0, y0, t0, c0, sn0, kappa0, sigma, len_ext, k1_ext, send_ext = self._arrays()
+        j = np.searchsorted(bp, flat, side="right")
+        j[flat > self._length] = len(self._primitives) + 1
+        at_end = flat >= send_ext[j]
+        u = np.where(at_end, len_ext[j], flat - s0[j])
+        d = self._kernel.displacement(j, u)
+        c, sn = c0[j], sn0[j]
+        x = x0[j] + c * d.real - sn * d.imag
+        y = y0[j] + sn * d.real + c * d.imag
+        k0, sig = kappa0[j], sigma[j]
+        theta = t0[j] + u * (k0 + 0.5 * sig * u)  # heading: integral of kappa0 + sigma u
+        kappa = np.where(at_end, k1_ext[j], k0 + sig * u)
         return tuple(a.reshape(s.shape) for a in (x, y, theta, kappa))
 
     def _evaluate1(self, s: float) -> tuple[float, float, float, float]:
@@ -375,14 +374,17 @@ class Path:
             s = np.linspace(0.0, self._length, m + 1)
             x, y, theta, kappa = self.evaluate(s)
             self._dense = (self._length / m, s, x, y, theta, kappa)
-            self._dense_lists = (x.tolist(), y.tolist())
+            self._dense_lists = (s.tolist(), x.tolist(), y.tolist(), theta.tolist(), kappa.tolist())
         return self._dense
 
     def project(self, points, s_hint=None):
         """Arc length s and signed lateral offset (left of the direction of travel positive) of the
         nearest point of the path to each point: points of shape (2,) give floats, shape (n, 2) arrays.
-        With `s_hint` (a float or one per point) the search is local to s_hint +- 4 m; without it,
+        With `s_hint` (a float or one per point) the search is local to s_hint +- 3 m; without it,
         global. Exact: a few Newton steps on the closed form after a dense-sample initial guess."""
+        if s_hint is not None and isinstance(s_hint, (float, int)) and len(points) == 2 and np.ndim(points) == 1:
+            px, py = points
+            return self._project1(float(px), float(py), float(s_hint))
         p = np.asarray(points, dtype=float)
         if p.shape == (2,):
             if s_hint is not None and np.ndim(s_hint) == 0:
@@ -442,8 +444,8 @@ class Path:
     def _project1(self, px: float, py: float, s_hint: float) -> tuple[float, float]:
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(s_hint)):
             raise GeometryError(f"point and s_hint must be finite, got ({px}, {py}), {s_hint}")
-        h, ds_, dx, dy, dth, dk = self._dense_samples()
-        lx, ly = self._dense_lists
+        h = self._dense_samples()[0]
+        ls, lx, ly, lth, lk = self._dense_lists
         m = len(lx)
         centre = min(max(int(round(s_hint / h)), 0), m - 1)
         best, i = math.inf, centre
@@ -451,7 +453,7 @@ class Path:
             d2 = (lx[n] - px) ** 2 + (ly[n] - py) ** 2
             if d2 < best:
                 best, i = d2, n
-        s, x, y, th, k = float(ds_[i]), lx[i], ly[i], float(dth[i]), float(dk[i])
+        s, x, y, th, k = ls[i], lx[i], ly[i], lth[i], lk[i]
         for _ in range(_NEWTON_MAX):
             c, sn = math.cos(th), math.sin(th)
             ex, ey = px - x, py - y
@@ -468,7 +470,7 @@ class Path:
 
 
 _CANDIDATES = 4  # starting points of a projection without hint
-_WINDOW = 8  # dense samples either side of the hint searched for the initial guess
+_WINDOW = 6  # dense samples either side of the hint searched for the initial guess (+- 3 m at most)
 _NEWTON_MAX = 12
 _NEWTON_TOL = 1e-9  # m; the step after this is below 1e-15 m (quadratic convergence)
 
