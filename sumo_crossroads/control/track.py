@@ -43,6 +43,22 @@ class TrackResult:
     reached_end: bool
 
 
+def advance(ctl: MpcController, path, state, s: float, v: float,
+            actuator: ActuatorParams | None = None, phi_actual: float | None = None):
+    """One sampling period of the closed loop: the MPC's steering for (state, s, v), the plant
+    (RK4, with the actuator if given) over T, and the new progress and lateral offset
+    (Path.project hinted with s). Returns (phi, state, phi_actual, s, offset); phi_actual is
+    None without an actuator. `track()` and the SUMO ego's driver both step this."""
+    phi = ctl.step((float(state[0]), float(state[1]), float(state[2])), s, v)
+    T = ctl.mpc.sampling_period_s
+    if actuator is None:
+        state = rk4_step(ctl.model, state, phi, v, T)
+    else:
+        state, phi_actual = rk4_step(ctl.model, state, phi, v, T, actuator, phi_actual)
+    s, e = path.project(state[:2], s_hint=s)
+    return phi, state, phi_actual, s, e
+
+
 def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str = "paper",
           vehicle: VehicleParams = VehicleParams(), mpc: MpcParams = MpcParams(),
           initial_offset: float = 0.0, initial_heading_error: float = 0.0,
@@ -78,15 +94,11 @@ def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str
             reached = True
             break
         v = float(speed_of(t, s))
-        phi = ctl.step((float(state[0]), float(state[1]), float(state[2])), s, v)
+        phi, new_state, new_phi_act, new_s, new_e = advance(ctl, path, state, s, v, actuator, phi_act)
         for key, val in zip(rec, (t, state[0], state[1], state[2], phi,
                                   phi if actuator is None else phi_act, v, s, e)):
             rec[key].append(float(val))
-        if actuator is None:
-            state = rk4_step(m, state, phi, v, T)
-        else:
-            state, phi_act = rk4_step(m, state, phi, v, T, actuator, phi_act)
-        s, e = path.project(state[:2], s_hint=s)
+        state, phi_act, s, e = new_state, new_phi_act, new_s, new_e
 
     arr = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
     x_ref, y_ref, theta_ref, phi_ref, kappa_ref, _ = ref.at(arr["s"])
