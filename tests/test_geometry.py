@@ -52,6 +52,10 @@ def test_cosc_sinc_at_zero_and_symmetry():
 def test_half_turn_rejects_infeasible_requests_with_the_numbers():
     with pytest.raises(GeometryError, match=r"sin\(delta\)/kappa_max"):
         solve_half_turn(math.pi / 4, 3.0, 0.2)
+    with pytest.raises(GeometryError, match="pure arc|must exceed"):  # at the limit: a pure arc
+        solve_half_turn(0.6, math.sin(0.6) / 0.2, 0.2)
+    half = solve_half_turn(0.6, math.sin(0.6) / 0.2 * (1 + 1e-9), 0.2)  # just above: tiny clothoids
+    assert 0.0 < half.delta_c < 1e-6 and half.alpha + half.delta_c == pytest.approx(0.6, abs=1e-15)
     for bad in [(0.0, 5.0, 0.2), (-0.1, 5.0, 0.2), (math.pi / 2, 5.0, 0.2), (0.5, 0.0, 0.2), (0.5, 5.0, -1.0),
                 (0.5, math.nan, 0.2), (0.5, 5.0, math.inf)]:
         with pytest.raises(GeometryError):
@@ -132,3 +136,15 @@ def test_project_shapes():
     assert s.shape == (2,) and s[0] == pytest.approx(-1.0, abs=1e-12) and d[0] == pytest.approx(-0.5, abs=1e-12)
     with pytest.raises(GeometryError):
         path.project(np.zeros((3, 3)))
+    with pytest.raises(GeometryError):
+        path.project((math.nan, 0.0), 1.0)
+    with pytest.raises(GeometryError):
+        path.evaluate(math.nan)
+    with pytest.raises(GeometryError):
+        path.evaluate(np.array([0.0, math.inf]))
+
+
+def test_clothoid_only_turn_has_no_arc():
+    path = turn(Pose(0.0, 0.0, 0.0), math.pi / 4, 10.0, 0.2)
+    assert [type(p) for p in path.primitives] == [Clothoid, Clothoid]
+    assert max(abs(p.kappa_end) for p in path.primitives) < 0.2

@@ -67,7 +67,7 @@ def test_random_clothoid_end_points_match_quadrature(case):
 
 
 @settings(max_examples=min(settings().max_examples, 80))
-@given(st.floats(-1.5, 1.5))
+@given(st.one_of(st.floats(-1.5, 1.5), st.sampled_from([1e-12, -1e-6, 0.01, 0.4999999, 0.5, 0.5000001, 1.5])))
 def test_cosc_sinc_and_derivatives_match_quadrature(delta):
     d = mpmath.mpf(delta)
     c = mpmath.quad(lambda u: mpmath.cos(d * (1 - u * u)), [0, 1])

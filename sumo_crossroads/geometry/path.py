@@ -321,9 +321,14 @@ class Path:
     def evaluate(self, s):
         """(x, y, theta, kappa) at arc length(s) s: arrays of s's shape, or floats for a scalar s."""
         if isinstance(s, float) or np.ndim(s) == 0:
-            return self._evaluate1(float(s))
+            s = float(s)
+            if not math.isfinite(s):
+                raise GeometryError(f"arc length s must be finite, got {s!r}")
+            return self._evaluate1(s)
         s = np.asarray(s, dtype=float)
         flat = s.ravel()
+        if not np.isfinite(flat).all():
+            raise GeometryError("arc lengths s must be finite")
         if flat.size <= _SMALL:  # numpy's per-call overhead dominates: one point at a time
             out = np.array([self._evaluate1(v) for v in flat.tolist()]).reshape(flat.size, 4)
             return tuple(out[:, i].reshape(s.shape) for i in range(4))
