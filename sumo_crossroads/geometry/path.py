@@ -330,8 +330,8 @@ class Path:
         if not np.isfinite(flat).all():
             raise GeometryError("arc lengths s must be finite")
         if flat.size <= _SMALL:  # numpy's per-call overhead dominates: one point at a time
-            out = np.array([self._evaluate1(v) for v in flat.tolist()]).reshape(flat.size, 4)
-            return tuple(out[:, i].reshape(s.shape) for i in range(4))
+            rows = [self._evaluate1(v) for v in flat.tolist()]
+            return tuple(np.array(c).reshape(s.shape) for c in zip(*rows))
         bp, s0, x0, y0, t0, c0, sn0, kappa0, sigma, len_ext, k1_ext, send_ext = self._arrays()
         j = np.searchsorted(bp, flat, side="right")
         j[flat > self._length] = len(self._primitives) + 1
