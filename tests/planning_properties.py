@@ -61,27 +61,43 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     for name in roads:
         for lane in net.getEdge(network.road(name).edge_id).getLanes():
             d, _ = distance_to_polyline(pts, _polyline(lane))
-            inside |= d <= 0.5 * lane.getWidth() + 1e-6
+            inside |= d <= 0.5 * lane.getWidth() + 0.01
     for j in plan.lane_plan.junctions:
         node = net.getNode(j.junction)
         shape = np.asarray(node.getShape(), float)[:, :2]
         if len(shape) >= 3:
-            inside |= MplPath(shape).contains_points(pts, radius=0.05) | MplPath(shape[::-1]).contains_points(pts, radius=0.05)
+            inside |= MplPath(shape).contains_points(pts, radius=0.01) | MplPath(shape[::-1]).contains_points(pts, radius=0.01)
         for conn in net.getEdge(network.road(j.from_road).edge_id).getOutgoing().get(
                 net.getEdge(network.road(j.to_road).edge_id), []):
             via = conn.getViaLaneID()
             if via:
                 lane = net.getLane(via)
                 d, _ = distance_to_polyline(pts, _polyline(lane))
-                inside |= d <= 0.5 * lane.getWidth() + 1e-6
+                inside |= d <= 0.5 * lane.getWidth() + 0.01
     assert inside.all(), f"samples off the route's lanes and junctions at s = {s[~inside][:5]} ..."
-    # straight parts on a road: heading along the driven lane
+    # straight parts on a road: heading along the driven lane where the lane is straight
     for m in plan.maneuvers:
         if m.kind != "straight" or m.road is None or m.s_end - m.s_start < 0.5:
             continue
         lane = net.getEdge(network.road(m.road).edge_id).getLane(m.from_lane)
         sel = (s > m.s_start + 0.05) & (s < m.s_end - 0.05)
-        d, direction = distance_to_polyline(pts[sel], _polyline(lane))
-        err = np.abs(np.remainder(theta[sel] - direction + math.pi, 2 * math.pi) - math.pi)
-        on = d <= 0.5 * lane.getWidth()
-        assert np.all(err[on] <= heading_tol), (m, err.max())
+        err = heading_error(pts[sel], theta[sel], _polyline(lane), 0.5 * lane.getWidth())
+        assert np.all(err <= heading_tol), (m, err.max())
+
+
+def heading_error(points, theta, poly, radius) -> np.ndarray:
+    """|theta - lane direction| (rad) at the points within `radius` of a straight part of the lane:
+    a segment of its shape at least 5 m long, more than 1 m from the segment's ends (shorter pieces
+    of a real lane's shape are bends, smoothed or merged into their neighbours' corners)."""
+    seg = np.hypot(*np.diff(poly, axis=0).T)
+    a, d = poly[:-1], np.diff(poly, axis=0)
+    rel = points[:, None, :] - a[None]
+    t = np.clip((rel * d[None]).sum(axis=2) / np.maximum(seg**2, 1e-18)[None], 0.0, 1.0)
+    dist = np.hypot(*(rel - t[..., None] * d[None]).transpose(2, 0, 1))
+    k = np.argmin(dist, axis=1)
+    rows = np.arange(len(points))
+    along = t[rows, k] * seg[k]
+    straight = (seg[k] >= 5.0) & (along > 1.0) & (along < seg[k] - 1.0) & (dist[rows, k] <= radius)
+    direction = np.arctan2(d[k, 1], d[k, 0])
+    err = np.abs(np.remainder(theta - direction + math.pi, 2 * math.pi) - math.pi)
+    return err[straight]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,9 +11,10 @@ import numpy as np
 from ..errors import PlanningError
 from ..geometry import Path
 from ..network import RoadNetwork, Route, shortest_route
+from .corridor import check_corridor
 from .lanes import LanePlan, lane_plan
 from .params import PlannerParams
-from .reference import Leg, Maneuver, build_legs, fit_turns, realize
+from .reference import Leg, Maneuver, build_legs, fit, realize
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,8 +102,9 @@ def plan_route(
     params: PlannerParams = PlannerParams(),
     depart_pos: float | None = None,
     depart_lane: int | None = None,
+    check: bool = True,
 ) -> Plan:
-    """The Plan of a given route (see `plan`)."""
+    """The Plan of a given route (see `plan`); `check=False` skips the corridor check."""
     if not isinstance(params, PlannerParams):
         raise TypeError(f"params must be a PlannerParams, got {type(params).__name__}")
     lanes = lane_plan(network, route, depart_lane, params.vclass)
@@ -109,10 +112,13 @@ def plan_route(
     pos = 0.0 if depart_pos is None else depart_pos
     kept = _depart(legs, network, route.roads[0], lanes.roads[0].entry_lane, pos)
     joints = joints[len(legs) - len(kept):]
-    fit_turns(kept, joints, params)
+    fit(kept, joints, params)
     path, maneuvers = realize(kept, joints, params, lanes)
     edges = tuple(network.road(r).edge_id for r in route.roads)
-    return Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
+    result = Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
+    if check:
+        check_corridor(network, result)
+    return result
 
 
 def plan(
@@ -122,10 +128,53 @@ def plan(
     params: PlannerParams = PlannerParams(),
     depart_pos: float | None = None,
     depart_lane: int | None = None,
+    check: bool = True,
 ) -> Plan:
     """Shortest route from road `origin` to road `destination`, its lane plan and one G2 path from
     `depart_pos` m along the departure lane (default 0: the road's start) to the end of the
     destination road. `depart_lane` (SUMO index) defaults to the lane the first maneuver needs.
+    The path is checked to stay on its roads' lanes and in its junctions (skip with `check=False`).
+    Where the shortest route turns around or uses lanes closed to `params.vclass`, the shortest
+    one that does neither is taken.
     Raises UnknownRoadError, NoRouteError or PlanningError."""
     route = shortest_route(network, origin, destination)
-    return plan_route(network, route, params, depart_pos, depart_lane)
+    allowed = _drivable_arcs(network, params.vclass)
+    if any((a, b) not in allowed for a, b in zip(route.roads, route.roads[1:])):
+        route = _drivable_route(network, origin, destination, params.vclass)
+    return plan_route(network, route, params, depart_pos, depart_lane, check)
+
+
+_ARCS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _drivable_arcs(network: RoadNetwork, vclass: str) -> frozenset:
+    """Arcs (a, b) of the road digraph with a lane connection that `vclass` may drive, no turnarounds."""
+    per_net = _ARCS.setdefault(network, {})
+    if vclass not in per_net:
+        arcs = set()
+        for a, b, data in network.graph.edges(data=True):
+            if data["direction"] == "t":
+                continue
+            edge_a = network.net.getEdge(network.roads[a].edge_id)
+            edge_b = network.net.getEdge(network.roads[b].edge_id)
+            if any(c.getFromLane().allows(vclass) and c.getToLane().allows(vclass)
+                   for c in edge_a.getOutgoing().get(edge_b, [])):
+                arcs.add((a, b))
+        per_net[vclass] = frozenset(arcs)
+    return per_net[vclass]
+
+
+def _drivable_route(network: RoadNetwork, origin: str, destination: str, vclass: str) -> Route:
+    """The shortest route over connections `vclass` may drive that never turns around."""
+    import networkx as nx
+
+    graph, arcs = network.graph, _drivable_arcs(network, vclass)
+    view = nx.subgraph_view(graph, filter_edge=lambda a, b: (a, b) in arcs)
+    try:
+        cost, roads = nx.bidirectional_dijkstra(view, origin, destination, weight="weight")
+    except nx.NetworkXNoPath:
+        raise PlanningError(
+            f"no route from {origin} to {destination} for vehicle class {vclass!r} without turning around"
+        ) from None
+    turns = tuple(graph[a][b]["direction"] for a, b in zip(roads, roads[1:]))
+    return Route(roads=tuple(roads), turns=turns, cost=float(cost))

@@ -21,7 +21,7 @@ from ..geometry import Path, Pose, lane_change, turn
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
 
-_DEDUP_M = 0.01  # points of a lane shape closer than this are one point
+_DEDUP_M = 0.05  # points of a lane shape closer than this are one point
 _SIMPLIFY_M = 0.02  # Douglas-Peucker tolerance (SUMO writes coordinates to 0.01 m)
 _COLLINEAR_RAD = 1e-7  # a smaller deflection is no turn
 _COLLINEAR_M = 1e-3  # parallel lines closer than this are one line
@@ -38,6 +38,11 @@ def simplify(points) -> np.ndarray:
     for i in range(1, len(p)):
         if math.dist(p[i], p[keep[-1]]) >= _DEDUP_M:
             keep.append(i)
+    if keep[-1] != len(p) - 1:  # keep the lane's end point itself
+        if len(keep) > 1:
+            keep[-1] = len(p) - 1
+        elif math.dist(p[-1], p[0]) > 0.0:
+            keep.append(len(p) - 1)
     if len(keep) == 1:
         raise PlanningError(f"lane shape {points!r} has no length")
     p = p[keep]
@@ -276,6 +281,37 @@ def _leg_name(leg: Leg) -> str:
     return f"road {leg.road}" if leg.road is not None else f"the connector through junction {leg.junction}"
 
 
+class _ShortLeg(Exception):
+    def __init__(self, index: int, message: str):
+        super().__init__(message)
+        self.index = index
+
+
+def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
+    """fit_turns, dropping interior legs too short for their corners' turns (a short piece of a
+    lane shape, or a very short road): the neighbouring legs then meet at one corner. Edits the
+    lists in place. Raises PlanningError when a leg cannot be dropped."""
+    t_pref = params.turn_xc / math.cos(math.pi / 4)
+    while True:
+        try:
+            return fit_turns(legs, joints, params)
+        except _ShortLeg as short:
+            i = short.index
+            if not (0 < i < len(legs) - 1) or legs[i].num_lane_changes:
+                raise PlanningError(str(short)) from None
+            a, b = legs[i - 1], legs[i + 1]
+            C = _corner(a, b, t_pref)
+            if C is None:
+                raise PlanningError(str(short)) from None
+            ja, jb = joints[i - 1], joints[i]
+            first = next((j for j in (ja, jb) if j.kind == "turn"), None) or next(
+                (j for j in (ja, jb) if j.kind == "s_curve"), ja)
+            a.t1, b.t0 = a.along(C), b.along(C)
+            d = _wrap(b.angle - a.angle)
+            joints[i - 1:i + 1] = [Joint(first.kind, d if abs(d) >= _COLLINEAR_RAD else 0.0, first.road, first.junction)]
+            del legs[i]
+
+
 def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
     """Set each joint's T: xc = turn_xc where the neighbouring corners leave room, else shrunk
     (never below sin(delta) / kappa_max); each leg keeps room for its lane changes at their
@@ -308,10 +344,10 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
                 need = f"turns needing at least {min_in:.2f} m + {min_out:.2f} m"
                 if reserve:
                     need += f" and {leg.num_lane_changes} lane change(s) of at least {leg.lane_change_min:.2f} m each"
-                raise PlanningError(
+                raise _ShortLeg(i, (
                     f"{_leg_name(leg)}: {leg.t1 - leg.t0:.2f} m between corners is too short for {need} "
                     f"(kappa_max = {kappa_max} 1/m)"
-                )
+                ))
             f = room / (t_in + t_out)
             new_in, new_out = max(min_in, t_in * f), max(min_out, t_out * f)
             if new_in + new_out > room:
@@ -385,7 +421,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
         ends.append(((leg.road, leg.lanes[0]), (leg.road, leg.lanes[-1])) if leg.road is not None else None)
     for i, leg in enumerate(legs):
         if ends[i] is None:
-            ends[i] = (ends[i - 1][1], ends[i + 1][0])  # a connector lies between two road legs
+            ends[i] = (ends[i - 1][1], ends[i - 1][1])  # a connector continues the road leg before it
 
     def emit(kind, road, junction, frm, to, new_prims) -> None:
         nonlocal s

@@ -1,0 +1,59 @@
+"""The corridor check: a planned path must stay on the lanes of its route's roads or inside the
+junctions it crosses (their polygons and internal lanes)."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.path import Path as _Polygon
+
+from ..errors import PlanningError
+
+_DS_M = 0.5  # check spacing; between samples a path with |kappa| <= 0.2 leaves its chord by < 1 cm
+_MARGIN_M = 0.002  # m beyond half a lane width (SUMO writes coordinates to 0.01 m)
+
+
+def _near_polyline(points: np.ndarray, poly: np.ndarray, radius: float) -> np.ndarray:
+    a, d = poly[:-1], np.diff(poly, axis=0)
+    length2 = np.maximum((d**2).sum(axis=1), 1e-18)
+    rel = points[:, None, :] - a[None]
+    t = np.clip((rel * d[None]).sum(axis=2) / length2[None], 0.0, 1.0)
+    gap = rel - t[..., None] * d[None]
+    return ((gap**2).sum(axis=2) <= radius * radius).any(axis=1)
+
+
+def corridor_violations(network, path, roads, junctions) -> np.ndarray:
+    """Arc lengths (every 0.5 m) where `path` is neither within half a lane width of a lane of
+    `roads` nor inside one of `junctions` (JunctionLanes: polygon or internal lane)."""
+    net = network.net
+    s, x, y, _, _ = path.sample(_DS_M)
+    pts = np.c_[x, y]
+    ok = np.zeros(len(pts), bool)
+    lanes = [lane for name in roads for lane in net.getEdge(network.road(name).edge_id).getLanes()]
+    for j in junctions:
+        shape = np.asarray(net.getNode(j.junction).getShape(), float)
+        if len(shape) >= 3:
+            poly = _Polygon(shape[:, :2])
+            ok |= poly.contains_points(pts, radius=_MARGIN_M) | poly.contains_points(pts, radius=-_MARGIN_M)
+        edge_a, edge_b = net.getEdge(network.road(j.from_road).edge_id), net.getEdge(network.road(j.to_road).edge_id)
+        lanes += [net.getLane(c.getViaLaneID()) for c in edge_a.getOutgoing().get(edge_b, []) if c.getViaLaneID()]
+    for lane in lanes:
+        rest = ~ok
+        if not rest.any():
+            break
+        shape = np.asarray(lane.getShape(), float)[:, :2]
+        ok[rest] = _near_polyline(pts[rest], shape, 0.5 * lane.getWidth() + _MARGIN_M)
+    return s[~ok]
+
+
+def check_corridor(network, plan) -> None:
+    """PlanningError if the plan's path leaves its corridor (see corridor_violations)."""
+    bad = corridor_violations(network, plan.path, plan.route.roads, plan.lane_plan.junctions)
+    if len(bad):
+        near = next((m for m in plan.maneuvers if m.s_start <= bad[0] <= m.s_end), None)
+        where = ""
+        if near is not None:
+            where = f" in the {near.kind} " + (f"on road {near.road}" if near.road else f"through junction {near.junction}")
+        raise PlanningError(
+            f"the path leaves the lanes of its roads and junctions at s = {bad[0]:.1f} m{where} "
+            f"({len(bad)} of its points, checked every {_DS_M} m)"
+        )
