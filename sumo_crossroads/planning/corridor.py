@@ -32,16 +32,21 @@ def corridor_violations(network, path, roads, junctions) -> np.ndarray:
     for j in junctions:
         shape = np.asarray(net.getNode(j.junction).getShape(), float)
         if len(shape) >= 3:
-            poly = _Polygon(shape[:, :2])
-            ok |= poly.contains_points(pts, radius=_MARGIN_M) | poly.contains_points(pts, radius=-_MARGIN_M)
+            (x0, y0), (x1, y1) = shape[:, :2].min(axis=0) - _MARGIN_M, shape[:, :2].max(axis=0) + _MARGIN_M
+            idx = np.flatnonzero(~ok & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
+            if len(idx):
+                poly = _Polygon(shape[:, :2])
+                q = pts[idx]
+                ok[idx] = poly.contains_points(q, radius=_MARGIN_M) | poly.contains_points(q, radius=-_MARGIN_M)
         edge_a, edge_b = net.getEdge(network.road(j.from_road).edge_id), net.getEdge(network.road(j.to_road).edge_id)
         lanes += [net.getLane(c.getViaLaneID()) for c in edge_a.getOutgoing().get(edge_b, []) if c.getViaLaneID()]
     for lane in lanes:
-        rest = ~ok
-        if not rest.any():
-            break
         shape = np.asarray(lane.getShape(), float)[:, :2]
-        ok[rest] = _near_polyline(pts[rest], shape, 0.5 * lane.getWidth() + _MARGIN_M)
+        r = 0.5 * lane.getWidth() + _MARGIN_M
+        (x0, y0), (x1, y1) = shape.min(axis=0) - r, shape.max(axis=0) + r
+        idx = np.flatnonzero(~ok & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
+        if len(idx):
+            ok[idx] = _near_polyline(pts[idx], shape, r)
     return s[~ok]
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import GeometryError, PlanningError
-from ..geometry import Path, Pose, lane_change, turn
+from ..geometry import Line, Path, Pose, lane_change, turn
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
 
@@ -458,9 +458,9 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
             if t_b - t_a < -1e-6:
                 raise PlanningError(f"{_leg_name(leg)}: negative straight length {t_b - t_a:.3g} m (internal error)")
             if t_b - t_a > _EPS:
-                p = Path.line(pose, t_b - t_a)
-                emit(kind, leg.road, leg.junction, lane, lane, p.primitives)
-                pose = p.end_pose
+                emit(kind, leg.road, leg.junction, lane, lane, [Line(t_b - t_a)])
+                q = leg.point(t_b, lane_k)
+                pose = Pose(float(q[0]), float(q[1]), heading)
 
         for t_lc, length in changes:
             here = (leg.road, leg.lanes[lane_k])
