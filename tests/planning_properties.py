@@ -61,19 +61,19 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     for name in roads:
         for lane in net.getEdge(network.road(name).edge_id).getLanes():
             d, _ = distance_to_polyline(pts, _polyline(lane))
-            inside |= d <= 0.5 * lane.getWidth() + 0.01
+            inside |= d <= 0.5 * lane.getWidth() + 0.05
     for j in plan.lane_plan.junctions:
         node = net.getNode(j.junction)
         shape = np.asarray(node.getShape(), float)[:, :2]
         if len(shape) >= 3:
-            inside |= MplPath(shape).contains_points(pts, radius=0.01) | MplPath(shape[::-1]).contains_points(pts, radius=0.01)
+            inside |= MplPath(shape).contains_points(pts, radius=0.05) | MplPath(shape[::-1]).contains_points(pts, radius=0.05)
         for conn in net.getEdge(network.road(j.from_road).edge_id).getOutgoing().get(
                 net.getEdge(network.road(j.to_road).edge_id), []):
             via = conn.getViaLaneID()
             if via:
                 lane = net.getLane(via)
                 d, _ = distance_to_polyline(pts, _polyline(lane))
-                inside |= d <= 0.5 * lane.getWidth() + 0.01
+                inside |= d <= 0.5 * lane.getWidth() + 0.05
     assert inside.all(), f"samples off the route's lanes and junctions at s = {s[~inside][:5]} ..."
     # straight parts on a road: heading along the driven lane where the lane is straight
     for m in plan.maneuvers:

@@ -8,7 +8,7 @@ from matplotlib.path import Path as _Polygon
 
 from ..errors import PlanningError
 
-_DS_M = 0.5  # check spacing; between samples a path with |kappa| <= 0.2 leaves its chord by < 1 cm
+_DS_M = 0.2  # check spacing, m
 _MARGIN_M = 0.002  # m beyond half a lane width (SUMO writes coordinates to 0.01 m)
 
 
