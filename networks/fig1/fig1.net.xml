@@ -392,100 +392,132 @@
     </edge>
 
     <tlLogic id="n0_0" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n0_1" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n0_2" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n0_3" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n1_0" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n1_1" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n1_2" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n1_3" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n2_0" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n2_1" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n2_2" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n2_3" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n3_0" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n3_1" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n3_2" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
     <tlLogic id="n3_3" type="actuated" programID="0" offset="0">
-        <phase duration="42" state="GGGrrr" minDur="5" maxDur="50"/>
+        <phase duration="39" state="GGGrrr" minDur="5" maxDur="50"/>
         <phase duration="3"  state="yyyrrr"/>
-        <phase duration="42" state="rrrGGG" minDur="5" maxDur="50"/>
+        <phase duration="3"  state="rrrrrr"/>
+        <phase duration="39" state="rrrGGG" minDur="5" maxDur="50"/>
         <phase duration="3"  state="rrryyy"/>
+        <phase duration="3"  state="rrrrrr"/>
     </tlLogic>
 
     <junction id="n-1_0" type="dead_end" x="-100.00" y="0.00" incLanes="" intLanes="" shape="-103.00,0.00 -97.00,0.00"/>

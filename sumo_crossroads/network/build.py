@@ -55,6 +55,9 @@ class NetworkSpec:
     junction_type: str = "traffic_light"
     tls_type: str = "actuated"  # traffic-light programs: gap-actuated phases, or SUMO's fixed 90 s cycle
     junction_radius: float = DEFAULT_JUNCTION_RADIUS_M
+    # all-red clearance after each yellow: a slow vehicle (the ego turns at 3 m/s, about 5.5 s from
+    # the stop line until its tail leaves the junction) clears before the crossing road gets green
+    tls_allred_s: int = 3
 
     def __post_init__(self) -> None:
         if not re.fullmatch(r"[A-Za-z0-9_.-]+", self.name):
@@ -67,6 +70,8 @@ class NetworkSpec:
             raise ValueError(f"lane width must be > 0 m, got {self.lane_width}")
         if not self.speed_mps > 0:
             raise ValueError(f"speed must be > 0 m/s, got {self.speed_mps}")
+        if isinstance(self.tls_allred_s, bool) or not isinstance(self.tls_allred_s, int) or self.tls_allred_s < 0:
+            raise ValueError(f"all-red time must be a whole number of seconds >= 0, got {self.tls_allred_s!r}")
         if not self.junction_radius >= 0:
             raise ValueError(f"junction radius must be >= 0 m, got {self.junction_radius}")
         ids = {n.id for n in self.nodes}
@@ -231,6 +236,8 @@ def plain_xml(spec: NetworkSpec) -> dict[str, str]:
         "    </junctions>",
         "    <tls_building>",
         f'        <tls.default-type value="{spec.tls_type}"/>',
+        '        <tls.yellow.time value="3"/>',  # netconvert adds all-red phases only with an explicit yellow time
+        f'        <tls.allred.time value="{spec.tls_allred_s}"/>',
         "    </tls_building>",
         "</configuration>",
     ]
@@ -262,8 +269,10 @@ def _run_netconvert(args: list[str], cwd: Path | None) -> str:
         proc = subprocess.run([binary, *args], cwd=cwd, capture_output=True, text=True, timeout=600)
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise NetworkError(f"cannot run netconvert ({binary}): {exc}") from exc
-    if proc.returncode != 0:
-        msg = " ".join((proc.stderr or proc.stdout).split()) or f"exit status {proc.returncode}"
+    # netconvert ignores a configuration option it cannot parse with "Error: ..." and exit status 0
+    errors = [ln.strip() for ln in (proc.stderr + proc.stdout).splitlines() if ln.startswith("Error:")]
+    if proc.returncode != 0 or errors:
+        msg = " ".join(errors) or " ".join((proc.stderr or proc.stdout).split()) or f"exit status {proc.returncode}"
         raise NetworkError(f"netconvert failed: {msg}")
     return proc.stdout
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
 _LANE_CHANGE_OFFSET_M = 0.3  # lateral offset from the lane centre that means a lane change
+_LANE_CHANGE_COMMIT_M = 0.3  # past its start by this much a lane change is under way: no more waiting
 _LANE_CHANGE_GAP_M = 3.0  # least gap to the target lane's follower / leader
 _V_STOP = 1e-6  # m/s: slower than this is standing
 _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
@@ -106,9 +107,9 @@ class LongitudinalSafety:
                     v_next, reason = v_stop, "light"
                 break
         for s_start, s_end, side in lane_changes:
-            if s < s_start <= s + p.lookahead_m:
+            if s - _LANE_CHANGE_COMMIT_M < s_start <= s + p.lookahead_m:
                 if not self._gap_free(v, (s_end - s_start), side):
-                    v_stop = vehicle.getStopSpeed(ego, v, s_start - s)
+                    v_stop = vehicle.getStopSpeed(ego, v, max(s_start - s, 0.0))
                     if v_stop < v_next:
                         v_next, reason = v_stop, "gap"
                 break
@@ -124,9 +125,7 @@ class LongitudinalSafety:
         on the target lane stays behind and the nearest leader there stays ahead for its duration."""
         p, vehicle, ego = self.params, self.sim.vehicle, self.veh_id
         t_lc = length / max(p.set_speed_mps, 0.5) + p.set_speed_mps / p.accel_mps2 + p.yield_margin_s
-        left = side > 0
-        if not vehicle.couldChangeLane(ego, 1 if left else -1):  # SUMO's lane-change safety check
-            return False
+        left = side > 0  # (couldChangeLane is False for a moveToXY-driven vehicle even on a free road)
         for fid, gap in vehicle.getNeighbors(ego, 1 if left else 0):
             if gap < max(vehicle.getSpeed(fid) - v, 0.0) * t_lc + _LANE_CHANGE_GAP_M:
                 return False
@@ -135,8 +134,24 @@ class LongitudinalSafety:
                 return False
         return True
 
+    def _foe_lanes(self, lane: str, to_lane: str) -> tuple[str, ...]:
+        """Foe lanes of the link to `to_lane`. getNextLinks names the link of the lane the route
+        continues from, which is a neighbour of the ego's lane before a lane change."""
+        lanes = self.sim.lane
+        if not any(link[0] == to_lane for link in lanes.getLinks(lane)):
+            edge = lanes.getEdgeID(lane)
+            lane = next((f"{edge}_{i}" for i in range(self.sim.edge.getLaneNumber(edge))
+                         if any(link[0] == to_lane for link in lanes.getLinks(f"{edge}_{i}"))), None)
+            if lane is None:
+                return ()
+        return tuple(lanes.getFoes(lane, to_lane))
+
     def _yield_speed(self, v: float) -> float | None:
-        """Stop speed at the next stop line while a prioritised vehicle is due, else None."""
+        """Stop speed at the next stop line while the junction is not clear for the ego, else
+        None: a vehicle is on a crossing lane of the junction (lane.getInternalFoes of the link),
+        or a vehicle on a foe lane (lane.getFoes) is due before the ego has crossed: any such
+        vehicle on a link without priority (yield), one that can no longer stop on a link with
+        priority (a foe clearing on yellow)."""
         sim, p, ego = self.sim, self.params, self.veh_id
         lane = sim.vehicle.getLaneID(ego)
         if not lane or lane[0] == ":":
@@ -147,22 +162,25 @@ class LongitudinalSafety:
         links = sim.vehicle.getNextLinks(ego)
         if not links:
             return None
-        to_lane, has_prio, _open, _has_foe, _via, _state, _direction, length = links[0]
-        if has_prio:
-            return None
+        to_lane, has_prio, _open, _has_foe, via, _state, _direction, length = links[0]
         key = (lane, to_lane)
-        prio_lanes = self._prio_lanes.get(key)
-        if prio_lanes is None:
-            prio_lanes = self._prio_lanes[key] = tuple(sim.lane.getFoes(lane, to_lane))
-        if not prio_lanes:
-            return None
+        foes = self._prio_lanes.get(key)
+        if foes is None:
+            foes = self._prio_lanes[key] = (self._foe_lanes(lane, to_lane),
+                                            tuple(sim.lane.getInternalFoes(via)) if via else ())
+        foe_lanes, crossing_lanes = foes
+        for crossing in crossing_lanes:
+            if sim.lane.getLastStepVehicleNumber(crossing):
+                return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0))
         t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
         horizon = t_clear + p.yield_margin_s
-        for foe_lane in prio_lanes:
+        for foe_lane in foe_lanes:
             foe_lane_length = self._lane_len(foe_lane)
             for foe in sim.lane.getLastStepVehicleIDs(foe_lane):
                 foe_dist = foe_lane_length - sim.vehicle.getLanePosition(foe)
                 foe_v = sim.vehicle.getSpeed(foe)
-                if foe_dist <= 1.2 * foe_v * horizon + _FOE_MARGIN_M:
+                if foe_dist > 1.2 * foe_v * horizon + _FOE_MARGIN_M:
+                    continue
+                if not has_prio or foe_v * foe_v / (2.0 * sim.vehicle.getDecel(foe)) >= foe_dist - _FOE_MARGIN_M:
                     return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0))
         return None

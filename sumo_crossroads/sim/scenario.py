@@ -51,6 +51,8 @@ class RunConfig:
     gui: bool = False
     max_time_s: float | None = None
     fcd: str = "ego"
+    lateral_resolution_m: float | None = 0.8
+    sumo_args: tuple[str, ...] = ()
     figures: bool = True
     planner: PlannerParams = field(default_factory=PlannerParams)
     mpc: MpcParams = field(default_factory=MpcParams)
@@ -223,7 +225,8 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
         routes.append(background_traffic(net_path, out_dir, config.traffic, seed=config.seed,
                                          duration_s=config.traffic_duration_s))
     cmd = sumo_command(net_path, out_dir, step_length=config.mpc.sampling_period_s, seed=config.seed,
-                       routes=routes, gui=config.gui, fcd=config.fcd)
+                       routes=routes, gui=config.gui, fcd=config.fcd,
+                       lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args)
     max_time = config.max_time_s if config.max_time_s is not None else 3.0 * p.path.length / config.speed_mps + 120.0
     wall_start = time.perf_counter()
     sim = start_sumo(cmd, backend=config.backend)

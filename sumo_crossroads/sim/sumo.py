@@ -34,16 +34,25 @@ def sumo_command(
     routes: Sequence[str | os.PathLike] = (),
     gui: bool = False,
     fcd: str = "ego",
+    lateral_resolution: float | None = 0.8,
     extra: Sequence[str] = (),
 ) -> list[str]:
     """SUMO's command line for a co-simulation writing its outputs into `run_dir`.
 
     `fcd`: "ego" records only vehicles whose vType has the fcd device parameter (EgoVehicle sets
-    it), "all" every vehicle, "none" no fcd-output. Positions are written with 4 decimals."""
+    it), "all" every vehicle, "none" no fcd-output. Positions are written with 4 decimals.
+
+    `lateral_resolution` (m) turns on SUMO's sublane model: vehicles then occupy the sublanes
+    their bodies cover, so background traffic sees the ego while it straddles two lanes in a
+    lane change or swings its front out of a tight turn (without it, measured on Fig. 1 with 150
+    vehicles, 2 of 11 seeds had a background vehicle drive into the ego; with 0.8 m, 0 of 20).
+    None keeps SUMO's plain lane model (faster)."""
     if not step_length > 0:
         raise ValueError(f"step length must be positive, got {step_length}")
     if fcd not in FCD_MODES:
         raise ValueError(f"fcd must be one of {', '.join(FCD_MODES)}, got {fcd!r}")
+    if lateral_resolution is not None and not lateral_resolution > 0:
+        raise ValueError(f"lateral resolution must be positive (m) or None, got {lateral_resolution!r}")
     run_dir = Path(run_dir)
     cmd = [
         sumolib.checkBinary("sumo-gui" if gui else "sumo"),
@@ -59,6 +68,8 @@ def sumo_command(
         "--no-step-log", "true",
         "--duration-log.disable", "true",
     ]
+    if lateral_resolution is not None:
+        cmd += ["--lateral-resolution", repr(float(lateral_resolution))]
     if routes:
         cmd += ["--route-files", ",".join(str(r) for r in routes)]
     if fcd != "none":

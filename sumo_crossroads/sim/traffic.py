@@ -42,11 +42,17 @@ def background_traffic(
     begin_s: float = 0.0,
     duration_s: float = 100.0,
     min_distance_m: float = 150.0,
+    fringe_factor: float | str = "max",
 ) -> Path:
     """Write `vehicles` background trips departing evenly over [begin_s, begin_s + duration_s)
     (a density of vehicles / duration_s per second), routed by duarouter, into
     run_dir/background.rou.xml and return its path. Unroutable trips are dropped, so the file
-    may hold a few fewer vehicles; each trip is at least min_distance_m long (straight line)."""
+    may hold a few fewer vehicles; each trip is at least min_distance_m long (straight line).
+
+    fringe_factor (randomTrips --fringe-factor): "max", the default, makes every trip enter and
+    leave at the network's fringe, so that no vehicle is inserted inside the map, where SUMO's
+    insertion check does not see an ego straddling two lanes or leaving a junction; a number
+    weights fringe edges that much more than inner ones (1: no preference)."""
     if isinstance(vehicles, bool) or not isinstance(vehicles, int) or vehicles < 0:
         raise ValueError(f"the number of background vehicles must be an integer >= 0, got {vehicles!r}")
     if not (math.isfinite(duration_s) and duration_s > 0 and math.isfinite(begin_s) and begin_s >= 0):
@@ -68,6 +74,7 @@ def background_traffic(
         "--end", repr(float(begin_s + duration_s)),
         "--period", repr(duration_s / vehicles),
         "--min-distance", repr(float(min_distance_m)),
+        "--fringe-factor", str(fringe_factor),
         "--prefix", "bg",
         "--trip-attributes", 'departLane="best" departSpeed="max"',
         "--validate",
