@@ -13,13 +13,21 @@ from .errors import CrossroadsError
 _COMMAND_MODULES = [
     ".network.cli",
     ".planning.cli",
+    ".sim.cli",
 ]
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line `error: ...` on stderr, exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     import importlib
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="sumo-crossroads",
         description=(
             "An autonomous ego vehicle for SUMO: Dijkstra routing over a road digraph, "
@@ -31,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
     for name in _COMMAND_MODULES:
         importlib.import_module(name, __package__).register(sub)
     return parser

@@ -1,0 +1,158 @@
+"""`sumo-crossroads run` (one co-simulation) and `sumo-crossroads demo` (the paper end to end)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..control import MODELS, ActuatorParams
+from .scenario import RunConfig, RunResult, run_scenario
+
+_EXIT_INTERRUPTED = 130
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _add_run_options(p: argparse.ArgumentParser, traffic: int, seed: int) -> None:
+    p.add_argument("--traffic", type=_non_negative_int, default=traffic, metavar="N",
+                   help="number of background vehicles (randomTrips.py + duarouter, fringe to fringe, "
+                        "departing evenly over --traffic-duration; default %(default)s)")
+    p.add_argument("--traffic-duration", type=_positive_float, default=100.0, metavar="S",
+                   help="background vehicles depart over the first S seconds (default 100)")
+    p.add_argument("--seed", type=int, default=seed,
+                   help="seed of SUMO and of the background traffic (default %(default)s)")
+    p.add_argument("--speed", type=_positive_float, default=3.0, metavar="V",
+                   help="the ego's set speed, m/s (paper: 3, constant; default 3)")
+    p.add_argument("--model", choices=MODELS, default="paper",
+                   help="vehicle model of the plant and the MPC: paper (Eq. 8 as printed) or bicycle "
+                        "(rear-axle kinematic bicycle); default paper")
+    p.add_argument("--actuator", action="store_true",
+                   help="beyond the paper: a steering actuator in the plant (0.5 rad/s rate limit, 0.1 s lag)")
+    p.add_argument("--max-time", type=_positive_float, default=None, metavar="S",
+                   help="stop after S simulated seconds (default: 3x the path's driving time + 120 s)")
+    p.add_argument("--lateral-resolution", type=_positive_float, default=0.8, metavar="M",
+                   help="SUMO sublane resolution, m, so traffic sees the ego across lanes (default 0.8)")
+    p.add_argument("--no-sublane", action="store_true",
+                   help="use SUMO's plain lane model instead of the sublane model (faster, less safe)")
+    p.add_argument("--fcd", choices=("ego", "all", "none"), default="ego",
+                   help="vehicles recorded in fcd.xml (default ego)")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
+    p.add_argument("--gui", action="store_true", help="run sumo-gui (over traci) instead of headless libsumo")
+    p.add_argument("--traci", action="store_true", help="headless SUMO over a traci socket instead of libsumo")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (it is shown only on a terminal anyway)")
+
+
+def _config(args, **overrides) -> RunConfig:
+    values = dict(
+        net=args.net, traffic=args.traffic, traffic_duration_s=args.traffic_duration, seed=args.seed,
+        speed_mps=args.speed, model=args.model, backend="traci" if (args.traci or args.gui) else "libsumo",
+        gui=args.gui, max_time_s=args.max_time, fcd=args.fcd, figures=not args.no_figures,
+        lateral_resolution_m=None if args.no_sublane else args.lateral_resolution,
+        actuator=ActuatorParams() if args.actuator else None,
+    )
+    values.update(overrides)
+    return RunConfig(**values)
+
+
+def _summary_row(name: str, r: RunResult) -> str:
+    m = r.metrics
+    err = m.get("max_abs_lateral_error_m", float("nan"))
+    rms = m.get("rms_lateral_error_m", float("nan"))
+    return (f"{name:<16} {m['parameters']['traffic']:>7d} {str(m['reached_destination']):>8} "
+            f"{err:>9.3f} {rms:>8.3f} {m.get('ego_time_s', float('nan')):>8.1f} {m['steps']:>6d} "
+            f"{m['collisions_ego']:>7d} {m['collisions_total']:>6d} {m['wall_time_loop_s']:>7.2f}")
+
+
+_HEADER = (f"{'run':<16} {'traffic':>7} {'arrived':>8} {'max|e| m':>9} {'rms e m':>8} {'time s':>8} "
+           f"{'steps':>6} {'ego col':>7} {'all col':>6} {'wall s':>7}")
+
+
+def _cmd_run(args) -> int:
+    cfg = _config(args, origin=args.origin, destination=args.destination,
+                  out_dir=args.out or f"runs/{args.origin}-{args.destination}")
+    try:
+        result = run_scenario(cfg, progress=False if args.quiet else None)
+    except KeyboardInterrupt:
+        print(f"interrupted: SUMO closed, outputs so far in {cfg.out_dir}", file=sys.stderr)
+        return _EXIT_INTERRUPTED
+    print(_HEADER)
+    print(_summary_row(f"{args.origin}->{args.destination}", result))
+    print(f"outputs: {result.out_dir}")
+    m = result.metrics
+    if not m["reached_destination"]:
+        print(f"error: the ego did not reach {args.destination} within {cfg.max_time_s or 'the'} "
+              f"simulated time (progress {m.get('ego_progress_m', 0.0):.1f} of {m['path_length_m']:.1f} m)",
+              file=sys.stderr)
+        return 1
+    if m["collisions_ego"]:
+        print(f"error: {m['collisions_ego']} collision(s) involving the ego (see collisions.xml)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    base = _config(args)
+    try:
+        results = run_demo(args.out, traffic=args.traffic, seed=args.seed,
+                           base=base, progress=False if args.quiet else None)
+    except KeyboardInterrupt:
+        print(f"interrupted: SUMO closed, outputs so far in {args.out}", file=sys.stderr)
+        return _EXIT_INTERRUPTED
+    print("Silva, Caldas, Grassi (2017) on the Fig. 1 network, r11 -> r15, "
+          f"{base.speed_mps:g} m/s, model {base.model}")
+    print(_HEADER)
+    for name, r in results.items():
+        print(_summary_row(name, r))
+    print(f"figures and runs: {args.out}/ (fig1_map, fig2_digraph_r15, fig8_paths, fig9_curvature; "
+          "r11-r15/ and r11-r15-traffic/ with Figs. 11-14, metrics.json, trajectory.csv, fcd.xml)")
+    bad = [n for n, r in results.items() if not r.metrics["reached_destination"] or r.metrics["collisions_ego"]]
+    return 1 if bad else 0
+
+
+def register(subparsers) -> None:
+    run = subparsers.add_parser(
+        "run", help="drive the MPC ego from FROM to TO in SUMO (moveToXY) among background traffic",
+        description=(
+            "Plan the route (Dijkstra) and the continuous-curvature path from road FROM to road TO, "
+            "start SUMO (headless libsumo by default), add seeded background traffic, and drive the "
+            "ego with the MPC, placing it every step with moveToXY. Writes metrics.json, "
+            "trajectory.csv, plan.json, fcd.xml, collisions.xml, background.rou.xml, sumo.log and "
+            "PNG figures into --out. Exit status: 0 when the ego arrived without a collision, 1 when "
+            "it did not arrive in time or collided, 2 on bad input or a SUMO error, 130 on Ctrl-C."))
+    run.add_argument("origin", metavar="FROM", help="departure road (edge id, e.g. r11)")
+    run.add_argument("destination", metavar="TO", help="destination road (edge id, e.g. r15)")
+    run.add_argument("--net", default=None, metavar="NET", help="SUMO .net.xml (default: the bundled Fig. 1 network)")
+    run.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/FROM-TO)")
+    _add_run_options(run, traffic=0, seed=42)
+    run.set_defaults(func=_cmd_run)
+
+    demo = subparsers.add_parser(
+        "demo", help="the paper end to end on the bundled Fig. 1 network",
+        description=(
+            "Draw Figs. 1, 2, 8 and 9, then drive r11 -> r15 in SUMO without traffic (Figs. 11-14) "
+            "and among background traffic, and print a summary table. Exit status 1 if the ego did "
+            "not arrive or collided in either run."))
+    demo.add_argument("--out", default="demo", metavar="DIR", help="output directory (default demo)")
+    demo.set_defaults(net=None)
+    _add_run_options(demo, traffic=150, seed=1)
+    demo.set_defaults(func=_cmd_demo)
