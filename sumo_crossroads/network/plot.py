@@ -52,6 +52,29 @@ def _lane_polygon(shape: np.ndarray, width: float) -> np.ndarray:
     return np.vstack([left, right[::-1]])
 
 
+def draw_network(ax, network: RoadNetwork, color: str = "0.8") -> None:
+    """Junctions and the roads' lanes as filled shapes, dashed white lines between lanes."""
+    from matplotlib.patches import Polygon
+
+    net = network.net
+    for node in net.getNodes():
+        shape = node.getShape()
+        if len(shape) >= 3:
+            ax.add_patch(Polygon(np.asarray(shape)[:, :2], closed=True, color=color, lw=0, zorder=1))
+    for road in network.roads.values():
+        lanes = net.getEdge(road.edge_id).getLanes()
+        shapes = []
+        for lane in lanes:
+            shape = np.asarray(lane.getShape())[:, :2]
+            shape = shape[np.r_[True, np.hypot(*np.diff(shape, axis=0).T) > 1e-6]]
+            shapes.append(shape)
+            if len(shape) >= 2:
+                ax.add_patch(Polygon(_lane_polygon(shape, lane.getWidth()), closed=True, color=color, lw=0, zorder=1))
+        for a, b in zip(shapes, shapes[1:]):
+            if len(a) == len(b) >= 2:
+                ax.plot(*((a + b) / 2).T, color="white", lw=0.6, dashes=(3, 3), zorder=2)
+
+
 def _visible_centre(shape: np.ndarray, window) -> np.ndarray | None:
     """Middle of the part of a polyline inside the window, None if none of it is."""
     xmin, xmax, ymin, ymax = window
@@ -76,8 +99,6 @@ def plot_map(
 
     `window` = (xmin, xmax, ymin, ymax) zooms in; `lane_labels` writes lambda_{i-j} on each lane.
     """
-    from matplotlib.patches import Polygon
-
     net = network.net
     if window is None:
         xmin, ymin, xmax, ymax = net.getBoundary()
@@ -87,15 +108,11 @@ def plot_map(
     span = max(xmax - xmin, ymax - ymin)
     scale = span / 540.0  # label sizes and offsets relative to the Fig. 1 view
     fig, ax = _axes((9, 9 * (ymax - ymin) / (xmax - xmin)))
-    for node in net.getNodes():
-        shape = node.getShape()
-        if len(shape) >= 3:
-            ax.add_patch(Polygon(np.asarray(shape)[:, :2], closed=True, color="0.35", lw=0, zorder=1))
+    draw_network(ax, network, color="0.35")
     for road in network.roads.values():
         edge = net.getEdge(road.edge_id)
         for lane in edge.getLanes():
             shape = np.asarray(lane.getShape())[:, :2]
-            ax.add_patch(Polygon(_lane_polygon(shape, lane.getWidth()), closed=True, color="0.35", lw=0, zorder=1))
             directions = {c.getDirection() for c in lane.getOutgoing()}
             if directions:
                 _lane_arrows(ax, lane, directions, size=lane.getWidth())
@@ -106,9 +123,6 @@ def plot_map(
                     continue
                 ax.text(*at, road.lane_label(j).replace("lambda_", "\u03bb"), ha="center", va="center",
                         fontsize=8, color="white", rotation=math.degrees(road.direction) % 180, zorder=4)
-        for a, b in zip(edge.getLanes(), edge.getLanes()[1:]):  # dashed line between lanes
-            mid = (np.asarray(a.getShape())[:, :2] + np.asarray(b.getShape())[:, :2]) / 2
-            ax.plot(*mid.T, color="white", lw=0.6, dashes=(3, 3), zorder=2)
         centre = _visible_centre(np.asarray(edge.getRawShape())[:, :2], (xmin, xmax, ymin, ymax))
         if centre is None:
             continue

@@ -8,6 +8,7 @@ from typing import Sequence
 import numpy as np
 
 from ..network import RoadNetwork
+from ..network.plot import draw_network
 from .planner import Plan
 
 _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
@@ -20,33 +21,6 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def _lane_polygon(shape: np.ndarray, width: float) -> np.ndarray:
-    d = np.diff(shape, axis=0)
-    normals = np.c_[-d[:, 1], d[:, 0]] / np.linalg.norm(d, axis=1, keepdims=True)
-    vertex_normals = np.vstack([normals[:1], (normals[:-1] + normals[1:]) / 2, normals[-1:]])
-    return np.vstack([shape + vertex_normals * width / 2, (shape - vertex_normals * width / 2)[::-1]])
-
-
-def draw_network(ax, network: RoadNetwork) -> None:
-    """Lanes and junctions in grey, lane borders dashed."""
-    from matplotlib.patches import Polygon
-
-    net = network.net
-    for node in net.getNodes():
-        shape = node.getShape()
-        if len(shape) >= 3:
-            ax.add_patch(Polygon(np.asarray(shape)[:, :2], closed=True, color="0.8", lw=0, zorder=1))
-    for road in network.roads.values():
-        for lane in net.getEdge(road.edge_id).getLanes():
-            shape = np.asarray(lane.getShape())[:, :2]
-            keep = np.r_[True, np.hypot(*np.diff(shape, axis=0).T) > 1e-6]
-            shape = shape[keep]
-            if len(shape) < 2:
-                continue
-            ax.add_patch(Polygon(_lane_polygon(shape, lane.getWidth()), closed=True, color="0.8", lw=0, zorder=1))
-            ax.plot(*shape.T, color="white", lw=0.5, dashes=(3, 3), zorder=2)
 
 
 def _label(p: Plan) -> str:

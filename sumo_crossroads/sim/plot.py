@@ -18,7 +18,7 @@ def plot_driven(network: RoadNetwork, p: Plan, x, y, file: str | os.PathLike, dp
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..planning.plot import draw_network
+    from ..network.plot import draw_network
 
     _, px, py, _, _ = p.path.sample(0.5)
     fig, ax = plt.subplots(figsize=(7, 7))
