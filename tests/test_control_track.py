@@ -8,22 +8,14 @@ import pytest
 from sumo_crossroads.control import (MODELS, ActuatorParams, MpcController, MpcParams, VehicleParams,
                                      r11_r15_like_path, steering_limit, track)
 from sumo_crossroads.control.plot import write_track_result_figures
-
-
-def _paper_path():
-    """The planner's r11 -> r15 path on the Fig. 1 network when the planner exists, else the
-    hand-built path of the same shape (straights, lane changes, 90-degree turns, xc 5 m)."""
-    try:
-        from sumo_crossroads.network import fig1_net_path, load_network
-        from sumo_crossroads.planning import plan
-    except ImportError:
-        return r11_r15_like_path()
-    return plan(load_network(fig1_net_path()), "r11", "r15").path
+from sumo_crossroads.network import fig1_net_path, load_network
+from sumo_crossroads.planning import plan
 
 
 @pytest.fixture(scope="module")
 def path():
-    return _paper_path()
+    """The planner's r11 -> r15 path on the Fig. 1 network (the paper's Figs. 11-14)."""
+    return plan(load_network(fig1_net_path()), "r11", "r15").path
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,5 @@
-"""Figs. 11-14 for the r11 -> r15 path at 3 m/s (the planner's path when available, else the
-hand-built path of the same shape) and the measured lateral errors of both models.
+"""Figs. 11-14 for the planner's r11 -> r15 path on the Fig. 1 network at 3 m/s (no SUMO) and the
+measured lateral errors of both models.
 
     python tools/track_demo.py [--out DIR] [--speed 3.0]
 """
@@ -12,15 +12,12 @@ import sys
 
 from sumo_crossroads.control import MODELS, ActuatorParams, MpcParams, r11_r15_like_path, track
 from sumo_crossroads.control.plot import write_track_result_figures
+from sumo_crossroads.network import fig1_net_path, load_network
+from sumo_crossroads.planning import plan
 
 
 def paper_path():
-    """(path, source): the planner's r11 -> r15 path on Fig. 1 if the planner exists."""
-    try:
-        from sumo_crossroads.network import fig1_net_path, load_network
-        from sumo_crossroads.planning import plan
-    except ImportError:
-        return r11_r15_like_path(), "hand-built r11->r15-shaped path"
+    """(path, source): the planner's r11 -> r15 path on the Fig. 1 network."""
     return plan(load_network(fig1_net_path()), "r11", "r15").path, "planner r11->r15 on Fig. 1"
 
 
