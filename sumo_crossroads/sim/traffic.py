@@ -51,8 +51,9 @@ def background_traffic(
 
     fringe_factor (randomTrips --fringe-factor): "max", the default, makes every trip enter and
     leave at the network's fringe, so that no vehicle is inserted inside the map, where SUMO's
-    insertion check does not see an ego straddling two lanes or leaving a junction; a number
-    weights fringe edges that much more than inner ones (1: no preference)."""
+    insertion check does not see an ego straddling two lanes or leaving a junction; on a network
+    without fringe edges (a closed grid) "max" means no preference. A number weights fringe edges
+    that much more than inner ones (1: no preference)."""
     if isinstance(vehicles, bool) or not isinstance(vehicles, int) or vehicles < 0:
         raise ValueError(f"the number of background vehicles must be an integer >= 0, got {vehicles!r}")
     if not (math.isfinite(duration_s) and duration_s > 0 and math.isfinite(begin_s) and begin_s >= 0):
@@ -62,6 +63,8 @@ def background_traffic(
     if vehicles == 0:
         out.write_text("<routes>\n</routes>\n")
         return out
+    if fringe_factor == "max" and not _has_fringe(net):
+        fringe_factor = 1
     trips = run_dir / "background.trips.xml"
     tmp_out = run_dir / (BACKGROUND_FILE + ".part")
     cmd = [
@@ -93,6 +96,13 @@ def background_traffic(
         raise SimulationError("randomTrips.py failed: " + (lines[-1] if lines else f"exit {proc.returncode}"))
     os.replace(tmp_out, out)
     return out
+
+
+def _has_fringe(net: str | os.PathLike) -> bool:
+    """Whether some edge of the network has no incoming or no outgoing edge (randomTrips' fringe)."""
+    import sumolib
+
+    return any(edge.is_fringe() for edge in sumolib.net.readNet(str(net)).getEdges())
 
 
 def read_background(routes_file: str | os.PathLike) -> list[tuple[str, float, tuple[str, ...]]]:
