@@ -35,14 +35,18 @@ def _ms(values: list[float], q: float | None = None) -> float:
     return round(1e3 * v, 3)
 
 
-def run(quick: bool) -> dict:
+def run(quick: bool, network=None, size: int | None = None) -> dict:
+    """`network`: an already loaded grid of `size` x `size` (tools/bench.py passes a cached 60 x 60
+    one); without it one is built and loaded here."""
     fig1 = load_network()
     plan(fig1, "r11", "r15")  # warm the per-network caches
     r11 = _times(fig1, [("r11", "r15")], repeat=50 if quick else 200)
     r11_nocheck = _times(fig1, [("r11", "r15")], repeat=50 if quick else 200, check=False)
-    size, routes = (20, 50) if quick else (60, 200)
-    with tempfile.TemporaryDirectory() as tmp:
-        network = load_network(build_grid(tmp, size, size))
+    routes = 50 if quick else 200
+    if network is None:
+        size = 20 if quick else 60
+        with tempfile.TemporaryDirectory() as tmp:
+            network = load_network(build_grid(tmp, size, size))
     rng = random.Random(1)
     roads = sorted(max(nx.strongly_connected_components(network.graph), key=len))
     pairs = [tuple(rng.sample(roads, 2)) for _ in range(routes)]

@@ -1,5 +1,13 @@
-"""Benchmark of the SUMO bridge: per-step cost of the ego's SUMO calls (safety speed, moveToXY,
-setSpeed) and of background traffic generation, on the Fig. 1 network (libsumo).
+"""Co-simulation benchmark on the Fig. 1 network (libsumo, the options `run_scenario` uses:
+sublane model, fringe-only background traffic, ego fcd-output):
+
+- r11 -> r15 without traffic through `run_scenario` (MPC ego): the stepping loop's wall time,
+  SUMO's start-up excluded (target <= 1 s), and its number of steps;
+- the ego's overhead: wall(ego run) / wall(same run with SUMO driving that vehicle itself) with 0,
+  100, 200, 400 background vehicles (target <= 1.2 at 200). The ego run is `run_scenario`; the
+  SUMO-driven run starts SUMO with the same command line and background route file, adds a
+  vehicle of the ego's body on the plan's edges at the set speed and steps the same number of
+  steps. Each pair is run back to back; the figure is the median ratio over the pairs.
 
     /work/venv/bin/python tools/bench_sim.py [--quick]
 """
@@ -7,82 +15,117 @@ setSpeed) and of background traffic generation, on the Fig. 1 network (libsumo).
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import sumolib
+from sumo_crossroads.sim.safety import SpeedParams
+from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+from sumo_crossroads.sim.sumo import FCD_DEVICE_PARAM, close_sumo, start_sumo, sumo_command
+from sumo_crossroads.sim.traffic import BACKGROUND_FILE
 
-from sumo_crossroads.network import fig1_net_path, load_network, shortest_route
-from sumo_crossroads.sim.ego import EgoVehicle
-from sumo_crossroads.sim.sumo import close_sumo, start_sumo, sumo_command
-from sumo_crossroads.sim.traffic import background_traffic
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from example_libsumo import LaneCentreDriver  # noqa: E402
+FULL_COUNTS = (0, 100, 200, 400)
+QUICK_COUNTS = (0, 200)
 
 
-def _run(net_file, route, run_dir, routes=(), ego: bool = True) -> tuple[float, int]:
-    """Wall time of the stepping loop (SUMO start excluded) and its number of steps."""
-    sim = start_sumo(sumo_command(net_file, run_dir, routes=list(routes), fcd="none"))
+def _ego_run(config: RunConfig) -> dict:
+    result = run_scenario(config, progress=False)
+    m = result.metrics
+    return {"loop_s": m["wall_time_loop_s"], "start_s": m["wall_time_sumo_start_s"], "steps": m["steps"],
+            "reached": m["reached_destination"], "collisions": m["collisions_total"], "plan": result.plan}
+
+
+def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int) -> float:
+    """Wall time of `steps` steps with SUMO driving a vehicle of the ego's body along the ego's
+    `plan` (same command line and background traffic as the ego run of `config`), close included."""
+    routes = [Path(config.out_dir) / BACKGROUND_FILE] if config.traffic > 0 else []
+    run_dir.mkdir(parents=True, exist_ok=True)
+    cmd = sumo_command(config.net_path, run_dir, step_length=config.mpc.sampling_period_s, seed=config.seed,
+                       routes=routes, fcd=config.fcd, lateral_resolution=config.lateral_resolution_m,
+                       extra=config.sumo_args)
+    body, v, speed = config.vehicle, config.speed_mps, SpeedParams()
+    sim = start_sumo(cmd, backend=config.backend)
+    t0 = time.perf_counter()
     try:
-        if ego:
-            car = EgoVehicle(sim, "ego", route, LaneCentreDriver(sumolib.net.readNet(str(net_file), withInternal=True), route))
-            t0 = time.perf_counter()
-            steps = 0
-            while car.step():
-                sim.simulationStep()
-                steps += 1
-        else:
-            sim.route.add("r_ref", list(route))
-            sim.vehicle.add("ref", "r_ref", depart="now", departSpeed="3", departPos="2")
-            sim.vehicle.setMaxSpeed("ref", 3.0)
-            t0 = time.perf_counter()
-            steps = 0
+        vt = sim.vehicletype
+        vt.copy("DEFAULT_VEHTYPE", "ego")
+        vt.setLength("ego", body.length_m)
+        vt.setWidth("ego", body.width_m)
+        vt.setMaxSpeed("ego", v)
+        vt.setMinGap("ego", speed.min_gap_m)
+        vt.setAccel("ego", speed.accel_mps2)
+        vt.setDecel("ego", speed.decel_mps2)
+        vt.setEmergencyDecel("ego", speed.emergency_decel_mps2)
+        vt.setParameter("ego", FCD_DEVICE_PARAM, "true")
+        sim.route.add("ego__route", list(plan.edges))
+        sim.vehicle.add("ego", "ego__route", typeID="ego", depart="now", departLane=str(plan.maneuvers[0].from_lane),
+                        departPos=str(plan.depart_pos), departSpeed=str(v))
+        for _ in range(steps):
             sim.simulationStep()
-            steps += 1
-            while "ref" in sim.vehicle.getIDList():
-                sim.simulationStep()
-                steps += 1
-        return time.perf_counter() - t0, steps
     finally:
         close_sumo(sim)
+    return time.perf_counter() - t0
 
 
-def run(quick: bool = False) -> dict:
-    net_file = fig1_net_path()
-    route = shortest_route(load_network(net_file), "r11", "r15").roads
-    repeats = 1 if quick else 3
-    out: dict[str, float] = {}
-    with tempfile.TemporaryDirectory() as tmp:
+def _pairs(tmp: Path, vehicles: int, repeats: int) -> list[dict]:
+    """`repeats` ego runs with `vehicles` background vehicles, each followed by the same run with
+    SUMO driving the vehicle."""
+    runs = []
+    for k in range(repeats):
+        config = RunConfig(out_dir=str(tmp / f"bg{vehicles}_{k}"), traffic=vehicles, figures=False)
+        r = _ego_run(config)
+        r["sumo_driven_loop_s"] = _sumo_driven_loop_s(config, r["plan"], tmp / f"bg{vehicles}_{k}_sumo", r["steps"])
+        runs.append(r)
+    return runs
+
+
+def _summary(runs: list[dict]) -> dict:
+    return {"ego_loop_s": [r["loop_s"] for r in runs], "sumo_driven_loop_s": [r["sumo_driven_loop_s"] for r in runs],
+            "ratio": [r["loop_s"] / r["sumo_driven_loop_s"] for r in runs], "steps": [r["steps"] for r in runs],
+            "sumo_start_s": [r["start_s"] for r in runs], "ego_reached": all(r["reached"] for r in runs),
+            "max_collisions": max(r["collisions"] for r in runs)}
+
+
+def run(quick: bool = False, counts: tuple[int, ...] | None = None, repeats: int | None = None) -> dict:
+    """Raw samples (lists, one entry per timed repeat) and their medians. The no-traffic figures
+    come from the ego runs of the 0-vehicle pairs (after one untimed warm-up run)."""
+    counts = counts if counts is not None else (QUICK_COUNTS if quick else FULL_COUNTS)
+    if repeats is None:
+        repeats = 1 if quick else 5
+    with tempfile.TemporaryDirectory(prefix="bench-sim-") as tmp:
         tmp = Path(tmp)
-        t_gen = []
-        for seed in range(repeats):
-            t0 = time.perf_counter()
-            bg = background_traffic(net_file, tmp, 200, seed=seed + 1, duration_s=200.0)
-            t_gen.append(time.perf_counter() - t0)
-        out["traffic_200_generation_s"] = min(t_gen)
-        for label, routes in (("no_traffic", ()), ("traffic_200", (bg,))):
-            ego = [_run(net_file, route, tmp, routes, ego=True) for _ in range(repeats)]
-            ref = [_run(net_file, route, tmp, routes, ego=False) for _ in range(repeats)]
-            t_ego, n_ego = min(ego)
-            t_ref, n_ref = min(ref)
-            out[f"{label}_ego_loop_s"] = t_ego
-            out[f"{label}_ego_steps"] = n_ego
-            out[f"{label}_sumo_driven_loop_s"] = t_ref
-            out[f"{label}_sumo_driven_steps"] = n_ref
-            out[f"{label}_ego_overhead_us_per_step"] = 1e6 * (t_ego / n_ego - t_ref / n_ref)
-            out[f"{label}_ego_wall_ratio"] = (t_ego / n_ego) / (t_ref / n_ref)
+        _ego_run(RunConfig(out_dir=str(tmp / "warmup"), figures=False, max_time_s=5.0))
+        cosim = {}
+        for n in sorted(set(counts) | {0}):
+            # the 0-vehicle pairs give the no-traffic figures: at least three
+            k = max(repeats, 3) if n == 0 else repeats if n <= 200 else max(min(repeats, 3), 1)
+            cosim[str(n)] = _summary(_pairs(tmp, n, k))
+    plain = cosim["0"]
+    out = {
+        "scenario_no_traffic_wall_s": statistics.median(plain["ego_loop_s"]),
+        "scenario_sumo_start_s": statistics.median(plain["sumo_start_s"]),
+        "scenario_steps": int(statistics.median(plain["steps"])),
+        "cosim_overhead": {n: statistics.median(c["ratio"]) for n, c in cosim.items()},
+        "cosim": cosim,
+    }
     return out
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="one repetition instead of best of three")
+    parser.add_argument("--quick", action="store_true",
+                        help="0 and 200 background vehicles, one ego / SUMO-driven pair (three at 0); "
+                             "full: 0, 100, 200, 400 vehicles, five pairs each (three at 400)")
     args = parser.parse_args(argv)
-    for key, value in run(args.quick).items():
-        print(f"{key:45s} {value:.4g}")
+    r = run(args.quick)
+    print(f"r11 -> r15, no traffic: {r['scenario_steps']} steps, loop {r['scenario_no_traffic_wall_s']:.3f} s "
+          f"(SUMO start-up {r['scenario_sumo_start_s']:.3f} s)")
+    for n, c in r["cosim"].items():
+        print(f"{n:>4} background vehicles: ego {statistics.median(c['ego_loop_s']):.2f} s, SUMO-driven "
+              f"{statistics.median(c['sumo_driven_loop_s']):.2f} s over {c['steps'][0]} steps -> "
+              f"ratio {r['cosim_overhead'][n]:.3f}")
     return 0
 
 
