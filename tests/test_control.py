@@ -136,7 +136,7 @@ def _states_near(path, rng, n, spread=0.6):
 @pytest.mark.parametrize("name", MODELS)
 def test_controller_qp_is_the_condensed_qp_of_section_6(turn_path, name):
     """The controller's closed-form H, f equal H = 2(Bbar'QbarBbar + Rbar), f = 2Bbar'QbarAbar x0."""
-    mpc = MpcParams()
+    mpc = MpcParams(prediction_speed_floor_mps=0.0)  # linearised at the actual v
     ctl = MpcController(turn_path, VEHICLE, mpc, name)
     rng = np.random.default_rng(1)
     for s, state in zip(*_states_near(turn_path, rng, 40)):
@@ -226,6 +226,23 @@ def test_reference_is_indexed_by_progress(turn_path):
     assert np.max(np.hypot(rx - x, ry - y)) < 1e-4
     np.testing.assert_allclose(phi, np.arcsin(k * VEHICLE.wheelbase_m / 2), atol=1e-5)  # interpolated
     np.testing.assert_allclose(th, ps - phi, atol=1e-12)  # theta_ref = psi - phi_ref under Eq. 8
-    ctl = MpcController(ref, VEHICLE, MpcParams(min_speed_mps=0.0), "paper")
+    ctl = MpcController(ref, VEHICLE, MpcParams(min_speed_mps=0.0, prediction_speed_floor_mps=0.0), "paper")
     qp = ctl.qp((x[500], y[500], th[500]), s[500], 1e-9)
     assert np.ptp(qp.phi_ref) < 1e-9
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_slow_vehicle_is_predicted_at_the_floor_speed(turn_path, name):
+    """Below prediction_speed_floor_mps the QP is the one at the floor speed (a horizon over the
+    same stretch of path); above it, the one at the actual speed."""
+    floor = 3.0
+    ctl = MpcController(turn_path, VEHICLE, MpcParams(prediction_speed_floor_mps=floor), name)
+    plain = MpcController(turn_path, VEHICLE, MpcParams(prediction_speed_floor_mps=0.0), name)
+    s0 = 22.0
+    x, y, th, _ = turn_path.evaluate(s0)
+    state = (x + 0.1, y - 0.2, th + 0.05)
+    for v in (0.1, 1.0, 2.9):
+        np.testing.assert_allclose(ctl.qp(state, s0, v).H, plain.qp(state, s0, floor).H, rtol=1e-12)
+        np.testing.assert_allclose(ctl.qp(state, s0, v).f, plain.qp(state, s0, floor).f, rtol=1e-12)
+    np.testing.assert_allclose(ctl.qp(state, s0, 5.0).H, plain.qp(state, s0, 5.0).H, rtol=1e-12)
+    assert not np.allclose(plain.qp(state, s0, 1.0).H, plain.qp(state, s0, floor).H)

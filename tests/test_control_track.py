@@ -85,3 +85,24 @@ def test_figures_11_to_14_are_written(runs, path, tmp_path):
     for f in files:
         with open(f, "rb") as fh:
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_stopping_inside_a_turn_keeps_the_tracking(path, runs, name):
+    """Braking to a stop 4 m into the first turn, standing 5 s and driving on costs (almost) no
+    accuracy: the horizon is predicted at the floor speed, so the correction does not fade."""
+    turn_start = next(m.s_start for m in plan(load_network(fig1_net_path()), "r11", "r15").maneuvers
+                      if m.kind == "turn")
+    stop_s, state = turn_start + 4.0, {}
+
+    def speed(t, s):
+        if "t_stop" not in state:
+            if s >= stop_s - 1e-3:
+                state["t_stop"] = t
+                return 0.0
+            return min(3.0, math.sqrt(2.0 * 1.0 * max(stop_s - s, 0.0)))
+        return 0.0 if t < state["t_stop"] + 5.0 else min(3.0, 1.5 * (t - state["t_stop"] - 5.0))
+
+    r = track(path, speed=speed, model=name)
+    assert r.reached_end and np.count_nonzero(r.v == 0.0) >= 100
+    assert r.max_abs_error <= runs[name].max_abs_error + 0.02

@@ -22,7 +22,11 @@ class MpcParams:
     """The paper's MPC (N 5, Q diag(300, 300, 500), R 5000, |u~| <= 0.2 rad) with T = 0.05 s.
 
     weight_base: Qbar = blkdiag(base^0 Q, ..., base^(N-1) Q). min_speed_mps: below it the
-    steering is held. steering_rate_limit_rad_s (beyond the paper, off by default): a constraint
+    steering is held. prediction_speed_floor_mps (beyond the paper): the horizon is predicted at
+    max(v, this speed), so an ego slowing or stopping for traffic plans over the same stretch of
+    path as at the paper's 3 m/s; with the actual v, B shrinks with v and the correction fades
+    (measured: stopping 4 m into the first turn of r11 -> r15 raised the paper model's max error
+    from 0.13 m to 0.31 m; with the floor it stays 0.13 m). 0 predicts at v. steering_rate_limit_rad_s (beyond the paper, off by default): a constraint
     on successive steering commands. reference_ds_m: spacing of the dense reference sampling.
     """
 
@@ -33,6 +37,7 @@ class MpcParams:
     sampling_period_s: float = 0.05
     weight_base: float = 2.0
     min_speed_mps: float = 0.05
+    prediction_speed_floor_mps: float = 3.0
     steering_rate_limit_rad_s: float | None = None
     reference_ds_m: float = 0.05
     eps_abs: float = 1e-7
@@ -49,8 +54,10 @@ class MpcParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"MpcParams.{name} must be a positive finite number, got {value!r}")
-        if not (math.isfinite(self.min_speed_mps) and self.min_speed_mps >= 0):
-            raise ValueError(f"MpcParams.min_speed_mps must be >= 0, got {self.min_speed_mps!r}")
+        for name in ("min_speed_mps", "prediction_speed_floor_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"MpcParams.{name} must be a finite number >= 0, got {value!r}")
         if not (math.isfinite(self.eps_rel) and self.eps_rel >= 0):
             raise ValueError(f"MpcParams.eps_rel must be >= 0, got {self.eps_rel!r}")
         rate = self.steering_rate_limit_rad_s
@@ -202,6 +209,7 @@ class MpcController:
         self._inv_ds = 1.0 / ref.ds
         self._max_pos = (ref.s.size - 1) * (1.0 - 1e-12)
         self._T = mpc.sampling_period_s
+        self._v_floor = mpc.prediction_speed_floor_mps
 
         N = mpc.horizon
         self._N = N
@@ -224,8 +232,9 @@ class MpcController:
         self.last_status: int | None = None
 
     def _build(self, state, s, v):
-        """Upper triangle of H / (2R) (CSC order), f / (2R), l, u, phi_ref at j = 0..N-1 (lists)."""
-        N, vT = self._N, v * self._T
+        """Upper triangle of H / (2R) (CSC order), f / (2R), l, u, phi_ref at j = 0..N-1 (lists),
+        predicted at max(v, the prediction speed floor)."""
+        N, vT = self._N, max(v, self._v_floor) * self._T
         p = s * self._inv_ds if s > 0.0 else 0.0
         dp, pmax = vT * self._inv_ds, self._max_pos
         rows, drows = self._rows, self._drows
