@@ -21,44 +21,60 @@ def _near_polyline(points: np.ndarray, poly: np.ndarray, radius: float) -> np.nd
     return ((gap**2).sum(axis=2) <= radius * radius).any(axis=1)
 
 
-def corridor_violations(network, path, roads, junctions) -> np.ndarray:
-    """Arc lengths (every 0.5 m) where `path` is neither within half a lane width of a lane of
-    `roads` nor inside one of `junctions` (JunctionLanes: polygon or internal lane)."""
+def corridor(network, roads, junctions) -> tuple[list, list]:
+    """The corridor of `roads` and `junctions` (JunctionLanes): (junction polygons as (n, 2) arrays,
+    lanes as (shape (n, 2), half width + margin)), junction polygons first."""
     net = network.net
-    s, x, y, _, _ = path.sample(_DS_M)
-    pts = np.c_[x, y]
-    ok = np.zeros(len(pts), bool)
+    polygons = []
     lanes = [lane for name in roads for lane in net.getEdge(network.road(name).edge_id).getLanes()]
     for j in junctions:
         shape = np.asarray(net.getNode(j.junction).getShape(), float)
         if len(shape) >= 3:
-            (x0, y0), (x1, y1) = shape[:, :2].min(axis=0) - _MARGIN_M, shape[:, :2].max(axis=0) + _MARGIN_M
-            idx = np.flatnonzero(~ok & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
-            if len(idx):
-                poly = _Polygon(shape[:, :2])
-                q = pts[idx]
-                ok[idx] = poly.contains_points(q, radius=_MARGIN_M) | poly.contains_points(q, radius=-_MARGIN_M)
+            polygons.append(shape[:, :2])
         edge_a, edge_b = net.getEdge(network.road(j.from_road).edge_id), net.getEdge(network.road(j.to_road).edge_id)
         lanes += [net.getLane(c.getViaLaneID()) for c in edge_a.getOutgoing().get(edge_b, []) if c.getViaLaneID()]
-    for lane in lanes:
-        shape = np.asarray(lane.getShape(), float)[:, :2]
-        r = 0.5 * lane.getWidth() + _MARGIN_M
+    strips = [(np.asarray(lane.getShape(), float)[:, :2], 0.5 * lane.getWidth() + _MARGIN_M) for lane in lanes]
+    return polygons, strips
+
+
+def inside(corr: tuple[list, list], pts: np.ndarray) -> np.ndarray:
+    """For each point (n, 2): inside a junction polygon of the corridor or within a lane's strip."""
+    polygons, strips = corr
+    x, y = pts[:, 0], pts[:, 1]
+    ok = np.zeros(len(pts), bool)
+    for shape in polygons:
+        (x0, y0), (x1, y1) = shape.min(axis=0) - _MARGIN_M, shape.max(axis=0) + _MARGIN_M
+        idx = np.flatnonzero(~ok & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
+        if len(idx):
+            poly = _Polygon(shape)
+            q = pts[idx]
+            ok[idx] = poly.contains_points(q, radius=_MARGIN_M) | poly.contains_points(q, radius=-_MARGIN_M)
+    for shape, r in strips:
         (x0, y0), (x1, y1) = shape.min(axis=0) - r, shape.max(axis=0) + r
         idx = np.flatnonzero(~ok & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
         if len(idx):
             ok[idx] = _near_polyline(pts[idx], shape, r)
-    return s[~ok]
+    return ok
+
+
+def corridor_violations(network, path, roads, junctions, ds: float = _DS_M) -> np.ndarray:
+    """Arc lengths (every `ds` m) where `path` is neither within half a lane width of a lane of
+    `roads` nor inside one of `junctions` (JunctionLanes: polygon or internal lane)."""
+    s, x, y, _, _ = path.sample(ds)
+    return s[~inside(corridor(network, roads, junctions), np.c_[x, y])]
 
 
 def check_corridor(network, plan) -> None:
     """PlanningError if the plan's path leaves its corridor (see corridor_violations)."""
     bad = corridor_violations(network, plan.path, plan.route.roads, plan.lane_plan.junctions)
     if len(bad):
-        near = next((m for m in plan.maneuvers if m.s_start <= bad[0] <= m.s_end), None)
-        where = ""
-        if near is not None:
-            where = f" in the {near.kind} " + (f"on road {near.road}" if near.road else f"through junction {near.junction}")
-        raise PlanningError(
-            f"the path leaves the lanes of its roads and junctions at s = {bad[0]:.1f} m{where} "
-            f"({len(bad)} of its points, checked every {_DS_M} m)"
-        )
+        raise PlanningError(leaves_message(plan, bad))
+
+
+def leaves_message(plan, bad: np.ndarray) -> str:
+    near = next((m for m in plan.maneuvers if m.s_start <= bad[0] <= m.s_end), None)
+    where = ""
+    if near is not None:
+        where = f" in the {near.kind} " + (f"on road {near.road}" if near.road else f"through junction {near.junction}")
+    return (f"the path leaves the lanes of its roads and junctions at s = {bad[0]:.1f} m{where} "
+            f"({len(bad)} of its points, checked every {_DS_M} m)")

@@ -99,14 +99,19 @@ def _connections(network: RoadNetwork, a: str, b: str, vclass: str) -> list:
     return usable
 
 
-def _forward(network, route, depart_lane, vclass, conns_per_junction) -> LanePlan:
+def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None) -> LanePlan:
     roads, junctions = [], []
     entry = depart_lane
     for k, (a, b) in enumerate(zip(route.roads, route.roads[1:])):
         direction = route.turns[k]
         if direction == "t":
             raise PlanningError(f"route turns around from road {a} to road {b}: turnarounds are not planned")
-        c = choose_connection(conns_per_junction[k], direction, entry)
+        conns = conns_per_junction[k]
+        if into and k in into:
+            conns = [c for c in conns if c.getToLane().getIndex() == into[k]]
+            if not conns:
+                raise PlanningError(f"road {b}: no lane of road {a} continues into its lane {into[k]}")
+        c = choose_connection(conns, direction, entry)
         from_lane, to_lane = c.getFromLane().getIndex(), c.getToLane().getIndex()
         if entry is None:
             entry = from_lane
@@ -134,10 +139,12 @@ def _check_drivable(network: RoadNetwork, plan: LanePlan, vclass: str) -> None:
                 )
 
 
-def lane_plan(network: RoadNetwork, route: Route, depart_lane: int | None = None, vclass: str = "passenger") -> LanePlan:
+def lane_plan(network: RoadNetwork, route: Route, depart_lane: int | None = None, vclass: str = "passenger",
+              into: dict[int, int] | None = None) -> LanePlan:
     """The lane plan of `route`. `depart_lane` (SUMO index on the departure road) defaults to the
     lane the first maneuver needs; a straight first junction then takes the lane needing the
-    fewest lane changes later. Raises PlanningError."""
+    fewest lane changes later. `into` {k: lane}: at junction k enter road k + 1 on that lane
+    (so lane changes are made on road k, before). Raises PlanningError."""
     first = route.roads[0]
     lanes0 = drivable_lanes(network, first, vclass)
     if not lanes0:
@@ -150,14 +157,14 @@ def lane_plan(network: RoadNetwork, route: Route, depart_lane: int | None = None
             raise PlanningError(f"departure lane {depart_lane} of road {first} is closed to vehicle class {vclass!r}")
     conns = [_connections(network, a, b, vclass) for a, b in zip(route.roads, route.roads[1:])]
     if depart_lane is not None or not conns or route.turns[0] in _RIGHT + _LEFT:
-        return _forward(network, route, depart_lane, vclass, conns)
+        return _forward(network, route, depart_lane, vclass, conns, into)
     candidates = sorted({c.getFromLane().getIndex() for c in conns[0]})
     best = None
     for lane in candidates:
         try:
-            plan = _forward(network, route, lane, vclass, conns)
+            plan = _forward(network, route, lane, vclass, conns, into)
         except PlanningError:
             continue
         if best is None or plan.num_lane_changes < best.num_lane_changes:
             best = plan
-    return best if best is not None else _forward(network, route, candidates[0], vclass, conns)
+    return best if best is not None else _forward(network, route, candidates[0], vclass, conns, into)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import weakref
 from dataclasses import dataclass
@@ -11,10 +12,10 @@ import numpy as np
 from ..errors import PlanningError
 from ..geometry import Path
 from ..network import RoadNetwork, Route, shortest_route
-from .corridor import check_corridor
+from .corridor import corridor, inside, leaves_message
 from .lanes import LanePlan, lane_plan
 from .params import PlannerParams
-from .reference import Leg, Maneuver, build_legs, fit, realize
+from .reference import LaneChangeRoomError, Leg, Maneuver, build_legs, fit, realize, shrink_turn, split_turn
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,18 +108,87 @@ def plan_route(
     """The Plan of a given route (see `plan`); `check=False` skips the corridor check."""
     if not isinstance(params, PlannerParams):
         raise TypeError(f"params must be a PlannerParams, got {type(params).__name__}")
-    lanes = lane_plan(network, route, depart_lane, params.vclass)
-    legs, joints = build_legs(network, lanes, params)
     pos = 0.0 if depart_pos is None else depart_pos
-    kept = _depart(legs, network, route.roads[0], lanes.roads[0].entry_lane, pos)
-    joints = joints[len(legs) - len(kept):]
-    fit(kept, joints, params)
-    path, maneuvers = realize(kept, joints, params, lanes)
+    into: dict[int, int] = {}  # junction k -> lane entered on road k + 1 (lane changes moved to road k)
+    while True:
+        lanes = lane_plan(network, route, depart_lane, params.vclass, into)
+        try:
+            legs, joints = build_legs(network, lanes, params)
+            kept = _depart(legs, network, route.roads[0], lanes.roads[0].entry_lane, pos)
+            joints = joints[len(legs) - len(kept):]
+            fit(kept, joints, params)
+            spans: list = []
+            path, maneuvers = realize(kept, joints, params, lanes, spans)
+            break
+        except LaneChangeRoomError as exc:
+            k = route.roads.index(exc.road)
+            if k == 0 or (k - 1) in into:
+                raise PlanningError(str(exc)) from None
+            into[k - 1] = lanes.roads[k].exit_lane
+            try:
+                lane_plan(network, route, depart_lane, params.vclass, into)
+            except PlanningError:  # the lane needed does not continue from the road before
+                raise PlanningError(str(exc)) from None
     edges = tuple(network.road(r).edge_id for r in route.roads)
     result = Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
-    if check:
-        check_corridor(network, result)
+    if not check:
+        return result
+    corr = corridor(network, route.roads, lanes.junctions)
+    bad = _off(corr, path, _CHECK_DS_M)
+    if len(bad) and _shrink_leaving_turns(corr, kept, joints, params, spans, bad):
+        spans = []
+        path, maneuvers = realize(kept, joints, params, lanes, spans)
+        result = Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
+        bad = _off(corr, path, _CHECK_DS_M)
+    if len(bad):
+        legs2, joints2 = _split_leaving_turns(kept, joints, spans, bad)
+        if legs2 is not None:
+            try:
+                fit(legs2, joints2, params)
+                spans = []
+                path2, maneuvers2 = realize(legs2, joints2, params, lanes, spans)
+                bad2 = _off(corr, path2, _CHECK_DS_M)
+                if len(bad2) and _shrink_leaving_turns(corr, legs2, joints2, params, spans, bad2):
+                    path2, maneuvers2 = realize(legs2, joints2, params, lanes)
+                    bad2 = _off(corr, path2, _CHECK_DS_M)
+            except PlanningError:
+                bad2 = bad
+            if not len(bad2):
+                return Plan(route, path2, tuple(maneuvers2), params, lanes, edges, float(pos))
+    if len(bad):
+        raise PlanningError(leaves_message(result, bad))
     return result
+
+
+_CHECK_DS_M = 0.2  # corridor check spacing along the whole path, m
+_TURN_DS_M = 0.05  # and along one turn being shrunk
+
+
+def _off(corr, path: Path, ds: float) -> np.ndarray:
+    """Arc lengths (every ds m) where `path` leaves the corridor."""
+    s, x, y, _, _ = path.sample(ds)
+    return s[~inside(corr, np.c_[x, y])]
+
+
+def _shrink_leaving_turns(corr, legs, joints, params, spans, bad) -> bool:
+    """Shrink the xc of each turn (junction, smoothing or S curve) that leaves the corridor until it
+    stays in (see reference.shrink_turn); True if any was shrunk."""
+    leaves = lambda p: len(_off(corr, p, _TURN_DS_M)) > 0  # noqa: E731
+    shrunk = False
+    for s0, s1, i in spans:
+        if np.any((bad >= s0 - _CHECK_DS_M) & (bad <= s1 + _CHECK_DS_M)):
+            shrunk |= shrink_turn(legs, joints, i, params.kappa_max, leaves)
+    return shrunk
+
+
+def _split_leaving_turns(legs, joints, spans, bad):
+    """Copies of legs and joints with each junction turn that leaves the corridor split at the
+    lanes' ends (see reference.split_turn), or (None, None) if there is none."""
+    hit = sorted({i for s0, s1, i in spans if np.any((bad >= s0 - _CHECK_DS_M) & (bad <= s1 + _CHECK_DS_M))}, reverse=True)
+    legs2, joints2 = [copy.copy(leg) for leg in legs], [copy.copy(j) for j in joints]
+    if not any([split_turn(legs2, joints2, i) for i in hit]):
+        return None, None
+    return legs2, joints2
 
 
 def plan(

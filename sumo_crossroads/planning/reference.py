@@ -281,6 +281,14 @@ def _leg_name(leg: Leg) -> str:
     return f"road {leg.road}" if leg.road is not None else f"the connector through junction {leg.junction}"
 
 
+class LaneChangeRoomError(PlanningError):
+    """The lane changes planned on `road` do not fit on it."""
+
+    def __init__(self, message: str, road: str):
+        super().__init__(message)
+        self.road = road
+
+
 class _ShortLeg(Exception):
     def __init__(self, index: int, message: str):
         super().__init__(message)
@@ -297,7 +305,9 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
             return fit_turns(legs, joints, params)
         except _ShortLeg as short:
             i = short.index
-            if not (0 < i < len(legs) - 1) or legs[i].num_lane_changes:
+            if legs[i].num_lane_changes:
+                raise LaneChangeRoomError(str(short), legs[i].road) from None
+            if not (0 < i < len(legs) - 1):
                 raise PlanningError(str(short)) from None
             a, b = legs[i - 1], legs[i + 1]
             C = _corner(a, b, t_pref)
@@ -379,9 +389,9 @@ def place_lane_changes(leg: Leg, lo: float, hi: float, params: PlannerParams) ->
         else:
             gap, length = 0.0, room / m
             if length < leg.lane_change_min - _EPS:
-                raise PlanningError(
+                raise LaneChangeRoomError(
                     f"road {leg.road}: {max(room, 0.0):.2f} m of straight lane for {m} lane change(s), each needing "
-                    f"at least {leg.lane_change_min:.2f} m (kappa_max = {params.kappa_max} 1/m)"
+                    f"at least {leg.lane_change_min:.2f} m (kappa_max = {params.kappa_max} 1/m)", leg.road
                 )
     start = hi - m * (length + gap)
     return [(start + k * (length + gap), length) for k in range(m)]
@@ -410,8 +420,10 @@ def _peak(primitives) -> float:
     return max(max(abs(p.kappa_start), abs(p.kappa_end)) for p in primitives)
 
 
-def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: LanePlan) -> tuple[Path, list[Maneuver]]:
-    """The Path through the fitted legs and joints, and its maneuvers."""
+def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: LanePlan,
+            spans: list | None = None) -> tuple[Path, list[Maneuver]]:
+    """The Path through the fitted legs and joints, and its maneuvers; `spans` (if given) gets
+    (s_start, s_end, joint index) of each joint's turn."""
     kappa_max = params.kappa_max
     prims: list = []
     out: list[Maneuver] = []
@@ -495,6 +507,73 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
             where = f"junction {jout.junction}" if jout.junction else f"road {jout.road}"
             raise PlanningError(f"{where}: turn: {exc}") from None
         heading += d
+        if spans is not None:
+            spans.append((s, s + p.length, i))
         emit(jout.kind, jout.road, jout.junction, ends[i][1], ends[i + 1][0], p.primitives)
         pose = p.end_pose
     return Path(start, prims), out
+
+
+
+def joint_turn(legs: list[Leg], joints: list[Joint], i: int, T: float, kappa_max: float) -> Path:
+    """The turn of joints[i] alone, T m from its corner (as realize places it), with the straight
+    pieces between it and the ends of the lanes it joins (the parts of the path its T moves)."""
+    a, b, joint = legs[i], legs[i + 1], joints[i]
+    t_a, t_b = min(a.raw_end, a.t1 - T), max(b.raw_start, b.t0 + T)
+    q = a.point(t_a, -1)
+    start = Pose(float(q[0]), float(q[1]), a.angle)
+    pieces = [Line(a.t1 - T - t_a)] if a.t1 - T - t_a > _EPS else []
+    pose = Path(start, pieces).end_pose if pieces else start
+    pieces += list(turn(pose, joint.deflection, T * math.cos(_half(joint.deflection)), kappa_max).primitives)
+    if t_b - (b.t0 + T) > _EPS:
+        pieces.append(Line(t_b - b.t0 - T))
+    return Path(start, pieces)
+
+
+def shrink_turn(legs: list[Leg], joints: list[Joint], i: int, kappa_max: float, leaves,
+                scan: int = 8, steps: int = 8) -> bool:
+    """Shrink joints[i].T (so its xc) towards the floor sin(delta) / kappa_max (exclusive) to the
+    largest T whose turn does not leave the corridor (`leaves(path)`, see joint_turn): a scan of
+    `scan` values from T down to the floor, then bisection between the first clean one and the
+    one above it. False (T unchanged) when no scanned value is clean."""
+    joint = joints[i]
+    floor, top = joint.T_min, joint.T
+    if not (0.0 < floor < top):
+        return False
+    grid = np.linspace(top, floor, scan + 1)[1:]
+    bad = top
+    for good in grid:
+        if not leaves(joint_turn(legs, joints, i, float(good), kappa_max)):
+            break
+        bad = float(good)
+    else:
+        return False
+    good = float(good)
+    for _ in range(steps):
+        mid = 0.5 * (good + bad)
+        if leaves(joint_turn(legs, joints, i, mid, kappa_max)):
+            bad = mid
+        else:
+            good = mid
+    joint.T = good
+    return True
+
+
+def split_turn(legs: list[Leg], joints: list[Joint], i: int) -> bool:
+    """Replace the junction turn joints[i] (at the corner of the lanes' end lines) by a straight
+    connector from the end of the incoming lane to the start of the outgoing one with a turn at
+    each end (for corners that lie off the junction). Edits the lists in place; T not fitted.
+    False when joints[i] is no junction turn between two road legs."""
+    a, b, joint = legs[i], legs[i + 1], joints[i]
+    if joint.kind != "turn" or a.road is None or b.road is None:
+        return False
+    A, B = a.point(a.raw_end, -1), b.point(b.raw_start, 0)
+    u, length = _unit(B - A)
+    if length < 2.0 * _COLLINEAR_M:
+        return False
+    c = Leg(A, u, None, (), (0.0,), 0.0, length, junction=joint.junction)
+    a.t1, b.t0 = a.raw_end, b.raw_start
+    d_a, d_b = _wrap(c.angle - a.angle), _wrap(b.angle - c.angle)
+    legs.insert(i + 1, c)
+    joints[i:i + 1] = [Joint("turn", d if abs(d) >= _COLLINEAR_RAD else 0.0, None, joint.junction) for d in (d_a, d_b)]
+    return True

@@ -1,0 +1,155 @@
+"""Planning success rate per network: random routable (origin, destination) road pairs, each either
+planned with the path properties of tests/planning_properties.check_plan or refused with a
+PlanningError, tallied by reason. Networks: generated grids, netgenerate --spider networks and
+SUMO's example networks (the installed sumo package's tools/game folder).
+
+    /work/venv/bin/python tools/planning_success.py                 # 200 pairs each, seed 7
+    /work/venv/bin/python tools/planning_success.py --pairs 50 --network A10KW/osm.net.xml
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import re
+import subprocess
+import sys
+import tempfile
+from collections import Counter
+from pathlib import Path
+
+import sumolib
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from planning_properties import check_plan  # noqa: E402
+
+from sumo_crossroads.errors import NoRouteError, PlanningError  # noqa: E402
+from sumo_crossroads.network import build_grid, load_network  # noqa: E402
+from sumo_crossroads.planning import plan  # noqa: E402
+from sumo_crossroads.planning.lanes import drivable_lanes  # noqa: E402
+
+EXAMPLES = ("cross/cross.net.xml", "grid6/grid6.net.xml", "square/square.net.xml", "kuehne/kuehne.net.xml",
+            "DRT/osm.net.xml", "A10KW/osm.net.xml")
+SPIDERS = ((5, 3), (7, 2))
+
+_REASONS = (  # (pattern in the PlanningError message, reason)
+    ("leaves the lanes", "path left the lanes"),
+    ("too short", "road too short"),
+    ("of straight lane for", "road too short"),
+    ("no straight stretch", "lanes not parallel"),
+    ("without turning around", "no allowed route"),
+    ("turnarounds are not planned", "turns around"),
+    ("hairpin", "hairpin"),
+    ("may not use", "lane closed to the class"),
+    ("connects to road", "no connection for the class"),
+    ("departure position", "departure"),
+)
+
+
+def reason(message: str) -> str:
+    """A short failure category for a PlanningError message."""
+    for pattern, name in _REASONS:
+        if pattern in message:
+            return name
+    return re.sub(r"[-\w.#:]+ ", "", message, count=1)[:60]
+
+
+def sumo_examples() -> Path:
+    import sumo
+
+    return Path(os.path.dirname(sumo.__file__)) / "tools" / "game"
+
+
+def spider(out_dir: Path, arms: int, circles: int) -> Path:
+    out = out_dir / f"spider{arms}x{circles}.net.xml"
+    subprocess.run(
+        [sumolib.checkBinary("netgenerate"), "--spider", f"--spider.arm-number={arms}",
+         f"--spider.circle-number={circles}", "--spider.space-radius=80", "--default.lanenumber=2",
+         "--no-turnarounds", "-o", str(out)],
+        check=True, capture_output=True, timeout=120,
+    )
+    return out
+
+
+def networks(out_dir: Path) -> dict:
+    """name -> network file for the whole sweep."""
+    nets = {"grid 3x5": build_grid(out_dir / "g35", 3, 5),
+            "grid 2x2, 3 lanes, 60 m": build_grid(out_dir / "g22", 2, 2, length=60.0, lanes=3)}
+    for arms, circles in SPIDERS:
+        nets[f"spider {arms} arms x {circles} circles"] = spider(out_dir, arms, circles)
+    for rel in EXAMPLES:
+        nets[rel.split("/")[0] + ("/osm" if rel.endswith("osm.net.xml") else "")] = sumo_examples() / rel
+    return nets
+
+
+def sweep(network, pairs: int, seed: int) -> dict:
+    """{'planned', 'failed', 'reasons': Counter, 'broken': [...]} over `pairs` routable pairs;
+    'broken' lists routes that raised anything else or planned a path without the properties."""
+    rng = random.Random(seed)
+    names = sorted(r for r in network.roads if drivable_lanes(network, r))
+    planned = failed = 0
+    reasons: Counter = Counter()
+    broken = []
+    while planned + failed + len(broken) < pairs:
+        origin, destination = rng.sample(names, 2)
+        try:
+            p = plan(network, origin, destination)
+        except NoRouteError:
+            continue
+        except PlanningError as exc:
+            failed += 1
+            reasons[reason(str(exc))] += 1
+            continue
+        except Exception as exc:  # noqa: BLE001 - reported as a defect, not a refusal
+            broken.append(f"{origin}->{destination}: {type(exc).__name__}: {exc}")
+            continue
+        try:
+            check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+        except AssertionError as exc:
+            broken.append(f"{origin}->{destination}: property: {str(exc)[:200]}")
+            continue
+        planned += 1
+    return {"planned": planned, "failed": failed, "reasons": reasons, "broken": broken}
+
+
+def run(pairs: int = 200, seed: int = 7, only: tuple[str, ...] = ()) -> dict:
+    """name -> sweep result for each network (all, or those whose name contains one of `only`)."""
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, path in networks(Path(tmp)).items():
+            if only and not any(o in name or o in str(path) for o in only):
+                continue
+            out[name] = sweep(load_network(path), pairs, seed)
+    return out
+
+
+def table(results: dict) -> str:
+    lines = [f"{'network':<30} {'success':>8}  failures by reason"]
+    for name, r in results.items():
+        total = r["planned"] + r["failed"] + len(r["broken"])
+        rate = 100.0 * r["planned"] / total if total else 0.0
+        why = ", ".join(f"{k} {v}" for k, v in r["reasons"].most_common())
+        if r["broken"]:
+            why += f"; BROKEN {len(r['broken'])}"
+        lines.append(f"{name:<30} {rate:7.1f}%  {why}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=int, default=200, help="routable pairs per network (default 200)")
+    parser.add_argument("--seed", type=int, default=7, help="random seed of the pairs (default 7)")
+    parser.add_argument("--network", action="append", default=[],
+                        help="only networks whose name or file contains this (repeatable)")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    args = parser.parse_args()
+    res = run(args.pairs, args.seed, tuple(args.network))
+    if args.json:
+        print(json.dumps({k: {**v, "reasons": dict(v["reasons"])} for k, v in res.items()}, indent=2))
+    else:
+        print(table(res))
+        for name, r in res.items():
+            for b in r["broken"][:5]:
+                print(f"broken on {name}: {b}")
