@@ -290,7 +290,7 @@ def table(out: dict, command: str) -> str:
         r = out["cosim_runs"][n]
         tgt = out["targets"].get(f"cosim_overhead[{n}]")
         met = ("yes" if tgt["met"] else "NO") if tgt else ""
-        rng = f"{_fmt(s['min'])}-{_fmt(s['max'])}" if s["n"] > 1 else "n=1"
+        rng = f"{s['min']:.3f}-{s['max']:.3f}" if s["n"] > 1 else "n=1"
         lines.append(f"| ego overhead, {n} background vehicles | {ratio:.3f} | {rng} | {tgt['target'] if tgt else ''} "
                      f"| {met} | ego run {r['ego_loop_s']['median']:.2f} s / SUMO-driven {r['sumo_driven_loop_s']['median']:.2f} s, "
                      f"{r['steps'][0]} steps ({r['ego_overhead_us_per_step']:.0f} us/step) |")
