@@ -70,6 +70,11 @@ class PaperModel:
         a = theta + phi
         return v * np.cos(a), v * np.sin(a), (2.0 * v / self.wheelbase_m) * np.sin(phi)  # Eq. 8
 
+    def f_scalar(self, theta: float, phi: float, v: float) -> tuple[float, float, float]:
+        """`f` on Python floats (the per-step plant)."""
+        a = theta + phi
+        return v * math.cos(a), v * math.sin(a), (2.0 * v / self.wheelbase_m) * math.sin(phi)
+
     def curvature(self, phi):
         return 2.0 * np.sin(phi) / self.wheelbase_m
 
@@ -98,6 +103,10 @@ class BicycleModel:
 
     def f(self, theta, phi, v):
         return v * np.cos(theta), v * np.sin(theta), v * np.tan(phi) / self.wheelbase_m
+
+    def f_scalar(self, theta: float, phi: float, v: float) -> tuple[float, float, float]:
+        """`f` on Python floats (the per-step plant)."""
+        return v * math.cos(theta), v * math.sin(theta), v * math.tan(phi) / self.wheelbase_m
 
     def curvature(self, phi):
         return np.tan(phi) / self.wheelbase_m  # Eq. 10
@@ -162,26 +171,28 @@ def rk4_step(model, state, phi, v, T, actuator: ActuatorParams | None = None, ph
     steering angle is a fourth state following phi with a first-order lag and a rate limit, and
     ((x, y, theta), phi_actual_new) is returned.
     """
-    if actuator is None:
-        def g(z):
-            return np.array(model.f(z[2], phi, v))
+    if actuator is None:  # f depends on theta only: RK4 on floats, 4 evaluations
+        x, y, th = float(state[0]), float(state[1]), float(state[2])
+        phi, v, f = float(phi), float(v), model.f_scalar
+        dx1, dy1, dt1 = f(th, phi, v)
+        dx2, dy2, dt2 = f(th + 0.5 * T * dt1, phi, v)
+        dx3, dy3, dt3 = f(th + 0.5 * T * dt2, phi, v)
+        dx4, dy4, dt4 = f(th + T * dt3, phi, v)
+        c = T / 6.0
+        return np.array((x + c * (dx1 + 2.0 * dx2 + 2.0 * dx3 + dx4), y + c * (dy1 + 2.0 * dy2 + 2.0 * dy3 + dy4),
+                         th + c * (dt1 + 2.0 * dt2 + 2.0 * dt3 + dt4)))
+    tau, rate = actuator.time_constant_s, actuator.rate_limit_rad_s
 
-        z = np.asarray(state, dtype=float)
-    else:
-        tau, rate = actuator.time_constant_s, actuator.rate_limit_rad_s
+    def g(z):
+        dx, dy, dth = model.f(z[2], z[3], v)
+        return np.array([dx, dy, dth, min(max((phi - z[3]) / tau, -rate), rate)])
 
-        def g(z):
-            dx, dy, dth = model.f(z[2], z[3], v)
-            return np.array([dx, dy, dth, min(max((phi - z[3]) / tau, -rate), rate)])
-
-        z = np.array([*state, phi if phi_actual is None else phi_actual], dtype=float)
+    z = np.array([*state, phi if phi_actual is None else phi_actual], dtype=float)
     k1 = g(z)
     k2 = g(z + 0.5 * T * k1)
     k3 = g(z + 0.5 * T * k2)
     k4 = g(z + T * k3)
     z = z + (T / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    if actuator is None:
-        return z
     return z[:3], float(z[3])
 
 
