@@ -27,6 +27,22 @@ def distance_to_polyline(points: np.ndarray, poly: np.ndarray) -> tuple[np.ndarr
     return dist[np.arange(len(points)), k], np.arctan2(d[k, 1], d[k, 0])
 
 
+def start_heading_error(poly: np.ndarray, point: np.ndarray, theta: float, within: float = 1.0) -> float:
+    """|theta - lane direction| (rad) at the polyline's point nearest `point`, where the lane's
+    direction is any within the range of its segments' directions over the next `within` m
+    (SUMO leaves few-centimetre stubs a few degrees off at lane ends, which a path may follow or not)."""
+    seg = np.hypot(*np.diff(poly, axis=0).T)
+    cum = np.r_[0.0, np.cumsum(seg)]
+    a, d = poly[:-1], np.diff(poly, axis=0)
+    t = np.clip(((point - a) * d).sum(axis=1) / np.maximum(seg**2, 1e-18), 0.0, 1.0)
+    k = int(np.argmin(np.hypot(*(a + t[:, None] * d - point).T)))
+    s0 = min(cum[k] + t[k] * seg[k], cum[-1] - within)
+    near = (cum[1:] > s0) & (cum[:-1] < s0 + within)
+    near[k] = True
+    diff = np.remainder(theta - np.arctan2(d[near, 1], d[near, 0]) + math.pi, 2 * math.pi) - math.pi
+    return 0.0 if diff.min() <= 0.0 <= diff.max() else float(np.abs(diff).min())
+
+
 def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e-6) -> None:
     """Assert the planned path's properties: curvature bounded and continuous, starts on the
     departure lane, ends at the end of a lane of the destination road, stays on the route's lanes
@@ -49,9 +65,10 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     roads = plan.route.roads
     first = net.getEdge(network.road(roads[0]).edge_id).getLane(plan.lane_plan.roads[0].entry_lane)
     start = np.array([[x[0], y[0]]])
-    dist, direction = distance_to_polyline(start, _polyline(first))
+    dist, _ = distance_to_polyline(start, _polyline(first))
     assert dist[0] <= on_lane_tol, dist
-    assert abs(math.remainder(theta[0] - direction[0], 2 * math.pi)) <= max(heading_tol, 1e-9)
+    err = start_heading_error(_polyline(first), start[0], theta[0])
+    assert err <= max(heading_tol, 1e-9), (theta[0], err)
     last_lanes = net.getEdge(network.road(roads[-1]).edge_id).getLanes()
     end = np.array([x[-1], y[-1]])
     assert min(math.dist(end, _polyline(lane)[-1]) for lane in last_lanes) <= on_lane_tol

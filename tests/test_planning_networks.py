@@ -117,3 +117,90 @@ def test_spider_turns_at_other_angles(networks):
                 deflections.add(round(abs(theta[1] - theta[0]), 2))
                 assert m.peak_kappa <= p.params.kappa_max + 1e-12
     assert any(abs(d - 1.5708) > 0.1 for d in deflections), deflections
+
+
+def test_shrink_turn_takes_the_largest_clean_xc_above_the_floor():
+    """shrink_turn on a 90 degree corner with a corridor of radius R around the corner: the turn
+    then starts and ends at most R from the corner, so the largest clean T is R (T = xc / cos 45)."""
+    import math
+
+    import numpy as np
+
+    from sumo_crossroads.planning.reference import Joint, Leg, joint_turn, shrink_turn
+
+    kappa_max = 0.2
+    corner = np.array([50.0, 0.0])
+
+    def legs_and_joints():
+        a = Leg(np.array([0.0, 0.0]), np.array([1.0, 0.0]), "a", (0,), (0.0,), 0.0, 50.0)
+        b = Leg(corner.copy(), np.array([0.0, 1.0]), "b", (0,), (0.0,), 0.0, 50.0)
+        c = math.cos(math.pi / 4)
+        j = Joint("turn", math.pi / 2, None, "J", T=5.0 / c, T_min=1.001 * math.sin(math.pi / 4) / kappa_max / c)
+        return [a, b], [j]
+
+    for radius in (6.0, 5.2, 7.0):
+        legs, joints = legs_and_joints()
+
+        def leaves(path):
+            _, x, y, _, _ = path.sample(0.05)
+            return bool(np.hypot(x - corner[0], y - corner[1]).max() > radius)
+
+        assert shrink_turn(legs, joints, 0, kappa_max, leaves)
+        T = joints[0].T
+        assert joints[0].T_min < T <= radius and radius - T < 0.02, (radius, T)
+        turn = joint_turn(legs, joints, 0, T, kappa_max)
+        assert not leaves(turn) and max(abs(p.kappa_end) for p in turn.primitives) <= kappa_max + 1e-12
+    legs, joints = legs_and_joints()
+    before = joints[0].T
+    assert not shrink_turn(legs, joints, 0, kappa_max, lambda p: True)  # nothing clean: unchanged
+    assert joints[0].T == before
+
+
+def test_junction_turn_whose_corner_is_off_the_junction_goes_through_it(networks):
+    """grid6: the incoming and outgoing lane lines of a partial left turn meet inside the incoming
+    lane and their corner's turn cuts the lane's edge; the turn is split at the lanes' ends."""
+    from sumo_crossroads.network import shortest_route
+    from sumo_crossroads.planning import PlannerParams
+
+    network = networks["grid6/grid6.net.xml"]
+    p = plan(network, "bottom_in", "0/0toleft0", PlannerParams(reroutes=0))
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+    assert p.route.roads == shortest_route(network, "bottom_in", "0/0toleft0").roads
+    first = [m for m in p.maneuvers if m.junction == p.lane_plan.junctions[0].junction]
+    assert [m.kind for m in first].count("turn") == 2
+
+
+def test_lane_change_moves_before_a_road_too_short_for_it(networks):
+    """A10KW: road 253109040 (8.8 m) cannot hold the lane change the turn after it needs; the
+    change is made on the road before, whose lane continues into the needed lane."""
+    from sumo_crossroads.planning import PlannerParams
+
+    network = networks["A10KW/osm.net.xml"]
+    p = plan(network, "151495018", "253109044", PlannerParams(reroutes=0))
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+    roads = {r.road: r for r in p.lane_plan.roads}
+    short = roads["253109040"]
+    k = p.route.roads.index("253109040")
+    before = p.lane_plan.roads[k - 1]
+    assert short.entry_lane == short.exit_lane and before.exit_lane != before.entry_lane
+    assert p.lane_plan.junctions[k - 1].to_lane == short.exit_lane
+    changes = [m.road for m in p.maneuvers if m.kind == "lane_change"]
+    assert "253109040" not in changes and before.road in changes
+
+
+def test_reroute_around_a_turn_that_cannot_stay_on_the_lanes(networks):
+    """spider 5 x 3: the shortest route's 126 degree turn at B4 cannot be driven within kappa_max
+    on the lanes; plan() takes the shortest route avoiding it, or raises with reroutes=0."""
+    from sumo_crossroads.network import shortest_route
+    from sumo_crossroads.planning import PlannerParams
+
+    network = networks["spider 5 arms"]
+    shortest = shortest_route(network, "A1B4", "A1B5")
+    with pytest.raises(PlanningError, match="leaves the lanes .* junction B4"):
+        plan(network, "A1B4", "A1B5", PlannerParams(reroutes=0))
+    p = plan(network, "A1B4", "A1B5")
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+    assert ("A1B4", shortest.roads[1]) not in set(zip(p.route.roads, p.route.roads[1:]))
+    assert p.route.cost >= shortest.cost
+    with pytest.raises(ValueError, match="reroutes"):
+        PlannerParams(reroutes=-1)

@@ -27,7 +27,7 @@ from planning_properties import check_plan  # noqa: E402
 
 from sumo_crossroads.errors import NoRouteError, PlanningError  # noqa: E402
 from sumo_crossroads.network import build_grid, load_network  # noqa: E402
-from sumo_crossroads.planning import plan  # noqa: E402
+from sumo_crossroads.planning import PlannerParams, plan  # noqa: E402
 from sumo_crossroads.planning.lanes import drivable_lanes  # noqa: E402
 
 EXAMPLES = ("cross/cross.net.xml", "grid6/grid6.net.xml", "square/square.net.xml", "kuehne/kuehne.net.xml",
@@ -84,7 +84,7 @@ def networks(out_dir: Path) -> dict:
     return nets
 
 
-def sweep(network, pairs: int, seed: int) -> dict:
+def sweep(network, pairs: int, seed: int, params: PlannerParams = PlannerParams()) -> dict:
     """{'planned', 'failed', 'reasons': Counter, 'broken': [...]} over `pairs` routable pairs;
     'broken' lists routes that raised anything else or planned a path without the properties."""
     rng = random.Random(seed)
@@ -95,7 +95,7 @@ def sweep(network, pairs: int, seed: int) -> dict:
     while planned + failed + len(broken) < pairs:
         origin, destination = rng.sample(names, 2)
         try:
-            p = plan(network, origin, destination)
+            p = plan(network, origin, destination, params)
         except NoRouteError:
             continue
         except PlanningError as exc:
@@ -114,14 +114,14 @@ def sweep(network, pairs: int, seed: int) -> dict:
     return {"planned": planned, "failed": failed, "reasons": reasons, "broken": broken}
 
 
-def run(pairs: int = 200, seed: int = 7, only: tuple[str, ...] = ()) -> dict:
+def run(pairs: int = 200, seed: int = 7, only: tuple[str, ...] = (), reroutes: int = PlannerParams().reroutes) -> dict:
     """name -> sweep result for each network (all, or those whose name contains one of `only`)."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, path in networks(Path(tmp)).items():
             if only and not any(o in name or o in str(path) for o in only):
                 continue
-            out[name] = sweep(load_network(path), pairs, seed)
+            out[name] = sweep(load_network(path), pairs, seed, PlannerParams(reroutes=reroutes))
     return out
 
 
@@ -143,9 +143,11 @@ if __name__ == "__main__":
     parser.add_argument("--seed", type=int, default=7, help="random seed of the pairs (default 7)")
     parser.add_argument("--network", action="append", default=[],
                         help="only networks whose name or file contains this (repeatable)")
+    parser.add_argument("--reroutes", type=int, default=PlannerParams().reroutes,
+                        help="PlannerParams.reroutes: other routes plan() may try (default %(default)s; 0: none)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = parser.parse_args()
-    res = run(args.pairs, args.seed, tuple(args.network))
+    res = run(args.pairs, args.seed, tuple(args.network), args.reroutes)
     if args.json:
         print(json.dumps({k: {**v, "reasons": dict(v["reasons"])} for k, v in res.items()}, indent=2))
     else:

@@ -42,6 +42,9 @@ def register(subparsers) -> None:
                         f"(default {_DEFAULTS.lane_change_gap:g})")
     p.add_argument("--kappa-max", type=float, default=_DEFAULTS.kappa_max, metavar="1/M",
                    help=f"curvature bound |kappa| <= kappa_max, 1/m (default {_DEFAULTS.kappa_max:g})")
+    p.add_argument("--reroutes", type=int, default=_DEFAULTS.reroutes, metavar="N",
+                   help="other routes to try when the shortest one's path does not fit at a junction or on a road "
+                        f"(default {_DEFAULTS.reroutes}; 0: only the shortest route)")
     p.add_argument("--ds", type=float, default=0.1, metavar="M", help="sample spacing in --out, m (default 0.1)")
     p.set_defaults(func=_cmd_plan)
 
@@ -74,6 +77,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         lane_change_length=args.lane_change_length,
         lane_change_gap=args.lane_change_gap,
         kappa_max=args.kappa_max,
+        reroutes=args.reroutes,
     )
     network = load_network(args.net)
     result = plan(network, args.origin, args.destination, params, args.depart_pos, args.depart_lane)

@@ -40,7 +40,7 @@ def corridor(network, roads, junctions) -> tuple[list, list]:
 def inside(corr: tuple[list, list], pts: np.ndarray) -> np.ndarray:
     """For each point (n, 2): inside a junction polygon of the corridor or within a lane's strip."""
     polygons, strips = corr
-    x, y = pts[:, 0], pts[:, 1]
+    x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
     ok = np.zeros(len(pts), bool)
     for shape in polygons:
         (x0, y0), (x1, y1) = shape.min(axis=0) - _MARGIN_M, shape.max(axis=0) + _MARGIN_M

@@ -13,13 +13,15 @@ class PlannerParams:
     lane_change_length: longitudinal length of one lane change, m; lane_change_gap: straight line
     between consecutive lane changes and after the last one before the turn, m (shrunk to 0 on a
     short road before the lane changes are shortened); kappa_max: curvature bound, 1/m;
-    vclass: the SUMO vehicle class whose lanes may be driven."""
+    vclass: the SUMO vehicle class whose lanes may be driven; reroutes: how many other routes plan()
+    tries when a route's path cannot be planned at one of its junctions or roads (0: none)."""
 
     turn_xc: float = 5.0
     lane_change_length: float = 15.0
     lane_change_gap: float = 5.0
     kappa_max: float = 0.2
     vclass: str = "passenger"
+    reroutes: int = 4
 
     def __post_init__(self) -> None:
         for name in ("turn_xc", "lane_change_length", "kappa_max"):
@@ -33,6 +35,8 @@ class PlannerParams:
         object.__setattr__(self, "lane_change_gap", float(gap))
         if not (isinstance(self.vclass, str) and self.vclass):
             raise ValueError(f"PlannerParams.vclass must be a SUMO vehicle class name, got {self.vclass!r}")
+        if not (isinstance(self.reroutes, int) and not isinstance(self.reroutes, bool) and self.reroutes >= 0):
+            raise ValueError(f"PlannerParams.reroutes must be an integer >= 0, got {self.reroutes!r}")
 
     def to_json_dict(self) -> dict:
         return asdict(self)

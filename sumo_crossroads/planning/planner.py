@@ -15,7 +15,7 @@ from ..network import RoadNetwork, Route, shortest_route
 from .corridor import corridor, inside, leaves_message
 from .lanes import LanePlan, lane_plan
 from .params import PlannerParams
-from .reference import LaneChangeRoomError, Leg, Maneuver, build_legs, fit, realize, shrink_turn, split_turn
+from .reference import LaneChangeRoomError, Leg, Maneuver, PlanningAt, build_legs, fit, realize, shrink_turn, split_turn
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,12 +123,12 @@ def plan_route(
         except LaneChangeRoomError as exc:
             k = route.roads.index(exc.road)
             if k == 0 or (k - 1) in into:
-                raise PlanningError(str(exc)) from None
+                raise PlanningAt(str(exc), exc.road) from None
             into[k - 1] = lanes.roads[k].exit_lane
             try:
                 lane_plan(network, route, depart_lane, params.vclass, into)
             except PlanningError:  # the lane needed does not continue from the road before
-                raise PlanningError(str(exc)) from None
+                raise PlanningAt(str(exc), exc.road) from None
     edges = tuple(network.road(r).edge_id for r in route.roads)
     result = Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
     if not check:
@@ -156,7 +156,8 @@ def plan_route(
             if not len(bad2):
                 return Plan(route, path2, tuple(maneuvers2), params, lanes, edges, float(pos))
     if len(bad):
-        raise PlanningError(leaves_message(result, bad))
+        near = next((m for m in result.maneuvers if m.s_start <= bad[0] <= m.s_end), None)
+        raise PlanningAt(leaves_message(result, bad), near and near.road, near and near.junction)
     return result
 
 
@@ -205,13 +206,47 @@ def plan(
     destination road. `depart_lane` (SUMO index) defaults to the lane the first maneuver needs.
     The path is checked to stay on its roads' lanes and in its junctions (skip with `check=False`).
     Where the shortest route turns around or uses lanes closed to `params.vclass`, the shortest
-    one that does neither is taken.
-    Raises UnknownRoadError, NoRouteError or PlanningError."""
+    one that does neither is taken; where its path cannot be planned at a junction or on a road
+    (a turn or lane change that does not fit within kappa_max on the lanes), the shortest route
+    avoiding that junction's turn or that road's turns is tried, up to `params.reroutes` times
+    (not for a failure on the departure road when `depart_pos` or `depart_lane` is given).
+    Raises UnknownRoadError, NoRouteError or PlanningError (the first route's reason)."""
     route = shortest_route(network, origin, destination)
     allowed = _drivable_arcs(network, params.vclass)
     if any((a, b) not in allowed for a, b in zip(route.roads, route.roads[1:])):
         route = _drivable_route(network, origin, destination, params.vclass)
-    return plan_route(network, route, params, depart_pos, depart_lane, check)
+    avoid: set = set()
+    first, tried = None, 0
+    while True:
+        try:
+            return plan_route(network, route, params, depart_pos, depart_lane, check)
+        except PlanningAt as exc:
+            first = first or exc
+            if tried == params.reroutes:
+                break
+            if exc.road == origin and (depart_pos is not None or depart_lane is not None):
+                break  # the departure asked for leaves no room: not a matter of the route
+            arcs = _arcs_at(network, route, exc) - avoid
+            if not arcs:
+                break
+            avoid |= arcs
+            try:
+                route = _drivable_route(network, origin, destination, params.vclass, avoid)
+            except PlanningError:
+                break
+            tried += 1
+    raise PlanningError(f"{first} (and {tried} other route(s) avoiding it failed too)" if tried else str(first)) from None
+
+
+def _arcs_at(network: RoadNetwork, route: Route, exc: PlanningAt) -> set:
+    """The arcs (road, next road) of `route` at the junction or road where `exc` is located."""
+    arcs = set()
+    for k, (a, b) in enumerate(zip(route.roads, route.roads[1:])):
+        if exc.road is not None and exc.road in (a, b):
+            arcs.add((a, b))
+        if exc.junction is not None and exc.junction == network.net.getEdge(network.road(a).edge_id).getToNode().getID():
+            arcs.add((a, b))
+    return arcs
 
 
 _ARCS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
@@ -234,12 +269,13 @@ def _drivable_arcs(network: RoadNetwork, vclass: str) -> frozenset:
     return per_net[vclass]
 
 
-def _drivable_route(network: RoadNetwork, origin: str, destination: str, vclass: str) -> Route:
-    """The shortest route over connections `vclass` may drive that never turns around."""
+def _drivable_route(network: RoadNetwork, origin: str, destination: str, vclass: str, avoid=frozenset()) -> Route:
+    """The shortest route over connections `vclass` may drive that never turns around (nor takes
+    an arc of `avoid`)."""
     import networkx as nx
 
     graph, arcs = network.graph, _drivable_arcs(network, vclass)
-    view = nx.subgraph_view(graph, filter_edge=lambda a, b: (a, b) in arcs)
+    view = nx.subgraph_view(graph, filter_edge=lambda a, b: (a, b) in arcs and (a, b) not in avoid)
     try:
         cost, roads = nx.bidirectional_dijkstra(view, origin, destination, weight="weight")
     except nx.NetworkXNoPath:

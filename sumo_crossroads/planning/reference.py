@@ -192,9 +192,9 @@ def _road_legs(network, rl: RoadLanes, params: PlannerParams, cache: dict) -> li
             if best is None or hi - lo > best[5] - best[4]:
                 best = cand
     if best is None:
-        raise PlanningError(
+        raise LaneChangeRoomError(
             f"road {rl.road}: no straight stretch where lanes {rl.entry_lane} to {rl.exit_lane} run parallel "
-            "for the lane changes"
+            "for the lane changes", rl.road
         )
     i, u, length, offsets, lo, hi, j_entry, t_entry = best
     widths = [b - a for a, b in zip(offsets, offsets[1:] + (0.0,))]
@@ -281,12 +281,20 @@ def _leg_name(leg: Leg) -> str:
     return f"road {leg.road}" if leg.road is not None else f"the connector through junction {leg.junction}"
 
 
-class LaneChangeRoomError(PlanningError):
+class PlanningAt(PlanningError):
+    """A PlanningError located on a road or in a junction of the route (`road`, `junction`: names
+    or None), so that the planner can look for a route avoiding it."""
+
+    def __init__(self, message: str, road: str | None = None, junction: str | None = None):
+        super().__init__(message)
+        self.road, self.junction = road, junction
+
+
+class LaneChangeRoomError(PlanningAt):
     """The lane changes planned on `road` do not fit on it."""
 
     def __init__(self, message: str, road: str):
-        super().__init__(message)
-        self.road = road
+        super().__init__(message, road=road)
 
 
 class _ShortLeg(Exception):
@@ -308,11 +316,11 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
             if legs[i].num_lane_changes:
                 raise LaneChangeRoomError(str(short), legs[i].road) from None
             if not (0 < i < len(legs) - 1):
-                raise PlanningError(str(short)) from None
+                raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
             a, b = legs[i - 1], legs[i + 1]
             C = _corner(a, b, t_pref)
             if C is None:
-                raise PlanningError(str(short)) from None
+                raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
             ja, jb = joints[i - 1], joints[i]
             first = next((j for j in (ja, jb) if j.kind == "turn"), None) or next(
                 (j for j in (ja, jb) if j.kind == "s_curve"), ja)
@@ -334,7 +342,8 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
             continue
         if delta >= 0.5 * math.pi - 1e-6:
             where = f"junction {j.junction}" if j.junction else f"road {j.road}"
-            raise PlanningError(f"{where}: a deflection of {math.degrees(j.deflection):.1f} degrees (a hairpin) cannot be turned")
+            raise PlanningAt(f"{where}: a deflection of {math.degrees(j.deflection):.1f} degrees (a hairpin) cannot be turned",
+                             j.road, j.junction)
         c = math.cos(delta)
         j.T = params.turn_xc / c
         j.T_min = _XC_MARGIN * math.sin(delta) / kappa_max / c
@@ -481,7 +490,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
             try:
                 p = lane_change(pose, w, length, kappa_max)
             except GeometryError as exc:
-                raise PlanningError(f"road {leg.road}: lane change: {exc}") from None
+                raise PlanningAt(f"road {leg.road}: lane change: {exc}", leg.road) from None
             emit("lane_change", leg.road, None, here, (leg.road, leg.lanes[lane_k + 1]), p.primitives)
             pose = p.end_pose
             lane_k += 1
@@ -505,7 +514,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
             p = turn(pose, d, xc, kappa_max)
         except GeometryError as exc:
             where = f"junction {jout.junction}" if jout.junction else f"road {jout.road}"
-            raise PlanningError(f"{where}: turn: {exc}") from None
+            raise PlanningAt(f"{where}: turn: {exc}", jout.road, jout.junction) from None
         heading += d
         if spans is not None:
             spans.append((s, s + p.length, i))
