@@ -5,40 +5,19 @@ raises PlanningError with a reason; nothing else."""
 
 from __future__ import annotations
 
-import os
 import random
-import subprocess
-from pathlib import Path
 
 import pytest
-import sumolib
 
 from planning_properties import check_plan
 from sumo_crossroads.errors import NoRouteError, PlanningError
-from sumo_crossroads.network import build_grid, load_network
+from sumo_crossroads.network import build_grid, build_spider, load_network, sumo_example_networks
 from sumo_crossroads.planning import plan
 from sumo_crossroads.planning.lanes import drivable_lanes
 
 
-def _sumo_examples() -> Path:
-    import sumo
-
-    return Path(os.path.dirname(sumo.__file__)) / "tools" / "game"
-
-
 EXAMPLES = ["cross/cross.net.xml", "grid6/grid6.net.xml", "square/square.net.xml", "kuehne/kuehne.net.xml",
             "A10KW/osm.net.xml"]
-
-
-def _spider(tmp: Path, arms: int, circles: int) -> Path:
-    out = tmp / f"spider{arms}x{circles}.net.xml"
-    subprocess.run(
-        [sumolib.checkBinary("netgenerate"), "--spider", f"--spider.arm-number={arms}",
-         f"--spider.circle-number={circles}", "--spider.space-radius=80", "--default.lanenumber=2",
-         "--no-turnarounds", "-o", str(out)],
-        check=True, capture_output=True, timeout=120,
-    )
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -47,11 +26,11 @@ def networks(tmp_path_factory):
     nets = {
         "grid 3x5": load_network(build_grid(tmp / "g35", 3, 5)),
         "grid 2x2, 3 lanes, 60 m": load_network(build_grid(tmp / "g22", 2, 2, length=60.0, lanes=3)),
-        "spider 5 arms": load_network(_spider(tmp, 5, 3)),
-        "spider 7 arms": load_network(_spider(tmp, 7, 2)),
+        "spider 5 arms": load_network(build_spider(tmp, 5, 3)),
+        "spider 7 arms": load_network(build_spider(tmp, 7, 2)),
     }
     for rel in EXAMPLES:
-        nets[rel] = load_network(_sumo_examples() / rel)
+        nets[rel] = load_network(sumo_example_networks() / rel)
     return nets
 
 

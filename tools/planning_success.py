@@ -11,22 +11,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import random
 import re
-import subprocess
 import sys
 import tempfile
 from collections import Counter
 from pathlib import Path
 
-import sumolib
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from planning_properties import check_plan  # noqa: E402
 
 from sumo_crossroads.errors import NoRouteError, PlanningError  # noqa: E402
-from sumo_crossroads.network import build_grid, load_network  # noqa: E402
+from sumo_crossroads.network import build_grid, build_spider, load_network, sumo_example_networks  # noqa: E402
 from sumo_crossroads.planning import PlannerParams, plan  # noqa: E402
 from sumo_crossroads.planning.lanes import drivable_lanes  # noqa: E402
 
@@ -56,31 +53,14 @@ def reason(message: str) -> str:
     return re.sub(r"[-\w.#:]+ ", "", message, count=1)[:60]
 
 
-def sumo_examples() -> Path:
-    import sumo
-
-    return Path(os.path.dirname(sumo.__file__)) / "tools" / "game"
-
-
-def spider(out_dir: Path, arms: int, circles: int) -> Path:
-    out = out_dir / f"spider{arms}x{circles}.net.xml"
-    subprocess.run(
-        [sumolib.checkBinary("netgenerate"), "--spider", f"--spider.arm-number={arms}",
-         f"--spider.circle-number={circles}", "--spider.space-radius=80", "--default.lanenumber=2",
-         "--no-turnarounds", "-o", str(out)],
-        check=True, capture_output=True, timeout=120,
-    )
-    return out
-
-
 def networks(out_dir: Path) -> dict:
     """name -> network file for the whole sweep."""
     nets = {"grid 3x5": build_grid(out_dir / "g35", 3, 5),
             "grid 2x2, 3 lanes, 60 m": build_grid(out_dir / "g22", 2, 2, length=60.0, lanes=3)}
     for arms, circles in SPIDERS:
-        nets[f"spider {arms} arms x {circles} circles"] = spider(out_dir, arms, circles)
+        nets[f"spider {arms} arms x {circles} circles"] = build_spider(out_dir, arms, circles)
     for rel in EXAMPLES:
-        nets[rel.split("/")[0] + ("/osm" if rel.endswith("osm.net.xml") else "")] = sumo_examples() / rel
+        nets[rel.split("/")[0] + ("/osm" if rel.endswith("osm.net.xml") else "")] = sumo_example_networks() / rel
     return nets
 
 

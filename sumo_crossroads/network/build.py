@@ -324,3 +324,33 @@ def with_lanes(spec: NetworkSpec, num_lanes: dict[str, int]) -> NetworkSpec:
         raise ValueError(f"unknown roads: {sorted(unknown)}")
     roads = tuple(replace(r, num_lanes=num_lanes.get(r.name, r.num_lanes)) for r in spec.roads)
     return replace(spec, roads=roads)
+
+
+def build_spider(out_dir: str | os.PathLike, arms: int, circles: int, radius_m: float = 80.0,
+                 lanes: int = 2) -> Path:
+    """A `netgenerate --spider` network (junction angles of 360/arms degrees, two-way roads, no
+    turnarounds) as out_dir/spider<arms>x<circles>.net.xml; returns its path. Raises NetworkError."""
+    import sumolib
+
+    if not (arms >= 3 and circles >= 1 and radius_m > 0 and lanes >= 1):
+        raise ValueError(f"spider needs arms >= 3, circles >= 1, radius > 0, lanes >= 1; got "
+                         f"{arms}, {circles}, {radius_m}, {lanes}")
+    out = Path(out_dir) / f"spider{arms}x{circles}.net.xml"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [sumolib.checkBinary("netgenerate"), "--spider", f"--spider.arm-number={arms}",
+           f"--spider.circle-number={circles}", f"--spider.space-radius={radius_m}",
+           f"--default.lanenumber={lanes}", "--no-turnarounds", "-o", str(out)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise NetworkError(f"cannot run netgenerate: {exc}") from exc
+    if proc.returncode != 0:
+        raise NetworkError("netgenerate failed: " + " ".join((proc.stderr or proc.stdout).split()))
+    return out
+
+
+def sumo_example_networks() -> Path:
+    """The folder of example networks shipped in the eclipse-sumo package (tools/game/*/)."""
+    import sumo
+
+    return Path(os.path.dirname(sumo.__file__)) / "tools" / "game"
