@@ -13,7 +13,7 @@ import os
 import sys
 import time
 import xml.etree.ElementTree as ET
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,7 @@ from ..planning import Plan, PlannerParams, plan
 from .driver import MpcDriver
 from .ego import EgoVehicle
 from .safety import SpeedParams
-from .sumo import COLLISION_FILE, FCD_FILE, close_sumo, start_sumo, sumo_command, traci_errors
+from .sumo import COLLISION_FILE, close_sumo, start_sumo, sumo_command, traci_errors
 from .traffic import background_traffic
 
 EGO_ID = "ego"
@@ -69,7 +69,7 @@ class RunConfig:
         if self.backend not in ("libsumo", "traci"):
             raise ValueError(f"backend must be 'libsumo' or 'traci', got {self.backend!r}")
         if self.gui and self.backend != "traci":
-            object.__setattr__(self, "backend", "traci")  # sumo-gui runs over a traci socket
+            raise ValueError("sumo-gui runs over a traci socket: use backend='traci' with gui=True")
         if self.max_time_s is not None and not (math.isfinite(self.max_time_s) and self.max_time_s > 0):
             raise ValueError(f"max time must be a positive number of seconds, got {self.max_time_s!r}")
         if not (math.isfinite(self.traffic_duration_s) and self.traffic_duration_s > 0):
@@ -312,7 +312,3 @@ def _safe_time(sim) -> float:
         return float(sim.simulation.getTime())
     except Exception:  # noqa: BLE001 - SUMO may already be gone
         return float("nan")
-
-
-def with_out_dir(config: RunConfig, out_dir: str | os.PathLike) -> RunConfig:
-    return replace(config, out_dir=str(out_dir))
