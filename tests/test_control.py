@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sumo_crossroads.control import (MODELS, ActuatorParams, MpcController, MpcParams, Reference, VehicleParams,
+                                     actuator_jacobians,
                                      ackermann_angles, condense, condensed_qp, euler_jacobians, euler_step,
                                      rk4_step, steering_limit, vehicle_model)
 from sumo_crossroads.errors import ControlError
@@ -246,3 +247,90 @@ def test_slow_vehicle_is_predicted_at_the_floor_speed(turn_path, name):
         np.testing.assert_allclose(ctl.qp(state, s0, v).f, plain.qp(state, s0, floor).f, rtol=1e-12)
     np.testing.assert_allclose(ctl.qp(state, s0, 5.0).H, plain.qp(state, s0, 5.0).H, rtol=1e-12)
     assert not np.allclose(plain.qp(state, s0, 1.0).H, plain.qp(state, s0, floor).H)
+
+
+ACT = ActuatorParams(rate_limit_rad_s=0.5, time_constant_s=0.1)
+
+
+def _lagged_euler_step(model, z, u, v, T, tau):
+    """The augmented discrete model: Euler kinematics driven by the wheels' angle z[3], Euler lag."""
+    return np.array([*euler_step(model, z[:3], z[3], v, T), z[3] + (T / tau) * (u - z[3])])
+
+
+@pytest.mark.parametrize("name", MODELS)
+@settings(max_examples=40)
+@given(theta=angles, phi=steer, v=speeds, u=steer)
+def test_actuator_jacobians_match_finite_differences(name, theta, phi, v, u):
+    model, T, h = vehicle_model(name), 0.05, 1e-6
+    At, Bt = actuator_jacobians(*euler_jacobians(model, theta, phi, v, T), T, ACT.time_constant_s)
+    z = np.array([1.0, -2.0, theta, phi])
+    step = lambda z, u: _lagged_euler_step(model, z, u, v, T, ACT.time_constant_s)  # noqa: E731
+    fd_A = np.column_stack([(step(z + h * e, u) - step(z - h * e, u)) / (2 * h) for e in np.eye(4)])
+    np.testing.assert_allclose(At[0], fd_A, atol=1e-8)
+    np.testing.assert_allclose(Bt[0], (step(z, u + h) - step(z, u - h)) / (2 * h), atol=1e-8)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_actuator_qp_is_the_condensed_qp_of_the_augmented_model(turn_path, name):
+    """With the actuator model, H and f are the section-6 QP of x~ = [ex, ey, etheta, phi - phi_ref]:
+    1/2 U'HU + f'U equals the weighted cost of a step-by-step rollout of the augmented linear model
+    (up to the constant of U = 0), A_j, B_j are the augmented Euler Jacobians at the horizon's
+    reference points, and u_ref keeps the Euler lag on phi_ref."""
+    mpc = MpcParams(prediction_speed_floor_mps=0.0, actuator=ACT, q_phi=200.0)
+    ctl = MpcController(turn_path, VEHICLE, mpc, name)
+    T, N, a = mpc.sampling_period_s, mpc.horizon, mpc.sampling_period_s / ACT.time_constant_s
+    q = np.array([*mpc.q_diag, mpc.q_phi])
+    rng = np.random.default_rng(3)
+    for s, state in zip(*_states_near(turn_path, rng, 30)):
+        v = rng.uniform(0.5, 10.0)
+        x_r, y_r, th_r, phi_r, _, _ = ctl.reference.at(s + v * T * np.arange(N + 1))
+        phi_actual = phi_r[0] + rng.normal(0.0, 0.05)
+        qp = ctl.qp(state, s, v, phi_actual)
+        At, Bt = actuator_jacobians(*euler_jacobians(ctl.model, th_r[:N], phi_r[:N], v, T), T, ACT.time_constant_s)
+        np.testing.assert_allclose(qp.A, At, atol=1e-5)
+        np.testing.assert_allclose(qp.B, Bt, atol=1e-5)
+        np.testing.assert_allclose(qp.x0, [state[0] - x_r[0], state[1] - y_r[0],
+                                           math.remainder(state[2] - th_r[0], 2 * math.pi), phi_actual - phi_r[0]],
+                                   atol=1e-9)
+        np.testing.assert_allclose(qp.phi_ref + a * (qp.u_ref - qp.phi_ref), phi_r[1:], atol=1e-9)
+
+        def cost(U):
+            z, J = qp.x0, mpc.r * float(U @ U)
+            for j in range(N):
+                z = qp.A[j] @ z + qp.B[j] * U[j]
+                J += mpc.weight_base ** j * float(z @ (q * z))
+            return J
+
+        for U in rng.normal(0.0, 0.1, (3, N)):
+            assert 0.5 * U @ qp.H @ U + qp.f @ U == pytest.approx(cost(U) - cost(np.zeros(N)), rel=1e-9, abs=1e-9)
+        Abar, Bbar = condense(qp.A, qp.B)
+        H, f = condensed_qp(Abar, Bbar, qp.x0, q, mpc.r, mpc.weight_base)
+        np.testing.assert_allclose(qp.H, H, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(qp.f, f, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_actuator_osqp_step_matches_brute_force_box_qp(turn_path, name):
+    """With the actuator model, the command is u_ref + the exact box-QP minimiser (to 1e-6); the box
+    is the plain MPC's on the command (phi_ref +- 0.2 rad within the steering limit)."""
+    ctl = MpcController(turn_path, VEHICLE, MpcParams(actuator=ACT), name, strict=True)
+    plain = MpcController(turn_path, VEHICLE, MpcParams(), name)
+    rng = np.random.default_rng(4)
+    active = 0
+    for s, state in zip(*_states_near(turn_path, rng, 60, spread=1.5)):
+        phi_actual = float(ctl.reference.at(s)[3]) + rng.normal(0.0, 0.1)
+        qp = ctl.qp(state, s, 3.0, phi_actual)
+        box = plain.qp(state, s, 3.0)
+        np.testing.assert_allclose(qp.phi_ref, box.phi_ref, atol=1e-12)
+        np.testing.assert_allclose(qp.u_ref + qp.l, box.phi_ref + box.l, atol=1e-12)
+        np.testing.assert_allclose(qp.u_ref + qp.u, box.phi_ref + box.u, atol=1e-12)
+        U = _box_qp_by_enumeration(qp.H, qp.f, qp.l, qp.u)
+        active += int(np.any(U <= qp.l + 1e-9) or np.any(U >= qp.u - 1e-9))
+        assert ctl.step(state, s, 3.0, phi_actual) - qp.u_ref[0] == pytest.approx(U[0], abs=1e-6)
+    assert 5 <= active <= 55
+
+
+def test_actuator_params_of_the_mpc_are_validated():
+    for bad in (dict(actuator=0.1), dict(q_phi=-1.0), dict(q_phi=float("nan"))):
+        with pytest.raises(ValueError):
+            MpcParams(**bad)

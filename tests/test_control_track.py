@@ -106,3 +106,30 @@ def test_stopping_inside_a_turn_keeps_the_tracking(path, runs, name):
     r = track(path, speed=speed, model=name)
     assert r.reached_end and np.count_nonzero(r.v == 0.0) >= 100
     assert r.max_abs_error <= runs[name].max_abs_error + 0.02
+
+
+def test_actuator_model_in_the_mpc_recovers_the_accuracy(path):
+    """The MPC that predicts the actuator's lag (state augmented with the wheels' angle) keeps the
+    bicycle on r11 -> r15 at 3 m/s within at most half the error of the MPC that ignores it, and
+    both models within 0.4 m; commands keep the plain MPC's bounds."""
+    act = ActuatorParams(rate_limit_rad_s=0.5, time_constant_s=0.1)
+    lagged = track(path, speed=3.0, model="bicycle", actuator=act)
+    for name in MODELS:
+        r = track(path, speed=3.0, model=name, actuator=act, mpc=MpcParams(actuator=act))
+        assert r.reached_end and r.failed_solves == 0
+        assert r.max_abs_error <= 0.4
+        u_max = steering_limit(MpcController(path, model=name).model, VehicleParams())
+        assert np.all(np.abs(r.phi) <= u_max + 1e-9)
+        assert np.all(np.abs(r.phi - r.phi_ref) <= MpcParams().du_max_rad + 1e-9)
+        if name == "bicycle":
+            assert r.max_abs_error <= 0.5 * lagged.max_abs_error
+
+
+def test_actuator_model_with_the_rate_constraint():
+    """The rate constraint on successive commands holds with the actuator model too."""
+    rate = 0.5
+    act = ActuatorParams(rate_limit_rad_s=rate, time_constant_s=0.1)
+    r = track(r11_r15_like_path(), model="bicycle", actuator=act,
+              mpc=MpcParams(actuator=act, steering_rate_limit_rad_s=rate))
+    assert r.reached_end and r.failed_solves == 0 and r.max_abs_error <= 0.4
+    assert np.all(np.abs(np.diff(r.phi)) <= rate * 0.05 + 1e-7)

@@ -1,6 +1,7 @@
 """Benchmark: one MPC controller step (reference lookup, linearisation, condensed H and f, OSQP
 update + solve) over a closed-loop run of the r11 -> r15-shaped path, against the same QP
-formulated and solved with cvxpy (the `bench` extra).
+formulated and solved with cvxpy (the `bench` extra); and the step of the MPC with the actuator
+model (state augmented with the steering angle) on the bicycle with the actuator in the plant.
 
     python tools/bench_control.py [--quick]
 """
@@ -13,21 +14,24 @@ import time
 
 import numpy as np
 
-from sumo_crossroads.control import MpcController, MpcParams, VehicleParams, r11_r15_like_path, track
+from sumo_crossroads.control import (ActuatorParams, MpcController, MpcParams, VehicleParams, r11_r15_like_path,
+                                     track)
 
 
-def _replay_times(path, result, model, passes):
-    """Per-step times (ns) of a fresh controller fed the recorded (state, s, v) sequence."""
-    ctl = MpcController(path, VehicleParams(), MpcParams(), model)
+def _replay_times(path, result, model, passes, mpc: MpcParams = MpcParams()):
+    """Per-step times (us) of a fresh controller fed the recorded (state, s, v) sequence (and the
+    wheels' angle phi_actual when the controller has the actuator model)."""
+    ctl = MpcController(path, VehicleParams(), mpc, model)
+    phi_act = result.phi_actual.tolist() if mpc.actuator is not None else [None] * result.t.size
     seq = list(zip(zip(result.x.tolist(), result.y.tolist(), result.theta.tolist()),
-                   result.s.tolist(), result.v.tolist()))
+                   result.s.tolist(), result.v.tolist(), phi_act))
     times = []
     clock = time.perf_counter_ns
     for _ in range(passes):
         ctl.reset()
-        for state, s, v in seq:
+        for state, s, v, phi_actual in seq:
             t0 = clock()
-            ctl.step(state, s, v)
+            ctl.step(state, s, v, phi_actual)
             times.append(clock() - t0)
     return np.asarray(times, dtype=float) / 1e3, ctl
 
@@ -69,6 +73,13 @@ def run(quick: bool) -> dict:
             "max_input_difference_rad": diff,
             "max_abs_error_m": result.max_abs_error,
         }
+    act = ActuatorParams()
+    mpc = MpcParams(actuator=act)
+    result = track(path, speed=3.0, model="bicycle", actuator=act, mpc=mpc)
+    us, _ = _replay_times(path, result, "bicycle", passes=1 if quick else 3, mpc=mpc)
+    out["actuator_mpc"] = {"steps": int(us.size), "step_median_us": float(np.median(us)),
+                           "step_p90_us": float(np.percentile(us, 90)),
+                           "max_abs_error_m": result.max_abs_error}
     return out
 
 
@@ -76,11 +87,15 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one replay pass and fewer cvxpy solves")
     args = parser.parse_args(argv)
-    for model, r in run(args.quick).items():
+    out = run(args.quick)
+    a = out.pop("actuator_mpc")
+    for model, r in out.items():
         print(f"{model}: controller step median {r['step_median_us']:.1f} us (p90 {r['step_p90_us']:.1f}, "
               f"curved {r['step_median_curved_us']:.1f}, straight {r['step_median_straight_us']:.1f}) "
               f"over {r['steps']} steps; cvxpy {r['cvxpy_median_us']:.0f} us -> {r['speedup']:.0f}x; "
               f"max |phi - phi_cvxpy| {r['max_input_difference_rad']:.1e} rad")
+    print(f"bicycle, actuator in plant and MPC: controller step median {a['step_median_us']:.1f} us "
+          f"(p90 {a['step_p90_us']:.1f}) over {a['steps']} steps")
     return 0
 
 

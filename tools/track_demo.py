@@ -26,7 +26,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="out/control", help="directory for the PNG figures")
     parser.add_argument("--speed", type=float, default=3.0, help="constant speed in m/s")
     parser.add_argument("--actuator", action="store_true",
-                        help="also report runs with a steering actuator (rate 0.5 rad/s, lag 0.1 s)")
+                        help="also report runs with a steering actuator (rate 0.5 rad/s, lag 0.1 s) in the plant, "
+                             "tracked by the plain MPC, with its rate constraint, and with the MPC that "
+                             "predicts the actuator's lag (MpcParams.actuator)")
     args = parser.parse_args(argv)
     path, source = paper_path()
     print(f"{source}: {path.length:.1f} m at {args.speed} m/s")
@@ -38,7 +40,10 @@ def main(argv=None) -> int:
         if args.actuator:
             act = ActuatorParams(rate_limit_rad_s=0.5, time_constant_s=0.1)
             for label, mpc in (("actuator", MpcParams()),
-                               ("actuator + MPC rate constraint", MpcParams(steering_rate_limit_rad_s=0.5))):
+                               ("actuator + MPC rate constraint", MpcParams(steering_rate_limit_rad_s=0.5)),
+                               ("actuator + MPC actuator model", MpcParams(actuator=act)),
+                               ("actuator + MPC actuator model + rate constraint",
+                                MpcParams(actuator=act, steering_rate_limit_rad_s=0.5))):
                 a = track(path, speed=args.speed, model=model, actuator=act, mpc=mpc)
                 print(f"  {label}: max {a.max_abs_error:.3f} m, RMS {a.rms_error:.3f} m")
     return 0

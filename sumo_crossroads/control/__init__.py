@@ -4,11 +4,11 @@ from .mpc import MpcController, MpcParams, QpData, condense, condensed_qp
 from .reference import Reference
 from .track import TrackResult, advance, r11_r15_like_path, track
 from .vehicle import (MODELS, ActuatorParams, BicycleModel, PaperModel, VehicleParams, ackermann_angles,
-                      euler_jacobians, euler_step, rk4_step, steering_limit, vehicle_model)
+                      actuator_jacobians, euler_jacobians, euler_step, rk4_step, steering_limit, vehicle_model)
 
 __all__ = [
     "MODELS", "ActuatorParams", "BicycleModel", "MpcController", "MpcParams", "PaperModel", "QpData",
-    "Reference", "TrackResult", "VehicleParams", "advance", "ackermann_angles", "condense", "condensed_qp",
-    "euler_jacobians", "euler_step", "r11_r15_like_path", "rk4_step", "steering_limit", "track",
+    "Reference", "TrackResult", "VehicleParams", "actuator_jacobians", "advance", "ackermann_angles", "condense",
+    "condensed_qp", "euler_jacobians", "euler_step", "r11_r15_like_path", "rk4_step", "steering_limit", "track",
     "vehicle_model",
 ]

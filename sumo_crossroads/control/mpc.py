@@ -11,7 +11,7 @@ import scipy.sparse as sp
 
 from ..errors import ControlError
 from .reference import Reference
-from .vehicle import VehicleParams, steering_limit, vehicle_model
+from .vehicle import ActuatorParams, VehicleParams, actuator_jacobians, steering_limit, vehicle_model
 
 _TWO_PI = 2.0 * math.pi
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
@@ -28,6 +28,10 @@ class MpcParams:
     (measured: stopping 4 m into the first turn of r11 -> r15 raised the paper model's max error
     from 0.13 m to 0.31 m; with the floor it stays 0.13 m). 0 predicts at v. steering_rate_limit_rad_s (beyond the paper, off by default): a constraint
     on successive steering commands. reference_ds_m: spacing of the dense reference sampling.
+    actuator (beyond the paper, off by default): the steering actuator the MPC predicts: the
+    state is augmented with the wheels' angle (lag time_constant_s, Euler; its rate limit is not
+    modelled, steering_rate_limit_rad_s may constrain the commands), the input is the commanded steering as a deviation from the feedforward that keeps
+    the wheels on phi_ref, q_phi weights the steering state.
     """
 
     horizon: int = 5
@@ -40,6 +44,8 @@ class MpcParams:
     prediction_speed_floor_mps: float = 3.0
     steering_rate_limit_rad_s: float | None = None
     reference_ds_m: float = 0.05
+    actuator: ActuatorParams | None = None
+    q_phi: float = 0.0
     eps_abs: float = 1e-7
     eps_rel: float = 1e-7
     max_iter: int = 4000
@@ -63,6 +69,10 @@ class MpcParams:
         rate = self.steering_rate_limit_rad_s
         if rate is not None and not (rate > 0):
             raise ValueError(f"MpcParams.steering_rate_limit_rad_s must be > 0 or None, got {rate!r}")
+        if self.actuator is not None and not isinstance(self.actuator, ActuatorParams):
+            raise ValueError(f"MpcParams.actuator must be ActuatorParams or None, got {self.actuator!r}")
+        if not (math.isfinite(self.q_phi) and self.q_phi >= 0):
+            raise ValueError(f"MpcParams.q_phi must be a finite weight >= 0, got {self.q_phi!r}")
 
 
 def condense(A, B):
@@ -98,7 +108,8 @@ def condensed_qp(Abar, Bbar, x0, q_diag, r, weight_base=2.0):
 
 @dataclass(frozen=True)
 class QpData:
-    """One step's QP: min 1/2 U'HU + f'U s.t. l <= C U <= u, and what it was built from."""
+    """One step's QP: min 1/2 U'HU + f'U s.t. l <= C U <= u, and what it was built from
+    (with the actuator model: A, B, x0 augmented, U the deviation from the feedforward u_ref)."""
 
     H: np.ndarray
     f: np.ndarray
@@ -109,6 +120,7 @@ class QpData:
     B: np.ndarray
     x0: np.ndarray
     phi_ref: np.ndarray
+    u_ref: np.ndarray | None = None
 
 
 class _OsqpSolver:
@@ -168,17 +180,20 @@ class _OsqpSolver:
 
 
 class MpcController:
-    """Set up once per path; `step(state, s, v) -> phi` each sampling period.
+    """Set up once per path; `step(state, s, v, phi_actual=None) -> phi` each sampling period.
 
     state = (x, y, theta) of the guiding point, s its progress along the path (Path.project),
-    v the current speed. The horizon's reference points are at s + v T j, j = 0..N-1. Below
+    v the current speed, phi_actual the wheels' measured angle (used only with the actuator
+    model `MpcParams.actuator`; None: they took the last command). The horizon's reference
+    points are at s + v T j, j = 0..N-1. Below
     `min_speed_mps` the previous steering is held. A failed solve is counted in `failed_solves`
     and the feedforward phi_ref (clipped to the limits) is applied, or ControlError is raised
     when strict.
 
     The step works on Python floats: for N = 5 a numpy call (~1 us each) costs more than the
     arithmetic. H and f come in closed form from the structure of A_j (identity plus a third
-    column), which `condense` / `condensed_qp` check in the tests.
+    column), which `condense` / `condensed_qp` check in the tests. With the actuator model the
+    step condenses the augmented model with numpy instead (`_build_lagged`).
     """
 
     def __init__(self, path, vehicle: VehicleParams = VehicleParams(), mpc: MpcParams = MpcParams(),
@@ -204,6 +219,9 @@ class MpcController:
         jp = np.broadcast_arrays(*self.model.jac_phi(ref.theta_ref, ref.phi_ref))
         tab = np.column_stack([ref.x, ref.y, ref.theta_ref, ref.phi_ref, jt_x, jt_y, *jp, lb, ub])
         dtab = np.vstack([np.diff(tab, axis=0), np.zeros((1, tab.shape[1]))])
+        self._actuator = mpc.actuator
+        if mpc.actuator is not None:
+            self._setup_lagged()
         self._rows = list(map(tuple, tab.tolist()))
         self._drows = list(map(tuple, dtab.tolist()))
         self._inv_ds = 1.0 / ref.ds
@@ -287,14 +305,84 @@ class MpcController:
         self._last = (ex, ey, et, cxs, cys, ax, ay, be)
         return H, f, lb, ub, phi_ref
 
+    def _setup_lagged(self):
+        """The constant parts of the augmented prediction: the wheels' angle over the horizon is
+        phi~(j) = alpha^j phi~(0) + sum_l G[j, l] u~(l), alpha = 1 - T / tau (Euler lag)."""
+        mpc, N = self.mpc, self.mpc.horizon
+        a = self._lag = mpc.sampling_period_s / mpc.actuator.time_constant_s
+        alpha = 1.0 - a
+        j, l = np.arange(N + 1)[:, None], np.arange(N)[None, :]
+        G = np.where(l < j, a * alpha ** np.maximum(j - 1 - l, 0), 0.0)  # (N + 1, N), j = 0..N
+        power = alpha ** np.arange(N + 1)
+        self._G_free = np.column_stack([G[:N], power[:N]])  # last column: the response to phi~(0)
+        self._G1_free = np.column_stack([G[1:], power[1:]])
+        self._lower = np.tri(N)
+        # weights over X stacked by component (ex at k+1..k+N, then ey, etheta, phi~), divided by R
+        self._qw = np.concatenate([mpc.weight_base ** np.arange(N) * q / mpc.r for q in (*mpc.q_diag, mpc.q_phi)])
+        self._eye = np.eye(N)
+
+    def _build_lagged(self, state, s, v, phi_actual):
+        """`_build` for the state augmented with the steering angle.
+
+        U is the deviation from u_ref(j) = phi_ref(j) + (phi_ref(j+1) - phi_ref(j)) tau / T, the
+        command under which the Euler lag keeps the wheels on phi_ref (so the prediction has no
+        affine term); the bounds on the command are those of `_build`, shifted by phi_ref - u_ref.
+        Returns u_ref where `_build` returns phi_ref. The reference is read on floats as in
+        `_build`; M = [Bbar | Abar x~(k)] is built with numpy from the structure of A_j, and
+        M' Qbar M holds H and f."""
+        N, vT = self._N, max(v, self._v_floor) * self._T
+        p = s * self._inv_ds if s > 0.0 else 0.0
+        dp, pmax, inv_a = vT * self._inv_ds, self._max_pos, 1.0 / self._lag
+        rows, drows = self._rows, self._drows
+        x, y, theta = state
+        cols, phi_ref, lb, ub, u_ref = [], [], [], [], []
+        cx = cy = ex = ey = et = 0.0
+        for j in range(N + 1):
+            q = min(p + j * dp, pmax)
+            i = int(q)
+            w = q - i
+            r, d = rows[i], drows[i]
+            phi_ref.append(r[3] + w * d[3])
+            if j == 0:
+                ex, ey = x - (r[0] + w * d[0]), y - (r[1] + w * d[1])
+                et = math.remainder(theta - (r[2] + w * d[2]), _TWO_PI)
+            else:
+                lead = (phi_ref[j] - phi_ref[j - 1]) * inv_a
+                u_ref.append(phi_ref[j - 1] + lead)
+                lb.append(lb_j - lead)
+                ub.append(ub_j - lead)
+            if j == N:
+                break
+            lb_j, ub_j = r[9] + w * d[9], r[10] + w * d[10]
+            b_t = vT * (r[8] + w * d[8])
+            cx += vT * (r[4] + w * d[4])  # c_j: sums of the third columns of A_0..A_j (Eq. 14)
+            cy += vT * (r[5] + w * d[5])
+            # Bbar3[j, l] = B_l + (c_j - c_l) b_t,l (l <= j) for the wheels' angle as the input;
+            # the free response of the 3 states is x~(k) + c_j etheta
+            cols.append((vT * (r[6] + w * d[6]) - cx * b_t, vT * (r[7] + w * d[7]) - cy * b_t, 0.0,
+                         cx, cy, 1.0, b_t, ex + cx * et, ey + cy * et, et))
+        phi0 = phi_actual if phi_actual is not None else self.phi_prev if self.phi_prev is not None else phi_ref[0]
+        dphi0 = phi0 - phi_ref[0]
+        c = np.array(cols).T
+        P = self._lower * (c[0:3, None, :] + c[3:6, :, None] * c[6])  # (3, N, N)
+        M = np.concatenate([(P @ self._G_free).reshape(3 * N, N + 1), self._G1_free])
+        M[:, N] *= dphi0
+        M[:3 * N, N] += c[7:10].ravel()
+        K = M.T @ (self._qw[:, None] * M)  # divided by 2R as in `_build`
+        H = K[:N, :N] + self._eye
+        if self._rate is not None:
+            lb, ub = self._rate_bounds(lb, ub, u_ref)
+        self._last = (c, (ex, ey, et, dphi0), H, phi_ref[:N])
+        return H.ravel()[self._qp.triu_flat].tolist(), K[:N, N].tolist(), lb, ub, u_ref
+
     def _rate_bounds(self, lb, ub, phi_ref):
         rT = self._rate * self._T
         prev = phi_ref[0] if self.phi_prev is None else self.phi_prev
         steps = [phi_ref[0] - prev] + [b - a for a, b in zip(phi_ref, phi_ref[1:])]
         return lb + [-rT - d for d in steps], ub + [rT - d for d in steps]
 
-    def step(self, state, s: float, v: float) -> float:
-        """The steering phi (rad) to apply over the next period."""
+    def step(self, state, s: float, v: float, phi_actual: float | None = None) -> float:
+        """The steering phi (rad) to command over the next period."""
         if not v >= 0.0:
             raise ValueError(f"speed must be >= 0, got {v!r}")
         if v < self.mpc.min_speed_mps:
@@ -302,7 +390,10 @@ class MpcController:
                 phi_ref = float(np.interp(s, self.reference.s, self.reference.phi_ref))
                 self.phi_prev = min(max(phi_ref, -self.u_max), self.u_max)
             return self.phi_prev
-        H, f, lb, ub, phi_ref = self._build(state, s, v)
+        if self._actuator is None:
+            H, f, lb, ub, phi_ref = self._build(state, s, v)
+        else:
+            H, f, lb, ub, phi_ref = self._build_lagged(state, s, v, phi_actual)
         status, u0 = self._qp.solve(H, f, lb, ub)
         self.solves += 1
         self.last_status = status
@@ -320,11 +411,20 @@ class MpcController:
         self.phi_prev = phi
         return phi
 
-    def qp(self, state, s: float, v: float) -> QpData:
+    def qp(self, state, s: float, v: float, phi_actual: float | None = None) -> QpData:
         """This step's QP as plain arrays (for tests and inspection); solves nothing."""
+        scale = 2.0 * self.mpc.r
+        if self._actuator is not None:
+            _, f, lb, ub, u_ref = self._build_lagged(state, s, v, phi_actual)
+            c, x0, H, phi_ref = self._last
+            A3 = np.tile(np.eye(3), (self._N, 1, 1))
+            A3[:, 0, 2], A3[:, 1, 2] = np.diff(c[3], prepend=0.0), np.diff(c[4], prepend=0.0)
+            A, B = actuator_jacobians(A3, (c[0:3] + c[3:6] * c[6]).T, self._T, self._actuator.time_constant_s)
+            return QpData(scale * H, scale * np.array(f), self._C.copy(), np.array(lb), np.array(ub),
+                          A, B, np.array(x0), np.array(phi_ref), np.array(u_ref))
         H_upper, f, lb, ub, phi_ref = self._build(state, s, v)
         ex, ey, et, cxs, cys, ax, ay, be = (np.array(a) for a in self._last)
-        N, scale = self._N, 2.0 * self.mpc.r
+        N = self._N
         H = np.zeros((N, N))
         for (l, m, _), h in zip(self._pairs, H_upper):
             H[l, m] = H[m, l] = scale * h

@@ -47,9 +47,10 @@ def advance(ctl: MpcController, path, state, s: float, v: float,
             actuator: ActuatorParams | None = None, phi_actual: float | None = None):
     """One sampling period of the closed loop: the MPC's steering for (state, s, v), the plant
     (RK4, with the actuator if given) over T, and the new progress and lateral offset
-    (Path.project hinted with s). Returns (phi, state, phi_actual, s, offset); phi_actual is
-    None without an actuator. `track()` and the SUMO ego's driver both step this."""
-    phi = ctl.step((float(state[0]), float(state[1]), float(state[2])), s, v)
+    (Path.project hinted with s). phi_actual, the wheels' angle, goes to the controller too (its
+    actuator model uses it). Returns (phi, state, phi_actual, s, offset); phi_actual is None
+    without an actuator. `track()` and the SUMO ego's driver both step this."""
+    phi = ctl.step((float(state[0]), float(state[1]), float(state[2])), s, v, phi_actual)
     T = ctl.mpc.sampling_period_s
     if actuator is None:
         state = rk4_step(ctl.model, state, phi, v, T)

@@ -164,6 +164,19 @@ def euler_jacobians(model, theta_ref, phi_ref, v, T):
     return A, B
 
 
+def actuator_jacobians(A, B, T, tau):
+    """A~ (n, 4, 4), B~ (n, 4) of the state augmented with the steering angle (beyond the paper):
+    x~ = [ex, ey, etheta, phi_actual - phi_ref], input the commanded steering, the lag discretised
+    like the model (Euler): phi(k+1) = phi(k) + (T / tau) (u(k) - phi(k))."""
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    n, a = A.shape[0], T / tau
+    At = np.zeros((n, 4, 4))
+    At[:, :3, :3], At[:, :3, 3], At[:, 3, 3] = A, B, 1.0 - a
+    Bt = np.zeros((n, 4))
+    Bt[:, 3] = a
+    return At, Bt
+
+
 def rk4_step(model, state, phi, v, T, actuator: ActuatorParams | None = None, phi_actual=None):
     """The plant: RK4 of the continuous model over one period with the command phi held.
 
