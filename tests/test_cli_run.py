@@ -131,3 +131,15 @@ def test_ctrl_c_keeps_the_outputs_and_exits_130(tmp_path):
     assert m["interrupted"] is True and m["reached_destination"] is False
     rows = (out / "trajectory.csv").read_text().splitlines()
     assert len(rows) > 2 and rows[0].startswith("t,x,y")
+
+
+def test_actuator_mpc_needs_the_actuator_and_tracks_it(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "r11", "r15", "--out", str(out), "--actuator-mpc"]) == 2
+    assert "--actuator" in _one_error_line(capsys)
+    assert not out.exists()
+    assert main(["run", "r11", "r15", "--out", str(out), "--quiet", "--no-figures", "--fcd", "none",
+                 "--model", "bicycle", "--actuator", "--actuator-mpc"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["parameters"]["mpc"]["actuator"] == m["parameters"]["actuator"] is not None
+    assert m["reached_destination"] and m["max_abs_lateral_error_m"] <= 0.4

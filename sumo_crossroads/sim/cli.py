@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..control import MODELS, ActuatorParams
+from ..control import MODELS, ActuatorParams, MpcParams
 from .scenario import RunConfig, RunResult, run_scenario
 
 _EXIT_INTERRUPTED = 130
@@ -46,6 +46,9 @@ def _add_run_options(p: argparse.ArgumentParser, traffic: int, seed: int) -> Non
                         "(rear-axle kinematic bicycle); default paper")
     p.add_argument("--actuator", action="store_true",
                    help="beyond the paper: a steering actuator in the plant (0.5 rad/s rate limit, 0.1 s lag)")
+    p.add_argument("--actuator-mpc", action="store_true",
+                   help="with --actuator: the MPC predicts the actuator's lag (its state augmented with the "
+                        "wheels' angle) instead of assuming the wheels take each command at once")
     p.add_argument("--max-time", type=_positive_float, default=None, metavar="S",
                    help="stop after S simulated seconds (default: 3x the path's driving time + 120 s)")
     p.add_argument("--lateral-resolution", type=_positive_float, default=0.8, metavar="M",
@@ -61,6 +64,8 @@ def _add_run_options(p: argparse.ArgumentParser, traffic: int, seed: int) -> Non
 
 
 def _config(args, **overrides) -> RunConfig:
+    if args.actuator_mpc and not args.actuator:
+        raise ValueError("--actuator-mpc models the steering actuator of --actuator: give both")
     values = dict(
         net=args.net, traffic=args.traffic, traffic_duration_s=args.traffic_duration, seed=args.seed,
         speed_mps=args.speed, model=args.model, backend="traci" if (args.traci or args.gui) else "libsumo",
@@ -68,6 +73,8 @@ def _config(args, **overrides) -> RunConfig:
         lateral_resolution_m=None if args.no_sublane else args.lateral_resolution,
         actuator=ActuatorParams() if args.actuator else None,
     )
+    if args.actuator_mpc:
+        values["mpc"] = MpcParams(actuator=ActuatorParams())
     values.update(overrides)
     return RunConfig(**values)
 
