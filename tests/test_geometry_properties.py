@@ -3,7 +3,7 @@
 import math
 
 import numpy as np
-from hypothesis import assume, given
+from hypothesis import given
 from hypothesis import strategies as st
 
 from sumo_crossroads.geometry import Arc, Clothoid, Line, Path, Pose, lane_change, turn

@@ -39,7 +39,9 @@ def _sweep(network, count: int, seed: int) -> tuple[int, int, list[str]]:
     names = sorted(r for r in network.roads if drivable_lanes(network, r))
     planned = failed = 0
     reasons = []
-    while planned + failed < count:
+    for _attempt in range(50 * count):  # pairs without a route are drawn again, but not forever
+        if planned + failed == count:
+            break
         origin, destination = rng.sample(names, 2)
         try:
             p = plan(network, origin, destination)
@@ -53,6 +55,7 @@ def _sweep(network, count: int, seed: int) -> tuple[int, int, list[str]]:
             continue
         check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
         planned += 1
+    assert planned + failed == count, f"only {planned + failed} routable pairs in {50 * count} draws"
     return planned, failed, reasons
 
 

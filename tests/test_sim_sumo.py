@@ -96,3 +96,21 @@ def test_ego_on_an_unknown_edge_is_refused(tmp_path):
     finally:
         close_sumo(sim)
     assert os.path.isfile(tmp_path / COLLISION_FILE)
+
+
+def test_lost_connection_is_a_simulation_error(tmp_path):
+    """SUMO going away mid-run (a closed sumo-gui window) gives SimulationError, not a traceback
+    from the error handler's own calls to SUMO."""
+    net = build_crossroads(tmp_path)
+    conn = start_sumo(sumo_command(net, tmp_path, fcd="none"), backend="traci")
+    try:
+        ego = EgoVehicle(conn, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=5.0)))
+        for _ in range(5):
+            conn.simulationStep()
+            ego.step()
+        conn._process.kill()  # what closing the GUI does to the socket
+        conn._process.wait(timeout=10)
+        with pytest.raises(SimulationError, match=r"SUMO connection lost at t=0\.25 s"):
+            ego.step()
+    finally:
+        close_sumo(conn)

@@ -14,7 +14,7 @@ import re
 import shutil
 import subprocess
 import tempfile
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -315,15 +315,6 @@ def build_network(spec: NetworkSpec, out_dir: str | os.PathLike) -> Path:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out / net_name
-
-
-def with_lanes(spec: NetworkSpec, num_lanes: dict[str, int]) -> NetworkSpec:
-    """A copy of `spec` with the lane counts of the named roads changed."""
-    unknown = set(num_lanes) - {r.name for r in spec.roads}
-    if unknown:
-        raise ValueError(f"unknown roads: {sorted(unknown)}")
-    roads = tuple(replace(r, num_lanes=num_lanes.get(r.name, r.num_lanes)) for r in spec.roads)
-    return replace(spec, roads=roads)
 
 
 def build_spider(out_dir: str | os.PathLike, arms: int, circles: int, radius_m: float = 80.0,

@@ -49,6 +49,12 @@ def register(subparsers) -> None:
     p.set_defaults(func=_cmd_plan)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _write_atomic(path: str, write) -> None:
     """Write through a temporary file beside `path`, renamed into place only when complete."""
     target = Path(path)
@@ -56,6 +62,7 @@ def _write_atomic(path: str, write) -> None:
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the file the usual mode
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -66,8 +73,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from ..network import load_network
     from .planner import plan
 
-    if not (math.isfinite(args.ds) and args.ds > 0):
-        raise ValueError(f"--ds must be > 0 m, got {args.ds}")
+    if not (math.isfinite(args.ds) and args.ds >= 1e-3):
+        raise ValueError(f"--ds must be at least 0.001 m, got {args.ds}")
     for name in ("out", "plot"):
         value = getattr(args, name)
         if value is not None and not Path(value).resolve().parent.is_dir():
@@ -82,16 +89,16 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     network = load_network(args.net)
     result = plan(network, args.origin, args.destination, params, args.depart_pos, args.depart_lane)
     data = result.to_json_dict(network, ds=args.ds) if args.out else None
-    if args.plot:
-        from .plot import plot_plans
-
-        _write_atomic(args.plot, lambda tmp: plot_plans(network, [result], tmp))
     if args.out:
         def dump(tmp: str) -> None:
             with open(tmp, "w", encoding="utf-8") as f:
                 json.dump(data, f)
 
         _write_atomic(args.out, dump)
+    if args.plot:
+        from .plot import plot_plans
+
+        _write_atomic(args.plot, lambda tmp: plot_plans(network, [result], tmp))
     steps = " ".join(f"{a} -{t}->" for a, t in zip(result.route.roads, result.route.turns))
     print(f"route {steps} {result.route.roads[-1]}".replace("  ", " "))
     print(f"path {result.path.length:.2f} m, {len(result.path.primitives)} primitives")

@@ -6,9 +6,8 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.path import Path as _Polygon
 
-from ..errors import PlanningError
 
-_DS_M = 0.2  # check spacing, m
+CHECK_DS_M = 0.2  # corridor check spacing along a whole path, m
 _MARGIN_M = 0.002  # m beyond half a lane width (SUMO writes coordinates to 0.01 m)
 
 
@@ -57,18 +56,11 @@ def inside(corr: tuple[list, list], pts: np.ndarray) -> np.ndarray:
     return ok
 
 
-def corridor_violations(network, path, roads, junctions, ds: float = _DS_M) -> np.ndarray:
+def off_corridor(corr: tuple[list, list], path, ds: float = CHECK_DS_M) -> np.ndarray:
     """Arc lengths (every `ds` m) where `path` is neither within half a lane width of a lane of
-    `roads` nor inside one of `junctions` (JunctionLanes: polygon or internal lane)."""
+    the corridor's roads nor inside one of its junctions (polygon or internal lane)."""
     s, x, y, _, _ = path.sample(ds)
-    return s[~inside(corridor(network, roads, junctions), np.c_[x, y])]
-
-
-def check_corridor(network, plan) -> None:
-    """PlanningError if the plan's path leaves its corridor (see corridor_violations)."""
-    bad = corridor_violations(network, plan.path, plan.route.roads, plan.lane_plan.junctions)
-    if len(bad):
-        raise PlanningError(leaves_message(plan, bad))
+    return s[~inside(corr, np.c_[x, y])]
 
 
 def leaves_message(plan, bad: np.ndarray) -> str:
@@ -77,4 +69,4 @@ def leaves_message(plan, bad: np.ndarray) -> str:
     if near is not None:
         where = f" in the {near.kind} " + (f"on road {near.road}" if near.road else f"through junction {near.junction}")
     return (f"the path leaves the lanes of its roads and junctions at s = {bad[0]:.1f} m{where} "
-            f"({len(bad)} of its points, checked every {_DS_M} m)")
+            f"({len(bad)} of its points, checked every {CHECK_DS_M} m)")

@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import PlanningError
 from ..geometry import Path
 from ..network import RoadNetwork, Route, shortest_route
-from .corridor import corridor, inside, leaves_message
+from .corridor import CHECK_DS_M, corridor, leaves_message, off_corridor
 from .lanes import LanePlan, lane_plan
 from .params import PlannerParams
 from .reference import LaneChangeRoomError, Leg, Maneuver, PlanningAt, build_legs, fit, realize, shrink_turn, split_turn
@@ -134,12 +134,12 @@ def plan_route(
     if not check:
         return result
     corr = corridor(network, route.roads, lanes.junctions)
-    bad = _off(corr, path, _CHECK_DS_M)
+    bad = off_corridor(corr, path, CHECK_DS_M)
     if len(bad) and _shrink_leaving_turns(corr, kept, joints, params, spans, bad):
         spans = []
         path, maneuvers = realize(kept, joints, params, lanes, spans)
         result = Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
-        bad = _off(corr, path, _CHECK_DS_M)
+        bad = off_corridor(corr, path, CHECK_DS_M)
     if len(bad):
         legs2, joints2 = _split_leaving_turns(kept, joints, spans, bad)
         if legs2 is not None:
@@ -147,10 +147,10 @@ def plan_route(
                 fit(legs2, joints2, params)
                 spans = []
                 path2, maneuvers2 = realize(legs2, joints2, params, lanes, spans)
-                bad2 = _off(corr, path2, _CHECK_DS_M)
+                bad2 = off_corridor(corr, path2, CHECK_DS_M)
                 if len(bad2) and _shrink_leaving_turns(corr, legs2, joints2, params, spans, bad2):
                     path2, maneuvers2 = realize(legs2, joints2, params, lanes)
-                    bad2 = _off(corr, path2, _CHECK_DS_M)
+                    bad2 = off_corridor(corr, path2, CHECK_DS_M)
             except PlanningError:
                 bad2 = bad
             if not len(bad2):
@@ -161,23 +161,16 @@ def plan_route(
     return result
 
 
-_CHECK_DS_M = 0.2  # corridor check spacing along the whole path, m
-_TURN_DS_M = 0.05  # and along one turn being shrunk
-
-
-def _off(corr, path: Path, ds: float) -> np.ndarray:
-    """Arc lengths (every ds m) where `path` leaves the corridor."""
-    s, x, y, _, _ = path.sample(ds)
-    return s[~inside(corr, np.c_[x, y])]
+_TURN_DS_M = 0.05  # corridor check spacing along one turn being shrunk, m
 
 
 def _shrink_leaving_turns(corr, legs, joints, params, spans, bad) -> bool:
     """Shrink the xc of each turn (junction, smoothing or S curve) that leaves the corridor until it
     stays in (see reference.shrink_turn); True if any was shrunk."""
-    leaves = lambda p: len(_off(corr, p, _TURN_DS_M)) > 0  # noqa: E731
+    leaves = lambda p: len(off_corridor(corr, p, _TURN_DS_M)) > 0  # noqa: E731
     shrunk = False
     for s0, s1, i in spans:
-        if np.any((bad >= s0 - _CHECK_DS_M) & (bad <= s1 + _CHECK_DS_M)):
+        if np.any((bad >= s0 - CHECK_DS_M) & (bad <= s1 + CHECK_DS_M)):
             shrunk |= shrink_turn(legs, joints, i, params.kappa_max, leaves)
     return shrunk
 
@@ -185,7 +178,7 @@ def _shrink_leaving_turns(corr, legs, joints, params, spans, bad) -> bool:
 def _split_leaving_turns(legs, joints, spans, bad):
     """Copies of legs and joints with each junction turn that leaves the corridor split at the
     lanes' ends (see reference.split_turn), or (None, None) if there is none."""
-    hit = sorted({i for s0, s1, i in spans if np.any((bad >= s0 - _CHECK_DS_M) & (bad <= s1 + _CHECK_DS_M))}, reverse=True)
+    hit = sorted({i for s0, s1, i in spans if np.any((bad >= s0 - CHECK_DS_M) & (bad <= s1 + CHECK_DS_M))}, reverse=True)
     legs2, joints2 = [copy.copy(leg) for leg in legs], [copy.copy(j) for j in joints]
     if not any([split_turn(legs2, joints2, i) for i in hit]):
         return None, None

@@ -30,14 +30,16 @@ def paper_figures(network, out_dir: Path) -> list[Path]:
 
 def run_demo(out_dir: str | Path = "demo", traffic: int = 150, seed: int = 1,
              base: RunConfig = RunConfig(), progress: bool | None = None) -> dict[str, RunResult]:
-    """Write the paper's figures into out_dir and run r11 -> r15 in SUMO twice: alone
-    (out_dir/r11-r15) and among `traffic` background vehicles (out_dir/r11-r15-traffic)."""
+    """Write the paper's figures into out_dir (unless base.figures is False) and run r11 -> r15
+    in SUMO twice: alone (out_dir/r11-r15) and among `traffic` background vehicles
+    (out_dir/r11-r15-traffic)."""
     out_dir = Path(out_dir)
     network = load_network(base.net_path)
     runs = {
         "alone": replace(base, out_dir=str(out_dir / "r11-r15"), traffic=0, seed=seed),
         "traffic": replace(base, out_dir=str(out_dir / "r11-r15-traffic"), traffic=traffic, seed=seed),
     }
-    results = {name: run_scenario(cfg, network, progress) for name, cfg in runs.items()}
-    paper_figures(network, out_dir)
-    return results
+    if base.figures:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        paper_figures(network, out_dir)
+    return {name: run_scenario(cfg, network, progress) for name, cfg in runs.items()}

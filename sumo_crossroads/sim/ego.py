@@ -144,6 +144,7 @@ class EgoVehicle:
         call within the same simulation step does nothing."""
         if self.arrived:
             return False
+        t = self._t_placed
         try:
             t = self.sim.simulation.getTime()
             if t == self._t_placed:
@@ -156,10 +157,14 @@ class EgoVehicle:
             self.state = self.driver.step(self.state, self.v, self.dt)
             self._place(self.state, t)
         except self._errors as exc:
-            if self.veh_id in self.sim.simulation.getArrivedIDList():
-                self.arrived = True
-                return False
-            t = self.sim.simulation.getTime()
+            try:
+                if self.veh_id in self.sim.simulation.getArrivedIDList():
+                    self.arrived = True
+                    return False
+                t = self.sim.simulation.getTime()
+            except self._errors:  # the connection itself is gone (e.g. the sumo-gui window closed)
+                raise SimulationError(f"SUMO connection lost at t={t:.2f} s driving ego {self.veh_id!r}: "
+                                      f"{exc}") from None
             raise SimulationError(f"SUMO error at t={t:.2f} s driving ego {self.veh_id!r}: {exc}") from None
         return True
 

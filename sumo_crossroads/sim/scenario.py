@@ -122,6 +122,18 @@ def _write_json(file: Path, data) -> None:
     os.replace(tmp, file)
 
 
+# What a run writes into its directory: removed first, so that no file of an earlier run in the
+# same directory passes for this run's.
+RUN_OUTPUTS = ("metrics.json", "trajectory.csv", "plan.json", "fcd.xml", "collisions.xml", "sumo.log",
+               "background.rou.xml", "fig11_paths.png", "fig12_lateral_error.png", "fig13_heading.png",
+               "fig14_curvature.png", "map_driven.png")
+
+
+def _remove_outputs_of_earlier_runs(out_dir: Path) -> None:
+    for name in RUN_OUTPUTS:
+        (out_dir / name).unlink(missing_ok=True)
+
+
 def read_collisions(file: Path, ego_id: str = EGO_ID) -> tuple[int, int, list[dict]]:
     """(total, involving the ego, the ego's collision records) from SUMO's collision-output."""
     if not file.exists() or file.stat().st_size == 0:
@@ -216,9 +228,11 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
     p = plan(network, config.origin, config.destination, config.planner)
     driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, lane_changes_of(p))
     model = vehicle_model(config.model, config.vehicle)
+    if config.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        raise SimulationError("--gui needs a display (DISPLAY is not set); run headless without --gui")
     out_dir = Path(config.out_dir)
     _prepare_out_dir(out_dir)
-    _write_json(out_dir / "plan.json", p.to_json_dict(network))
+    _remove_outputs_of_earlier_runs(out_dir)
 
     routes = []
     if config.traffic > 0:
@@ -229,8 +243,13 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
                        lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args)
     max_time = config.max_time_s if config.max_time_s is not None else 3.0 * p.path.length / config.speed_mps + 120.0
     wall_start = time.perf_counter()
-    sim = start_sumo(cmd, backend=config.backend)
+    try:
+        sim = start_sumo(cmd, backend=config.backend)
+    except SimulationError:
+        _remove_outputs_of_earlier_runs(out_dir)  # nothing of a run that never started
+        raise
     wall_started = time.perf_counter()
+    _write_json(out_dir / "plan.json", p.to_json_dict(network))
     bar = _Progress(p.path.length, progress)
     interrupted = False
     error: CrossroadsError | None = None
@@ -251,7 +270,7 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
                 t = sim.simulation.getTime()
                 bar.update(t, ego.state.s, ego.v)
         except errors as exc:
-            raise SimulationError(f"SUMO error at t={sim.simulation.getTime():.2f} s: {exc}") from None
+            raise SimulationError(f"SUMO error at t={_safe_time(sim):.2f} s: {exc}") from None
     except KeyboardInterrupt:
         interrupted = True
     except SimulationError as exc:
