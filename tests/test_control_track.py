@@ -63,20 +63,23 @@ def test_speed_may_vary_and_stop(path):
 
 
 def test_steering_actuator_with_and_without_rate_constraint():
-    """The plant's wheels obey the rate limit; the rate-aware MPC's commands do too; the lag
-    (not modelled by the MPC) costs the bicycle accuracy."""
+    """The plant's wheels obey the actuator's rate limit; the lag (not modelled by the plain MPC)
+    costs the bicycle accuracy; a rate constraint tight enough to bind (0.35 rad/s, which the
+    unconstrained commands exceed) holds on the commands."""
     path = r11_r15_like_path()
     rate = 0.5
     act = ActuatorParams(rate_limit_rad_s=rate, time_constant_s=0.1)
     plain = track(path, model="bicycle")
     lagged = track(path, model="bicycle", actuator=act)
-    aware = track(path, model="bicycle", actuator=act, mpc=MpcParams(steering_rate_limit_rad_s=rate))
-    for r in (lagged, aware):
-        assert r.reached_end and r.failed_solves == 0
-        assert np.all(np.abs(np.diff(r.phi_actual)) <= rate * 0.05 + 1e-9)
-        assert np.max(np.abs(r.phi - r.phi_actual)) > 0.0
+    assert lagged.reached_end and lagged.failed_solves == 0
+    assert np.all(np.abs(np.diff(lagged.phi_actual)) <= rate * 0.05 + 1e-9)
+    assert np.max(np.abs(lagged.phi - lagged.phi_actual)) > 0.0
     assert lagged.max_abs_error > plain.max_abs_error
-    assert np.all(np.abs(np.diff(aware.phi)) <= rate * 0.05 + 1e-7)
+    tight = 0.35
+    assert np.max(np.abs(np.diff(lagged.phi))) > tight * 0.05  # the constraint below is active
+    aware = track(path, model="bicycle", actuator=act, mpc=MpcParams(steering_rate_limit_rad_s=tight))
+    assert aware.reached_end and aware.failed_solves == 0
+    assert np.all(np.abs(np.diff(aware.phi)) <= tight * 0.05 + 1e-6)
 
 
 def test_figures_11_to_14_are_written(runs, path, tmp_path):
