@@ -31,26 +31,24 @@ def fig12_error(distance, lateral_error, title="Absolute lateral error"):
     return fig
 
 
-def fig13_heading(distance, theta, theta_ref, title="Heading"):
-    """Fig. 13: the vehicle's heading and the reference heading."""
+def _vehicle_and_reference(distance, value, value_ref, ylabel, title):
     fig, ax = plt.subplots(figsize=(7, 3.5))
-    ax.plot(distance, theta_ref, "k--", lw=1.0, label="reference")
-    ax.plot(distance, theta, "r-", lw=1.0, label="vehicle")
-    ax.set(xlabel="distance (m)", ylabel="heading (rad)", title=title)
+    ax.plot(distance, value_ref, "k--", lw=1.0, label="reference")
+    ax.plot(distance, value, "r-", lw=1.0, label="vehicle")
+    ax.set(xlabel="distance (m)", ylabel=ylabel, title=title)
     ax.grid(True, alpha=0.3)
     ax.legend()
     return fig
+
+
+def fig13_heading(distance, theta, theta_ref, title="Heading"):
+    """Fig. 13: the vehicle's heading and the reference heading."""
+    return _vehicle_and_reference(distance, theta, theta_ref, "heading (rad)", title)
 
 
 def fig14_curvature(distance, kappa, kappa_ref, title="Curvature"):
     """Fig. 14: the curvature driven (from the steering) and the reference curvature."""
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    ax.plot(distance, kappa_ref, "k--", lw=1.0, label="reference")
-    ax.plot(distance, kappa, "r-", lw=1.0, label="vehicle")
-    ax.set(xlabel="distance (m)", ylabel="curvature (1/m)", title=title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    return fig
+    return _vehicle_and_reference(distance, kappa, kappa_ref, "curvature (1/m)", title)
 
 
 def write_tracking_figures(out_dir, *, s, x, y, theta, theta_ref, kappa, kappa_ref, lateral_error,

@@ -95,7 +95,6 @@ def _cmd_route(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(route.to_json_dict()))
     else:
-        steps = " ".join(f"{a} -{t}->" for a, t in zip(route.roads, route.turns))
-        print(f"{steps} {route.roads[-1]}".strip())
+        print(route)
         print(f"cost {route.cost:g} m")
     return 0

@@ -27,6 +27,10 @@ class Route:
     def to_json_dict(self) -> dict:
         return {"route": list(self.roads), "turns": list(self.turns), "cost": self.cost}
 
+    def __str__(self) -> str:
+        """e.g. "r11 -r-> r32 -r-> r5 -s-> r10 -l-> r15"."""
+        return " ".join(f"{a} -{t}->" for a, t in zip(self.roads, self.turns)) + f" {self.roads[-1]}"
+
 
 def _sparse_graph(network: RoadNetwork, weight: str) -> tuple[list[str], dict[str, int], csr_matrix]:
     """The road digraph as a CSR matrix of arc costs (built once per network and weight)."""

@@ -99,8 +99,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         from .plot import plot_plans
 
         _write_atomic(args.plot, lambda tmp: plot_plans(network, [result], tmp))
-    steps = " ".join(f"{a} -{t}->" for a, t in zip(result.route.roads, result.route.turns))
-    print(f"route {steps} {result.route.roads[-1]}".replace("  ", " "))
+    print(f"route {result.route}")
     print(f"path {result.path.length:.2f} m, {len(result.path.primitives)} primitives")
     for m in result.maneuvers:
         where = m.road if m.road is not None else f"junction {m.junction}"

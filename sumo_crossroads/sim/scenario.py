@@ -237,7 +237,7 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
     routes = []
     if config.traffic > 0:
         routes.append(background_traffic(net_path, out_dir, config.traffic, seed=config.seed,
-                                         duration_s=config.traffic_duration_s))
+                                         duration_s=config.traffic_duration_s, sumo_net=network.net))
     cmd = sumo_command(net_path, out_dir, step_length=config.mpc.sampling_period_s, seed=config.seed,
                        routes=routes, gui=config.gui, fcd=config.fcd,
                        lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args)

@@ -43,6 +43,7 @@ def background_traffic(
     duration_s: float = 100.0,
     min_distance_m: float = 150.0,
     fringe_factor: float | str = "max",
+    sumo_net=None,
 ) -> Path:
     """Write `vehicles` background trips departing evenly over [begin_s, begin_s + duration_s)
     (a density of vehicles / duration_s per second), routed by duarouter, into
@@ -53,7 +54,8 @@ def background_traffic(
     leave at the network's fringe, so that no vehicle is inserted inside the map, where SUMO's
     insertion check does not see an ego straddling two lanes or leaving a junction; on a network
     without fringe edges (a closed grid) "max" means no preference. A number weights fringe edges
-    that much more than inner ones (1: no preference)."""
+    that much more than inner ones (1: no preference). `sumo_net`: the already loaded sumolib Net
+    of `net` (RoadNetwork.net), so that the fringe check does not read the file again."""
     if isinstance(vehicles, bool) or not isinstance(vehicles, int) or vehicles < 0:
         raise ValueError(f"the number of background vehicles must be an integer >= 0, got {vehicles!r}")
     if not (math.isfinite(duration_s) and duration_s > 0 and math.isfinite(begin_s) and begin_s >= 0):
@@ -63,7 +65,7 @@ def background_traffic(
     if vehicles == 0:
         out.write_text("<routes>\n</routes>\n")
         return out
-    if fringe_factor == "max" and not _has_fringe(net):
+    if fringe_factor == "max" and not _has_fringe(sumo_net if sumo_net is not None else net):
         fringe_factor = 1
     trips = run_dir / "background.trips.xml"
     tmp_out = run_dir / (BACKGROUND_FILE + ".part")
@@ -98,11 +100,14 @@ def background_traffic(
     return out
 
 
-def _has_fringe(net: str | os.PathLike) -> bool:
-    """Whether some edge of the network has no incoming or no outgoing edge (randomTrips' fringe)."""
-    import sumolib
+def _has_fringe(net) -> bool:
+    """Whether some edge of the network (a sumolib Net or a file) has no incoming or no outgoing
+    edge (randomTrips' fringe)."""
+    if isinstance(net, (str, os.PathLike)):
+        import sumolib
 
-    return any(edge.is_fringe() for edge in sumolib.net.readNet(str(net)).getEdges())
+        net = sumolib.net.readNet(str(net))
+    return any(edge.is_fringe() for edge in net.getEdges())
 
 
 def read_background(routes_file: str | os.PathLike) -> list[tuple[str, float, tuple[str, ...]]]:
