@@ -334,3 +334,15 @@ def test_actuator_params_of_the_mpc_are_validated():
     for bad in (dict(actuator=0.1), dict(q_phi=-1.0), dict(q_phi=float("nan"))):
         with pytest.raises(ValueError):
             MpcParams(**bad)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_progress_past_the_path_end_holds_the_end_reference(turn_path, name):
+    """Path.project may return s beyond the end: the horizon then stays at the path's end."""
+    ctl = MpcController(turn_path, VEHICLE, MpcParams(), name)
+    x, y, th, _ = turn_path.evaluate(turn_path.length)
+    end = ctl.qp((x, y, th), turn_path.length, 3.0)
+    past = ctl.qp((x, y, th), turn_path.length + 0.5, 3.0)
+    np.testing.assert_allclose(past.H, end.H, rtol=1e-9)
+    np.testing.assert_allclose(past.f, end.f, atol=1e-12)
+    assert math.isfinite(ctl.step((x, y, th), turn_path.length + 0.5, 3.0))

@@ -253,7 +253,7 @@ class MpcController:
         """Upper triangle of H / (2R) (CSC order), f / (2R), l, u, phi_ref at j = 0..N-1 (lists),
         predicted at max(v, the prediction speed floor)."""
         N, vT = self._N, max(v, self._v_floor) * self._T
-        p = s * self._inv_ds if s > 0.0 else 0.0
+        p = min(s * self._inv_ds, self._max_pos) if s > 0.0 else 0.0  # Path.project may pass the end
         dp, pmax = vT * self._inv_ds, self._max_pos
         rows, drows = self._rows, self._drows
         i = int(p)
@@ -331,7 +331,7 @@ class MpcController:
         `_build`; M = [Bbar | Abar x~(k)] is built with numpy from the structure of A_j, and
         M' Qbar M holds H and f."""
         N, vT = self._N, max(v, self._v_floor) * self._T
-        p = s * self._inv_ds if s > 0.0 else 0.0
+        p = min(s * self._inv_ds, self._max_pos) if s > 0.0 else 0.0  # Path.project may pass the end
         dp, pmax, inv_a = vT * self._inv_ds, self._max_pos, 1.0 / self._lag
         rows, drows = self._rows, self._drows
         x, y, theta = state
