@@ -71,7 +71,14 @@ class EgoVehicle:
     Connection). Construct it between simulation steps; then call `step()` once after every
     `sim.simulationStep()` of the user's loop. It adds the vType `type_id` (once per simulation)
     and the vehicle `veh_id` with the full route `route_edges`, and places it at the driver's
-    start. `step()` returns False once the ego has arrived (s >= driver.length) and left SUMO."""
+    start. `step()` returns False once the ego has arrived (s >= driver.length) and left SUMO.
+
+    Insertion is SUMO's own: the ego is added at its departure lane and position (the driver's
+    start, or `depart_lane` / `depart_pos`) with its departure speed, and SUMO inserts it only
+    when that lane has the gap its insertion check requires (leader and follower). Until then
+    `step()` waits (`departed` False); `insertion_delay_s` is the wait. `lane_track` (a
+    sim.lanes_along.LaneTrack of the path) names the lane of every point of the path to
+    moveToXY."""
 
     def __init__(
         self,
@@ -85,6 +92,9 @@ class EgoVehicle:
         depart_speed: float | None = None,
         type_id: str = "ego",
         color: tuple[int, int, int, int] = (220, 30, 30, 255),
+        lane_track=None,
+        depart_lane: int | None = None,
+        depart_pos: float | None = None,
     ):
         self.sim = sim
         self.veh_id = veh_id
@@ -102,17 +112,43 @@ class EgoVehicle:
         if not self.route_edges:
             raise ValueError("the ego needs a route of at least one edge")
         self.arrived = False
+        self.departed = False
         self._log: list[tuple[float, ...]] = []
         self.state = driver.start()
         self._lane_changes = tuple(getattr(driver, "lane_changes", ()))
         self._t_placed = math.nan
+        self.lane_track = lane_track
+        self._route_offset = 0
+        self._lane_index = 0
         try:
-            self._add(type_id, color)
-            self._place(self.state, sim.simulation.getTime())
+            self.t_requested = float(sim.simulation.getTime())
+            self._add(type_id, color, depart_lane, depart_pos)
         except self._errors as exc:
             raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
+        self.t_departed = math.nan
 
-    def _add(self, type_id: str, color) -> None:
+    @property
+    def insertion_delay_s(self) -> float:
+        """How long SUMO's insertion check kept the ego waiting (so far, while not departed)."""
+        if self.departed:
+            return self.t_departed - self.t_requested
+        return float(self.sim.simulation.getTime()) - self.t_requested
+
+    def _depart_lane_pos(self, depart_lane: int | None, depart_pos: float | None) -> tuple[int, float]:
+        """The departure lane index and front-bumper lane position: given, or where the driver's
+        start puts the front bumper on the first route edge."""
+        if depart_lane is not None and depart_pos is not None:
+            return int(depart_lane), float(depart_pos)
+        xf, yf, _angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
+        edge, pos, lane = self.sim.simulation.convertRoad(xf, yf, False, "passenger")
+        if edge != self.route_edges[0]:
+            lane, pos = 0, 0.0
+        lane = int(lane) if depart_lane is None else int(depart_lane)
+        length = self.sim.lane.getLength(f"{self.route_edges[0]}_{lane}")
+        pos = float(pos) if depart_pos is None else float(depart_pos)
+        return lane, min(max(pos, 0.0), max(length - 0.1, 0.0))
+
+    def _add(self, type_id: str, color, depart_lane: int | None, depart_pos: float | None) -> None:
         sim, body, p = self.sim, self.body, self.params
         if type_id not in sim.vehicletype.getIDList():
             sim.vehicletype.copy("DEFAULT_VEHTYPE", type_id)
@@ -127,7 +163,9 @@ class EgoVehicle:
             sim.vehicletype.setParameter(type_id, FCD_DEVICE_PARAM, "true")
         route_id = f"{self.veh_id}__route"
         sim.route.add(route_id, list(self.route_edges))
-        sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departSpeed="0")
+        lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
+        sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departLane=str(lane),
+                        departPos=repr(pos), departSpeed=repr(float(self.v)))
         sim.vehicle.setSpeedMode(self.veh_id, 0)
 
     def _place(self, state: EgoState, t: float) -> None:
@@ -139,6 +177,17 @@ class EgoVehicle:
         self._log.append((t, s.x, s.y, s.theta, s.s, self.v, s.phi))
         self._t_placed = t
 
+    def _trim_route(self) -> None:
+        """Once the ego is on a new edge of its route, drop the edges behind it from its SUMO
+        route: moveToXY's route-only mapping also searches the edges already passed, and maps
+        the ego back onto an earlier pass through the same junction when that lies nearer."""
+        vehicle = self.sim.vehicle
+        index = vehicle.getRouteIndex(self.veh_id)
+        at = self._route_offset + index
+        if index > 0 and at < len(self.route_edges) and vehicle.getRoadID(self.veh_id) == self.route_edges[at]:
+            self._route_offset += index
+            vehicle.setRoute(self.veh_id, list(self.route_edges[self._route_offset:]))
+
     def step(self) -> bool:
         """Advance the ego by one simulation period; False once it has arrived and left. A second
         call within the same simulation step does nothing."""
@@ -148,6 +197,15 @@ class EgoVehicle:
         try:
             t = self.sim.simulation.getTime()
             if t == self._t_placed:
+                return True
+            if self.departed:
+                self._trim_route()
+            if not self.departed:
+                if self.veh_id not in self.sim.simulation.getDepartedIDList():
+                    return True  # SUMO's insertion check has not found the gap yet
+                self.departed = True
+                self.t_departed = t
+                self._place(self.state, t)
                 return True
             if self.state.s >= self.driver.length - 1e-9:
                 self.sim.vehicle.remove(self.veh_id, tc.REMOVE_ARRIVED)

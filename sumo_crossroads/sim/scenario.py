@@ -24,6 +24,7 @@ from ..network import RoadNetwork, fig1_net_path, load_network
 from ..planning import Plan, PlannerParams, plan
 from .driver import MpcDriver
 from .ego import EgoVehicle
+from .lanes_along import plan_lane_track
 from .safety import SpeedParams
 from .sumo import COLLISION_FILE, close_sumo, start_sumo, sumo_command, traci_errors
 from .traffic import background_traffic
@@ -258,7 +259,7 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
     version = sumo_version(sim)
     try:
         ego = EgoVehicle(sim, EGO_ID, p.edges, driver, body=config.vehicle,
-                         speed=SpeedParams(set_speed_mps=config.speed_mps))
+                         speed=SpeedParams(set_speed_mps=config.speed_mps), lane_track=plan_lane_track(p, network, config.vehicle))
         errors = traci_errors(sim)
         try:
             t = sim.simulation.getTime()

@@ -80,6 +80,7 @@ def background_traffic(
         "--period", repr(duration_s / vehicles),
         "--min-distance", repr(float(min_distance_m)),
         "--fringe-factor", str(fringe_factor),
+        "--edge-permission", "passenger",
         "--prefix", "bg",
         "--trip-attributes", 'departLane="best" departSpeed="max"',
         "--validate",
@@ -101,13 +102,14 @@ def background_traffic(
 
 
 def _has_fringe(net) -> bool:
-    """Whether some edge of the network (a sumolib Net or a file) has no incoming or no outgoing
-    edge (randomTrips' fringe)."""
+    """Whether some normal edge of the network (a sumolib Net or a file) that passenger cars may
+    use has no incoming or no outgoing edge (randomTrips' fringe). Internal edges (a Net read
+    with withInternal=True has them) never count: they always look like fringe edges."""
     if isinstance(net, (str, os.PathLike)):
         import sumolib
 
         net = sumolib.net.readNet(str(net))
-    return any(edge.is_fringe() for edge in net.getEdges())
+    return any(edge.is_fringe() and edge.allows("passenger") for edge in net.getEdges(withInternal=False))
 
 
 def read_background(routes_file: str | os.PathLike) -> list[tuple[str, float, tuple[str, ...]]]:
