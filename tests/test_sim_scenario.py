@@ -18,7 +18,7 @@ from sumo_crossroads.planning import plan
 from sumo_crossroads.sim.driver import MpcDriver
 from sumo_crossroads.sim.ego import EgoVehicle
 from sumo_crossroads.sim.placement import to_front_bumper
-from sumo_crossroads.sim.scenario import RunConfig, lane_changes_of, run_scenario
+from sumo_crossroads.sim.scenario import RunConfig, RunMetrics, lane_changes_of, run_scenario
 from sumo_crossroads.sim.sumo import close_sumo, start_sumo, sumo_command
 
 PAPER_MAX_ERROR_M = 0.4  # Figs. 11-12: max |lateral error| within 0.4 m
@@ -131,6 +131,28 @@ def test_alone_arrives_within_the_papers_error_from_metrics_and_trajectory(alone
     # the reference columns are the path's points at the progress s
     ref_dist = distance_to_polyline(np.array(samples["x"]), np.array(samples["y"]), np.column_stack([tr["x_ref"], tr["y_ref"]]))
     assert ref_dist.max() < 2e-3
+
+
+def test_metrics_json_is_the_metrics_dataclass(alone):
+    _model, result, out = alone
+    m = json.loads((out / "metrics.json").read_text())
+    assert m == json.loads(json.dumps(result.metrics)) == json.loads(json.dumps(result.run_metrics.to_json_dict()))
+    assert RunMetrics.from_json_dict(m).to_json_dict() == m
+    assert list(m) == [f for f in RunMetrics.__dataclass_fields__ if f in m]  # the fields' order
+    assert "metrics.json" not in m["outputs"] and "trajectory.csv" in m["outputs"]
+
+
+def test_metrics_leave_out_what_a_run_did_not_measure(tmp_path):
+    """A run cut short before its first step has no tracking metrics: metrics.json leaves them
+    out (and keeps "error": null-like fields that every run has)."""
+    result = run_scenario(RunConfig(out_dir=str(tmp_path), figures=False, max_time_s=0.01), progress=False)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["reached_destination"] is False and m["error"] is None and "error" in m
+    assert result.run_metrics.steps == m["steps"] <= 1
+    if result.run_metrics.max_abs_lateral_error_m is None:
+        assert "max_abs_lateral_error_m" not in m and "figures" not in m
+    else:
+        assert m["max_abs_lateral_error_m"] == result.run_metrics.max_abs_lateral_error_m
 
 
 def test_alone_curvature_stays_within_kappa_max(alone):

@@ -13,7 +13,7 @@ import os
 import sys
 import time
 import xml.etree.ElementTree as ET
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +29,7 @@ from .sumo import COLLISION_FILE, close_sumo, start_sumo, sumo_command, traci_er
 from .traffic import background_traffic
 
 EGO_ID = "ego"
+OPTIONAL = {"optional": True}  # RunMetrics field metadata: None means "not measured in this run"
 TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "phi", "v", "s", "x_ref", "y_ref", "theta_ref",
                       "kappa_ref", "lateral_error")
 
@@ -89,13 +90,66 @@ class RunConfig:
 
 
 @dataclass(frozen=True)
-class RunResult:
-    """The run's metrics (as written to metrics.json), its trajectory columns and its plan."""
+class RunMetrics:
+    """What one run measured, written to metrics.json by `to_json_dict`. A metric is one field:
+    add it here with its default and compute it in `measure`. Fields defaulting to None
+    (`OPTIONAL`) exist only for some runs (the tracking metrics need a driven trajectory, figures a
+    run with figures) and are left out of metrics.json when None."""
 
-    metrics: dict
+    reached_destination: bool
+    interrupted: bool
+    error: str | None
+    origin: str
+    destination: str
+    route: list[str]
+    path_length_m: float
+    steps: int
+    sim_time_s: float
+    sumo_version: str
+    wall_time_s: float
+    wall_time_sumo_start_s: float
+    wall_time_loop_s: float
+    collisions_total: int
+    collisions_ego: int
+    ego_collisions: list[dict]
+    failed_solves: int
+    parameters: dict
+    # the ego's tracking, when it drove at least one step
+    max_abs_lateral_error_m: float | None = field(default=None, metadata=OPTIONAL)
+    rms_lateral_error_m: float | None = field(default=None, metadata=OPTIONAL)
+    max_abs_kappa_driven: float | None = field(default=None, metadata=OPTIONAL)
+    ego_time_s: float | None = field(default=None, metadata=OPTIONAL)
+    ego_distance_m: float | None = field(default=None, metadata=OPTIONAL)
+    ego_progress_m: float | None = field(default=None, metadata=OPTIONAL)
+    ego_stopped_time_s: float | None = field(default=None, metadata=OPTIONAL)
+    # the files written, filled in by `write_outputs`
+    figures: list[str] | None = field(default=None, metadata=OPTIONAL)
+    outputs: list[str] = field(default_factory=list)
+
+    def to_json_dict(self) -> dict:
+        """metrics.json: every field in order, optional ones only when set."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if not (f.metadata.get("optional") and getattr(self, f.name) is None)}
+
+    @classmethod
+    def from_json_dict(cls, data: dict) -> RunMetrics:
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """The run's metrics, its trajectory columns and its plan."""
+
+    run_metrics: RunMetrics
     trajectory: dict
     plan: Plan
     out_dir: Path
+
+    @property
+    def metrics(self) -> dict:
+        """The metrics as written to metrics.json."""
+        return self.run_metrics.to_json_dict()
 
 
 def lane_changes_of(p: Plan) -> tuple[tuple[float, float, int], ...]:
@@ -221,13 +275,56 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
     before anything is written; a SUMO error mid-run raises SimulationError naming the simulation
     time, after the outputs so far are written. Ctrl-C closes SUMO and keeps what was written
     (metrics.json then says "interrupted": true) before re-raising KeyboardInterrupt."""
+    run = start_run(config, network)
+    drive = drive_run(run, progress)
+    metrics, cols = measure(run, drive)
+    metrics = write_outputs(run, metrics, cols)
+    if drive.interrupted:
+        raise KeyboardInterrupt
+    if drive.error is not None:
+        raise drive.error
+    return RunResult(metrics, cols or {}, run.plan, run.out_dir)
+
+
+@dataclass
+class StartedRun:
+    """A run whose plan is made and whose SUMO is running (`sim`), outputs going to `out_dir`."""
+
+    config: RunConfig
+    network: RoadNetwork
+    plan: Plan
+    driver: MpcDriver
+    out_dir: Path
+    sim: object
+    max_time_s: float
+    wall0: float  # perf_counter at the start of the run
+    wall_sumo_start_s: float
+    wall_started: float  # perf_counter once SUMO is up
+
+
+@dataclass
+class DriveOutcome:
+    """How the stepping loop ended."""
+
+    ego: EgoVehicle | None
+    steps: int
+    sim_time_s: float
+    sumo_version: str
+    wall_loop_s: float
+    interrupted: bool = False
+    error: CrossroadsError | None = None
+
+
+def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedRun:
+    """Plan the route and path, prepare the run directory (outputs of an earlier run removed),
+    write the background traffic, start SUMO and write plan.json. Bad input raises before
+    anything is written."""
     wall0 = time.perf_counter()
     net_path = config.net_path
     if network is None:
         network = load_network(net_path)
     p = plan(network, config.origin, config.destination, config.planner)
     driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, lane_changes_of(p))
-    model = vehicle_model(config.model, config.vehicle)
     if config.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise SimulationError("--gui needs a display (DISPLAY is not set); run headless without --gui")
     out_dir = Path(config.out_dir)
@@ -250,80 +347,95 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
         raise
     wall_started = time.perf_counter()
     _write_json(out_dir / "plan.json", p.to_json_dict(network))
-    bar = _Progress(p.path.length, progress)
-    interrupted = False
-    error: CrossroadsError | None = None
-    steps = 0
-    ego: EgoVehicle | None = None
-    version = sumo_version(sim)
+    return StartedRun(config, network, p, driver, out_dir, sim, max_time, wall0,
+                      wall_started - wall_start, wall_started)
+
+
+def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
+    """Step SUMO and the ego until it arrives or the time is up, then close SUMO. A SUMO error
+    or Ctrl-C ends the loop and is reported in the outcome, not raised."""
+    config, sim = run.config, run.sim
+    bar = _Progress(run.plan.path.length, progress)
+    out = DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"), sumo_version=sumo_version(sim), wall_loop_s=0.0)
     try:
-        ego = EgoVehicle(sim, EGO_ID, p.edges, driver, body=config.vehicle,
-                         speed=SpeedParams(set_speed_mps=config.speed_mps))
+        out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,
+                             speed=SpeedParams(set_speed_mps=config.speed_mps))
         errors = traci_errors(sim)
         try:
             t = sim.simulation.getTime()
-            while t < max_time:
+            while t < run.max_time_s:
                 sim.simulationStep()
-                steps += 1
-                if not ego.step():
+                out.steps += 1
+                if not out.ego.step():
                     break
                 t = sim.simulation.getTime()
-                bar.update(t, ego.state.s, ego.v)
+                bar.update(t, out.ego.state.s, out.ego.v)
         except errors as exc:
             raise SimulationError(f"SUMO error at t={_safe_time(sim):.2f} s: {exc}") from None
     except KeyboardInterrupt:
-        interrupted = True
+        out.interrupted = True
     except SimulationError as exc:
-        error = exc
+        out.error = exc
     finally:
-        sim_time = _safe_time(sim)
+        out.sim_time_s = _safe_time(sim)
         close_sumo(sim)
         bar.close()
-    wall_loop = time.perf_counter() - wall_started
+    out.wall_loop_s = time.perf_counter() - run.wall_started
+    return out
 
-    cols = _trajectory_columns(ego, driver, p, model) if ego is not None else None
-    total, involving, ego_rows = read_collisions(out_dir / COLLISION_FILE)
-    metrics = {
-        "reached_destination": bool(ego is not None and ego.arrived),
-        "interrupted": interrupted,
-        "error": None if error is None else str(error),
-        "origin": config.origin,
-        "destination": config.destination,
-        "route": list(p.route.roads),
-        "path_length_m": p.path.length,
-        "steps": steps,
-        "sim_time_s": sim_time,
-        "sumo_version": version,
-        "wall_time_s": time.perf_counter() - wall0,
-        "wall_time_sumo_start_s": wall_started - wall_start,
-        "wall_time_loop_s": wall_loop,
-        "collisions_total": total,
-        "collisions_ego": involving,
-        "ego_collisions": ego_rows,
-        "failed_solves": driver.controller.failed_solves,
-        "parameters": config.to_json_dict(),
-    }
+
+def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | None]:
+    """The run's metrics and the ego's trajectory columns (None when there was no ego)."""
+    config, p, ego = run.config, run.plan, drive.ego
+    model = vehicle_model(config.model, config.vehicle)
+    cols = _trajectory_columns(ego, run.driver, p, model) if ego is not None else None
+    total, involving, ego_rows = read_collisions(run.out_dir / COLLISION_FILE)
+    tracking = {}
     if cols is not None and cols["t"].size:
         err = np.abs(cols["lateral_error"])
-        metrics.update({
-            "max_abs_lateral_error_m": float(err.max()),
-            "rms_lateral_error_m": float(np.sqrt(np.mean(err ** 2))),
-            "max_abs_kappa_driven": float(np.max(np.abs(cols["kappa"]))),
-            "ego_time_s": float(cols["t"][-1] - cols["t"][0]),
-            "ego_distance_m": float(np.sum(np.hypot(np.diff(cols["x"]), np.diff(cols["y"])))),
-            "ego_progress_m": float(cols["s"][-1]),
-            "ego_stopped_time_s": float(np.count_nonzero(cols["v"] < 0.05) * config.mpc.sampling_period_s),
-        })
-        _write_trajectory(out_dir / "trajectory.csv", cols)
-        if config.figures:
-            metrics["figures"] = _write_figures(out_dir, cols, p, network)
-    metrics["outputs"] = sorted(f.name for f in out_dir.iterdir() if f.is_file())
-    _write_json(out_dir / "metrics.json", metrics)
-    if interrupted:
-        raise KeyboardInterrupt
-    if error is not None:
-        raise error
-    return RunResult(metrics, cols or {}, p, out_dir)
+        tracking = dict(
+            max_abs_lateral_error_m=float(err.max()),
+            rms_lateral_error_m=float(np.sqrt(np.mean(err ** 2))),
+            max_abs_kappa_driven=float(np.max(np.abs(cols["kappa"]))),
+            ego_time_s=float(cols["t"][-1] - cols["t"][0]),
+            ego_distance_m=float(np.sum(np.hypot(np.diff(cols["x"]), np.diff(cols["y"])))),
+            ego_progress_m=float(cols["s"][-1]),
+            ego_stopped_time_s=float(np.count_nonzero(cols["v"] < 0.05) * config.mpc.sampling_period_s),
+        )
+    metrics = RunMetrics(
+        reached_destination=bool(ego is not None and ego.arrived),
+        interrupted=drive.interrupted,
+        error=None if drive.error is None else str(drive.error),
+        origin=config.origin,
+        destination=config.destination,
+        route=list(p.route.roads),
+        path_length_m=p.path.length,
+        steps=drive.steps,
+        sim_time_s=drive.sim_time_s,
+        sumo_version=drive.sumo_version,
+        wall_time_s=time.perf_counter() - run.wall0,
+        wall_time_sumo_start_s=run.wall_sumo_start_s,
+        wall_time_loop_s=drive.wall_loop_s,
+        collisions_total=total,
+        collisions_ego=involving,
+        ego_collisions=ego_rows,
+        failed_solves=run.driver.controller.failed_solves,
+        parameters=config.to_json_dict(),
+        **tracking,
+    )
+    return metrics, cols
+
+
+def write_outputs(run: StartedRun, metrics: RunMetrics, cols: dict | None) -> RunMetrics:
+    """Write trajectory.csv, the figures (if the config asks) and metrics.json; returns the
+    metrics with the figures and the list of output files filled in."""
+    if cols is not None and cols["t"].size:
+        _write_trajectory(run.out_dir / "trajectory.csv", cols)
+        if run.config.figures:
+            metrics = replace(metrics, figures=_write_figures(run.out_dir, cols, run.plan, run.network))
+    metrics = replace(metrics, outputs=sorted(f.name for f in run.out_dir.iterdir() if f.is_file()))
+    _write_json(run.out_dir / "metrics.json", metrics.to_json_dict())
+    return metrics
 
 
 def _safe_time(sim) -> float:
