@@ -110,7 +110,7 @@ def test_ctrl_c_keeps_the_outputs_and_exits_130(tmp_path):
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sumo_crossroads.cli", "run", "r11", "r15", "--out", str(out), "--speed", "0.5",
+        [sys.executable, "-m", "sumo_crossroads.cli", "run", "r11", "r15", "--out", str(out), "--speed", "0.1",
          "--no-figures", "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     try:

@@ -79,13 +79,15 @@ def test_ego_stops_behind_a_standing_leader(crossroads_sim, tmp_path):
     sim.vehicle.add("lead", "lead_route", depart="now", departPos="60", departSpeed="0")
     sim.vehicle.setSpeedMode("lead", 0)
     sim.vehicle.setSpeed("lead", 0.0)
+    sim.simulationStep()
+    assert "lead" in sim.vehicle.getIDList()
     ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=5.0)))
     gaps = []
 
     def watch():
         gaps.append(sim.vehicle.getLanePosition("lead") - sim.vehicle.getLength("lead") - sim.vehicle.getLanePosition("ego"))
 
-    _drive(sim, [ego], 600, watch)
+    _drive(sim, [ego], 700, watch)
     assert ego.v == 0.0 and ego.safety.reason == "leader"
     assert min(gaps) > 0.5
     close_sumo(sim)
@@ -98,6 +100,7 @@ def test_crossing_vehicle_waits_for_the_ego_with_priority(crossroads_sim, tmp_pa
     sim.route.add("minor", ["SC", "CN"])
     lane_len = sim.lane.getLength("WC_0")
     bg_min_v, reasons, bg_added = 1e9, set(), False
+    sim.simulationStep()
     while ego.step():
         sim.simulationStep()
         reasons.add(ego.safety.reason)
@@ -121,6 +124,7 @@ def test_ego_yields_to_a_vehicle_with_priority(crossroads_sim, tmp_path):
     sim.route.add("major", ["WC", "CE"])
     lane_len = sim.lane.getLength("SC_0")
     bg_min_v, reasons, bg_added, steps = 1e9, [], False, 0
+    sim.simulationStep()
     while ego.step() and steps < 3000:
         sim.simulationStep()
         steps += 1

@@ -104,6 +104,12 @@ def _cmd_run(args) -> int:
     print(_summary_row(f"{args.origin}->{args.destination}", result))
     print(f"outputs: {result.out_dir}")
     m = result.metrics
+    if not m["reached_destination"] and m.get("stuck"):
+        st = m["stuck"]
+        print(f"error: the ego was stuck ({st['reason']}{', waiting for ' + st['foe'] if st['foe'] else ''}) "
+              f"at s = {st['s_m']:.1f} m for {st['since_s']:.0f} s; the run ended at t = {st['t_s']:.1f} s",
+              file=sys.stderr)
+        return 1
     if not m["reached_destination"]:
         print(f"error: the ego did not reach {args.destination} within {cfg.max_time_s or 'the'} "
               f"simulated time (progress {m.get('ego_progress_m', 0.0):.1f} of {m['path_length_m']:.1f} m)",

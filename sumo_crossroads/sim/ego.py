@@ -19,6 +19,8 @@ from .sumo import FCD_DEVICE_PARAM, traci_errors
 
 KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the exact position (2)
 TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
+STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reason)
+PROGRESS_M = 0.5  # progress along the path that counts as moving on (stuck detection)
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,8 +79,13 @@ class EgoVehicle:
     start, or `depart_lane` / `depart_pos`) with its departure speed, and SUMO inserts it only
     when that lane has the gap its insertion check requires (leader and follower). Until then
     `step()` waits (`departed` False); `insertion_delay_s` is the wait. `lane_track` (a
-    sim.lanes_along.LaneTrack of the path) names the lane of every point of the path to
-    moveToXY."""
+    sim.lanes_along.LaneTrack of the path) names the SUMO lane of every point of the path: the
+    lane-change gap check then also sees the target lane of a change on a road not reached yet.
+
+    `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap),
+    `stop_foes` the vehicles behind each. When the ego makes no progress for `stuck_after_s`
+    (None: never), `step()` ends it: it is removed from SUMO and `stuck` says why ("deadlock"
+    when the vehicle it waits for stands as well)."""
 
     def __init__(
         self,
@@ -95,6 +102,7 @@ class EgoVehicle:
         lane_track=None,
         depart_lane: int | None = None,
         depart_pos: float | None = None,
+        stuck_after_s: float | None = 120.0,
     ):
         self.sim = sim
         self.veh_id = veh_id
@@ -118,6 +126,14 @@ class EgoVehicle:
         self._lane_changes = tuple(getattr(driver, "lane_changes", ()))
         self._t_placed = math.nan
         self.lane_track = lane_track
+        self.safety.lane_track = lane_track
+        self.stopped_s: dict[str, float] = {}
+        self.stop_foes: dict[str, set[str]] = {}
+        if stuck_after_s is not None and not (math.isfinite(stuck_after_s) and stuck_after_s > 0):
+            raise ValueError(f"stuck_after_s must be a positive number of seconds or None, got {stuck_after_s!r}")
+        self.stuck_after_s = stuck_after_s
+        self.stuck: dict | None = None
+        self._progress = (math.nan, -math.inf)  # (time, s) of the last progress
         self._route_offset = 0
         self._lane_index = 0
         try:
@@ -188,6 +204,26 @@ class EgoVehicle:
             self._route_offset += index
             vehicle.setRoute(self.veh_id, list(self.route_edges[self._route_offset:]))
 
+    def _count_stop(self, reason: str, foe: str, dt: float) -> None:
+        self.stopped_s[reason] = self.stopped_s.get(reason, 0.0) + dt
+        if foe:
+            self.stop_foes.setdefault(reason, set()).add(foe)
+
+    def _is_stuck(self, t: float) -> bool:
+        """No progress (PROGRESS_M) for stuck_after_s: record why in `stuck`."""
+        t_last, s_last = self._progress
+        if self.state.s > s_last + PROGRESS_M:
+            self._progress = (t, self.state.s)
+            return False
+        if self.stuck_after_s is None or t - t_last < self.stuck_after_s:
+            return False
+        reason, foe = self.safety.reason, self.safety.foe
+        vehicle = self.sim.vehicle
+        if foe and foe in vehicle.getIDList() and vehicle.getSpeed(foe) < STANDING_MPS:
+            reason = "deadlock"
+        self.stuck = {"reason": reason, "foe": foe, "t_s": t, "s_m": self.state.s, "since_s": t - t_last}
+        return True
+
     def step(self) -> bool:
         """Advance the ego by one simulation period; False once it has arrived and left. A second
         call within the same simulation step does nothing."""
@@ -202,9 +238,11 @@ class EgoVehicle:
                 self._trim_route()
             if not self.departed:
                 if self.veh_id not in self.sim.simulation.getDepartedIDList():
-                    return True  # SUMO's insertion check has not found the gap yet
+                    self._count_stop("insertion", "", self.dt)  # SUMO's insertion check has not found the gap yet
+                    return True
                 self.departed = True
                 self.t_departed = t
+                self._progress = (t, self.state.s)
                 self._place(self.state, t)
                 return True
             if self.state.s >= self.driver.length - 1e-9:
@@ -212,6 +250,11 @@ class EgoVehicle:
                 self.arrived = True
                 return False
             self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
+            if self.v < STANDING_MPS:
+                self._count_stop(self.safety.reason, self.safety.foe, self.dt)
+            if self._is_stuck(t):
+                self.sim.vehicle.remove(self.veh_id)
+                return False
             self.state = self.driver.step(self.state, self.v, self.dt)
             self._place(self.state, t)
         except self._errors as exc:

@@ -14,6 +14,7 @@ _LANE_CHANGE_COMMIT_M = 0.3  # past its start by this much a lane change is unde
 _LANE_CHANGE_GAP_M = 3.0  # least gap to the target lane's follower / leader
 _V_STOP = 1e-6  # m/s: slower than this is standing
 _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
+_FOE_STANDING_MPS = 0.1  # a foe slower than this, facing a link with priority, is not coming
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,10 @@ class LongitudinalSafety:
         self.length_m = length_m
         self._prio_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
         self._lane_length: dict[str, float] = {}
-        self.reason = "cruise"  # what limited the last speed (for logs and tests)
+        self._held_lanes: dict[tuple[str, str], frozenset[str]] = {}
+        self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
+        self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
+        self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
 
     def _lane_len(self, lane: str) -> float:
         length = self._lane_length.get(lane)
@@ -85,19 +89,19 @@ class LongitudinalSafety:
         vehicle = self.sim.vehicle
         ego = self.veh_id
         v_next = min(p.set_speed_mps, v + p.accel_mps2 * dt)
-        reason = "cruise"
+        reason, foe = "cruise", ""
         leader = vehicle.getLeader(ego, p.lookahead_m)
         if leader and leader[0]:
             lid, gap = leader
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
-                v_next, reason = v_follow, "leader"
+                v_next, reason, foe = v_follow, "leader", lid
         lateral = vehicle.getLateralLanePosition(ego)
         if abs(lateral) > _LANE_CHANGE_OFFSET_M:  # drifting into a neighbour lane: mind its leaders too
             for lid, gap in vehicle.getNeighbors(ego, 3 if lateral > 0 else 2):
                 v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
                 if v_follow < v_next:
-                    v_next, reason = v_follow, "leader"
+                    v_next, reason, foe = v_follow, "leader", lid
         for _tls, _index, dist, state in vehicle.getNextTLS(ego):
             if dist > p.lookahead_m:
                 break
@@ -108,31 +112,48 @@ class LongitudinalSafety:
                 break
         for s_start, s_end, side in lane_changes:
             if s - _LANE_CHANGE_COMMIT_M < s_start <= s + p.lookahead_m:
-                if not self._gap_free(v, (s_end - s_start), side):
+                blocker = self._gap_blocker(v, s_start, s_end, side)
+                if blocker is not None:
                     v_stop = vehicle.getStopSpeed(ego, v, max(s_start - s, 0.0))
                     if v_stop < v_next:
-                        v_next, reason = v_stop, "gap"
+                        v_next, reason, foe = v_stop, "gap", blocker
                 break
-        v_yield = self._yield_speed(v)
-        if v_yield is not None and v_yield < v_next:
-            v_next, reason = v_yield, "yield"
-        self.reason = reason
+        yielding = self._yield_speed(v)
+        if yielding is not None and yielding[0] < v_next:
+            v_next, reason, foe = yielding[0], "yield", yielding[1]
+        self.reason, self.foe = reason, foe
         v_next = max(v_next, v - p.emergency_decel_mps2 * dt)
         return v_next if v_next > _V_STOP else 0.0
 
-    def _gap_free(self, v: float, length: float, side: int) -> bool:
-        """Whether a lane change of `length` metres to `side` can start now: the nearest follower
-        on the target lane stays behind and the nearest leader there stays ahead for its duration."""
+    def _gap_blocker(self, v: float, s_start: float, s_end: float, side: int) -> str | None:
+        """The vehicle that keeps a lane change over [s_start, s_end] to `side` from starting
+        now, or None: the nearest follower on the target lane that would not stay behind, the
+        nearest leader there that would not stay ahead for the change's duration, or, where the
+        change ends on a road the ego has not reached yet (a short road after a junction), a
+        vehicle on the target lane within the stretch the change needs."""
         p, vehicle, ego = self.params, self.sim.vehicle, self.veh_id
-        t_lc = length / max(p.set_speed_mps, 0.5) + p.set_speed_mps / p.accel_mps2 + p.yield_margin_s
+        t_lc = (s_end - s_start) / max(p.set_speed_mps, 0.5) + p.set_speed_mps / p.accel_mps2 + p.yield_margin_s
         left = side > 0  # (couldChangeLane is False for a moveToXY-driven vehicle even on a free road)
         for fid, gap in vehicle.getNeighbors(ego, 1 if left else 0):
             if gap < max(vehicle.getSpeed(fid) - v, 0.0) * t_lc + _LANE_CHANGE_GAP_M:
-                return False
+                return fid
         for lid, gap in vehicle.getNeighbors(ego, 3 if left else 2):
             if gap < max(v - vehicle.getSpeed(lid), 0.0) * t_lc + _LANE_CHANGE_GAP_M:
-                return False
-        return True
+                return lid
+        track = self.lane_track
+        if track is None:
+            return None
+        target = track.lane_ids[track.index_at(s_end)]
+        if target.startswith(":") or target == track.lane_ids[track.index_at(s_start)]:
+            return None
+        if self.sim.vehicle.getLaneID(ego).rsplit("_", 1)[0] == target.rsplit("_", 1)[0]:
+            return None  # on that road already: getNeighbors sees its lanes
+        pos_end = track.lane_pos(s_end) + self.length_m + _LANE_CHANGE_GAP_M
+        for other in self.sim.lane.getLastStepVehicleIDs(target):
+            back = vehicle.getLanePosition(other) - vehicle.getLength(other)
+            if back < pos_end and vehicle.getLanePosition(other) > -_LANE_CHANGE_GAP_M:
+                return other
+        return None
 
     def _foe_lanes(self, lane: str, to_lane: str) -> tuple[str, ...]:
         """Foe lanes of the link to `to_lane`. getNextLinks names the link of the lane the route
@@ -146,7 +167,15 @@ class LongitudinalSafety:
                 return ()
         return tuple(lanes.getFoes(lane, to_lane))
 
-    def _yield_speed(self, v: float) -> float | None:
+    def _held(self, foe_lane: str, crossing_lanes: tuple[str, ...]) -> bool:
+        """Whether every link from `foe_lane` that crosses the ego's link shows red: a vehicle
+        there waits at its own light and is not due."""
+        links = [link for link in self.sim.lane.getLinks(foe_lane) if not crossing_lanes or link[4] in crossing_lanes]
+        if not links:
+            links = self.sim.lane.getLinks(foe_lane)
+        return bool(links) and all(link[5] in _STOP_STATES for link in links)
+
+    def _yield_speed(self, v: float) -> tuple[float, str] | None:
         """Stop speed at the next stop line while the junction is not clear for the ego, else
         None: a vehicle is on a crossing lane of the junction (lane.getInternalFoes of the link),
         or a vehicle on a foe lane (lane.getFoes) is due before the ego has crossed: any such
@@ -171,16 +200,24 @@ class LongitudinalSafety:
         foe_lanes, crossing_lanes = foes
         for crossing in crossing_lanes:
             if sim.lane.getLastStepVehicleNumber(crossing):
-                return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0))
+                ids = sim.lane.getLastStepVehicleIDs(crossing)
+                return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0)), ids[0] if ids else ""
         t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
         horizon = t_clear + p.yield_margin_s
         for foe_lane in foe_lanes:
             foe_lane_length = self._lane_len(foe_lane)
+            held = None
             for foe in sim.lane.getLastStepVehicleIDs(foe_lane):
                 foe_dist = foe_lane_length - sim.vehicle.getLanePosition(foe)
                 foe_v = sim.vehicle.getSpeed(foe)
                 if foe_dist > 1.2 * foe_v * horizon + _FOE_MARGIN_M:
                     continue
-                if not has_prio or foe_v * foe_v / (2.0 * sim.vehicle.getDecel(foe)) >= foe_dist - _FOE_MARGIN_M:
-                    return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0))
+                if held is None:
+                    held = self._held(foe_lane, crossing_lanes)
+                if held and foe_dist > foe_v * foe_v / (2.0 * sim.vehicle.getDecel(foe)):
+                    continue  # it waits at its own red (and can stop there)
+                if has_prio:  # the ego's link has priority (G): only a foe that cannot stop is due
+                    if foe_v < _FOE_STANDING_MPS or foe_v * foe_v / (2.0 * sim.vehicle.getDecel(foe)) < foe_dist - _FOE_MARGIN_M:
+                        continue
+                return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0)), foe
         return None

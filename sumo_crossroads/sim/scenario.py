@@ -123,6 +123,12 @@ class RunMetrics:
     ego_distance_m: float | None = field(default=None, metadata=OPTIONAL)
     ego_progress_m: float | None = field(default=None, metadata=OPTIONAL)
     ego_stopped_time_s: float | None = field(default=None, metadata=OPTIONAL)
+    # why the ego stood: seconds by reason (insertion, light, leader, yield, gap) and the vehicles
+    # behind each; the wait for SUMO's insertion check; `stuck` when no progress ended the run
+    insertion_delay_s: float | None = field(default=None, metadata=OPTIONAL)
+    stopped_time_by_reason_s: dict | None = field(default=None, metadata=OPTIONAL)
+    stop_foes: dict | None = field(default=None, metadata=OPTIONAL)
+    stuck: dict | None = field(default=None, metadata=OPTIONAL)
     # the files written, filled in by `write_outputs`
     figures: list[str] | None = field(default=None, metadata=OPTIONAL)
     outputs: list[str] = field(default_factory=list)
@@ -403,6 +409,13 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
             ego_distance_m=float(np.sum(np.hypot(np.diff(cols["x"]), np.diff(cols["y"])))),
             ego_progress_m=float(cols["s"][-1]),
             ego_stopped_time_s=float(np.count_nonzero(cols["v"] < 0.05) * config.mpc.sampling_period_s),
+        )
+    if ego is not None:
+        tracking.update(
+            insertion_delay_s=float(ego.insertion_delay_s) if ego.departed else None,
+            stopped_time_by_reason_s={k: round(v, 3) for k, v in sorted(ego.stopped_s.items())},
+            stop_foes={k: sorted(v) for k, v in sorted(ego.stop_foes.items())},
+            stuck=ego.stuck,
         )
     metrics = RunMetrics(
         reached_destination=bool(ego is not None and ego.arrived),

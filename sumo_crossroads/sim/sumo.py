@@ -174,7 +174,17 @@ def _close_quietly_libsumo() -> None:
 
 def close_sumo(sim) -> None:
     """Close the simulation started by `start_sumo` (flushes fcd and collision outputs). Safe to
-    call twice and after SUMO has already stopped."""
+    call twice and after SUMO has already stopped.
+
+    libsumo keeps the moveToXY requests of the last step in a process-wide table that close()
+    does not clear: a later simulation in the same process whose vehicle has the same id (an ego
+    still waiting for its insertion) would then be moved through a dangling pointer (a
+    segfault). One more step applies and clears them first."""
+    if getattr(sim, "__name__", "") == "libsumo":
+        try:
+            sim.simulationStep()
+        except Exception:  # noqa: BLE001 - SUMO may already be gone
+            pass
     try:
         sim.close()
     except Exception:  # noqa: BLE001 - already closed or the connection is gone
