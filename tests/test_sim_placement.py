@@ -69,6 +69,8 @@ def test_fcd_reports_the_requested_front_bumper_through_a_turn(tmp_path):
         close_sumo(sim)
     tr = ego.trajectory()
     fcd = _fcd(tmp_path / FCD_FILE, "ego")
+    assert fcd[0, 0] < tr["t"][0]  # SUMO's own insertion step, before the first placement
+    fcd = fcd[fcd[:, 0] >= tr["t"][0] - 1e-9]
     assert len(fcd) == len(tr["t"]) and np.allclose(fcd[:, 0], tr["t"])
     xf, yf, a = to_front_bumper(tr["x"], tr["y"], tr["theta"], body.front_bumper_offset_m)
     assert np.max(np.hypot(fcd[:, 1] - xf, fcd[:, 2] - yf)) < 0.01

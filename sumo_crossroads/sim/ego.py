@@ -134,7 +134,6 @@ class EgoVehicle:
         self.stuck_after_s = stuck_after_s
         self.stuck: dict | None = None
         self._progress = (math.nan, -math.inf)  # (time, s) of the last progress
-        self._route_offset = 0
         self._lane_index = 0
         try:
             self.t_requested = float(sim.simulation.getTime())
@@ -142,6 +141,7 @@ class EgoVehicle:
         except self._errors as exc:
             raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
         self.t_departed = math.nan
+        self._t_placed = self.t_requested  # a step() before the first simulation step does nothing
 
     @property
     def insertion_delay_s(self) -> float:
@@ -193,17 +193,6 @@ class EgoVehicle:
         self._log.append((t, s.x, s.y, s.theta, s.s, self.v, s.phi))
         self._t_placed = t
 
-    def _trim_route(self) -> None:
-        """Once the ego is on a new edge of its route, drop the edges behind it from its SUMO
-        route: moveToXY's route-only mapping also searches the edges already passed, and maps
-        the ego back onto an earlier pass through the same junction when that lies nearer."""
-        vehicle = self.sim.vehicle
-        index = vehicle.getRouteIndex(self.veh_id)
-        at = self._route_offset + index
-        if index > 0 and at < len(self.route_edges) and vehicle.getRoadID(self.veh_id) == self.route_edges[at]:
-            self._route_offset += index
-            vehicle.setRoute(self.veh_id, list(self.route_edges[self._route_offset:]))
-
     def _count_stop(self, reason: str, foe: str, dt: float) -> None:
         self.stopped_s[reason] = self.stopped_s.get(reason, 0.0) + dt
         if foe:
@@ -234,8 +223,6 @@ class EgoVehicle:
             t = self.sim.simulation.getTime()
             if t == self._t_placed:
                 return True
-            if self.departed:
-                self._trim_route()
             if not self.departed:
                 if self.veh_id not in self.sim.simulation.getDepartedIDList():
                     self._count_stop("insertion", "", self.dt)  # SUMO's insertion check has not found the gap yet

@@ -1,0 +1,157 @@
+"""Regression tests for driving on real networks: traffic without fringe edges, SUMO's insertion
+check, right of way at lights, stuck detection and the ego's lane along its path; each on a small
+network built here, with real SUMO."""
+
+from __future__ import annotations
+
+import subprocess
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+import sumolib
+from test_sim_nets import build_crossroads, lane_path
+
+from sumo_crossroads.network import load_network
+from sumo_crossroads.planning import plan
+from sumo_crossroads.control import VehicleParams
+from sumo_crossroads.sim.ego import EgoVehicle, PathFollower
+from sumo_crossroads.sim.lanes_along import plan_lane_track
+from sumo_crossroads.sim.safety import SpeedParams
+from sumo_crossroads.sim.sumo import COLLISION_FILE, close_sumo, start_sumo, sumo_command
+from sumo_crossroads.sim.traffic import background_traffic, read_background
+
+
+def collisions(run_dir):
+    return [c.attrib for c in ET.parse(run_dir / COLLISION_FILE).getroot().iter("collision")]
+
+
+@pytest.fixture
+def sims():
+    started = []
+    yield started
+    for sim in started:
+        close_sumo(sim)
+
+
+def _grid(tmp_path, n=4):
+    net = tmp_path / "grid.net.xml"
+    subprocess.run([sumolib.checkBinary("netgenerate"), "--grid", "--grid.number", str(n), "-o", str(net)],
+                   check=True, capture_output=True)
+    return net
+
+
+def test_background_traffic_on_a_network_without_fringe_edges(tmp_path):
+    net = _grid(tmp_path)  # netgenerate's closed grid: every edge has an incoming and an outgoing one
+    loaded = load_network(net)  # read with internal edges, which look like fringe edges
+    assert not any(e.is_fringe() for e in loaded.net.getEdges(withInternal=False))
+    routes = background_traffic(net, tmp_path, 20, seed=3, duration_s=20.0, sumo_net=loaded.net)
+    vehicles = read_background(routes)
+    assert len(vehicles) >= 15 and all(len(edges) >= 2 for _id, _t, edges in vehicles)
+
+
+def test_the_ego_waits_for_sumos_insertion_gap(sims, tmp_path):
+    net = build_crossroads(tmp_path)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    sim.route.add("r", ["WC", "CE"])
+    sim.vehicle.add("blocker", "r", depart="now", departPos="10", departSpeed="0")
+    sim.vehicle.setSpeedMode("blocker", 0)
+    sim.vehicle.setSpeed("blocker", 0.0)
+    sim.simulationStep()
+    ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=5.0)))
+    for _ in range(100):  # 5 s: the blocker stands where the ego would depart
+        sim.simulationStep()
+        assert ego.step()
+    assert not ego.departed and "ego" not in sim.vehicle.getIDList()
+    sim.vehicle.setSpeed("blocker", 13.0)
+    steps = 0
+    while ego.step() and steps < 4000:
+        sim.simulationStep()
+        steps += 1
+    assert ego.arrived and ego.insertion_delay_s > 5.0
+    assert ego.stopped_s.get("insertion", 0.0) >= 5.0
+    close_sumo(sim)
+    assert collisions(tmp_path) == []
+
+
+def _set_lights(sim, green_from: str):
+    """Green (G) for the links from lanes of edge `green_from`, red for all others."""
+    tls = sim.trafficlight.getIDList()[0]
+    links = sim.trafficlight.getControlledLinks(tls)
+    sim.trafficlight.setRedYellowGreenState(
+        tls, "".join("G" if group and group[0][0].startswith(green_from + "_") else "r" for group in links))
+
+
+def test_a_foe_waiting_at_its_red_is_not_due(sims, tmp_path):
+    net = build_crossroads(tmp_path, tls=True)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    _set_lights(sim, "WC")
+    sim.route.add("cross", ["SC", "CN"])
+    sim.vehicle.add("foe", "cross", depart="now", departPos=str(sim.lane.getLength("SC_0") - 1.0), departSpeed="0")
+    sim.vehicle.setSpeedMode("foe", 0)
+    sim.vehicle.setSpeed("foe", 0.0)  # stands 1 m before its (red) line
+    sim.simulationStep()
+    ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=60.0, end_m=30.0)))
+    reasons, steps = set(), 0
+    while ego.step() and steps < 2000:
+        sim.simulationStep()
+        _set_lights(sim, "WC")
+        reasons.add(ego.safety.reason)
+        steps += 1
+    assert ego.arrived and reasons == {"cruise"}
+    assert ego.stopped_s == {}
+    close_sumo(sim)
+    assert collisions(tmp_path) == []
+
+
+def test_a_blocked_ego_ends_stuck_with_the_reason(sims, tmp_path):
+    net = build_crossroads(tmp_path)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    sim.route.add("r", ["WC", "CE"])
+    sim.vehicle.add("lead", "r", depart="now", departPos="50", departSpeed="0")
+    sim.vehicle.setSpeedMode("lead", 0)
+    sim.vehicle.setSpeed("lead", 0.0)
+    sim.simulationStep()
+    ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=5.0)),
+                     stuck_after_s=10.0)
+    steps = 0
+    while ego.step() and steps < 2000:
+        sim.simulationStep()
+        steps += 1
+    assert not ego.arrived and ego.stuck is not None
+    assert ego.stuck["reason"] == "deadlock" and ego.stuck["foe"] == "lead" and ego.stuck["since_s"] >= 10.0
+    assert ego.stopped_s["leader"] > 0 and ego.stop_foes["leader"] == {"lead"}
+    assert "ego" not in sim.vehicle.getIDList()
+    with pytest.raises(ValueError):
+        EgoVehicle(sim, "ego2", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"])), stuck_after_s=0.0)
+
+
+def test_lane_track_follows_the_route_and_lies_on_its_lanes():
+    network = load_network()
+    p = plan(network, "r11", "r15")
+    body = VehicleParams()
+    track = plan_lane_track(p, network, body)
+    # the normal edges appear in route order, each junction's internal lanes between them
+    normal = [e for e in track.edge_ids if not e.startswith(":")]
+    assert [e for i, e in enumerate(normal) if i == 0 or e != normal[i - 1]] == list(p.edges)
+    assert np.all(np.diff(track.s_start) > 0) and track.s_start[0] == 0.0
+    # every front-bumper point lies within half a lane (plus the path's own offset) of its lane
+    s = np.linspace(0.0, p.path.length - body.front_bumper_offset_m, 400)  # the front still on the route
+    x, y, theta, _k = p.path.evaluate(s)
+    fx, fy = x + body.front_bumper_offset_m * np.cos(theta), y + body.front_bumper_offset_m * np.sin(theta)
+    for si, px, py in zip(s, fx, fy):
+        lane = network.net.getLane(track.lane_ids[track.index_at(si)])
+        shape = np.asarray(lane.getShape())[:, :2]
+        d = min(_segment_distance(np.array([px, py]), a, b) for a, b in zip(shape[:-1], shape[1:]))
+        assert d < 0.5 * lane.getWidth() + 1.0, (si, lane.getID(), d)
+    # the lane position grows along each run
+    for i in range(len(track.s_start)):
+        inside = (track.sample_s >= track.s_start[i]) & (
+            track.sample_s < (track.s_start[i + 1] if i + 1 < len(track.s_start) else np.inf))
+        assert np.all(np.diff(track.sample_lane_pos[inside]) >= -1e-6)
+
+
+def _segment_distance(p, a, b):
+    ab = b - a
+    t = np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0)
+    return float(np.hypot(*(a + t * ab - p)))

@@ -1,0 +1,186 @@
+"""The ego against SUMO's own driver: the same route, the same body and speed cap, among the same
+background traffic (the run's background.rou.xml), each run in SUMO from t = 0; reports the
+travel-time ratio ego / SUMO driver.
+
+    python tools/vs_sumo_driver.py --net NET FROM TO [--traffic 80] [--seed 1] [--speed 3]
+    python tools/vs_sumo_driver.py --net NET --random 10 [--route-seed 7] [--json out.json]
+
+Networks whose lights are meant to be switched by hand (phases of 1000 s and more, as SUMO's game
+networks) get every phase cut to --max-phase-s (30 s) by an additional file, in both runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import random
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+import sumolib
+
+from sumo_crossroads.control import VehicleParams
+from sumo_crossroads.network import load_network
+from sumo_crossroads.sim.safety import SpeedParams
+from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+from sumo_crossroads.sim.sumo import close_sumo, start_sumo, sumo_command
+
+REF_ID = "sumo_driver"
+
+
+def cut_phases_file(net_file: str, out_dir: Path, max_phase_s: float = 30.0) -> Path | None:
+    """An additional file with every traffic light's programs, phases cut to max_phase_s (new
+    program ids, which SUMO then runs), or None when no phase is longer."""
+    net = sumolib.net.readNet(net_file, withPrograms=True)
+    rows, long_phases = [], False
+    for tls in net.getTrafficLights():
+        for pid, program in tls.getPrograms().items():
+            phases = []
+            for ph in program.getPhases():
+                duration = min(float(ph.duration), max_phase_s)
+                long_phases |= float(ph.duration) > max_phase_s
+                phases.append(f'        <phase duration="{duration:g}" state="{ph.state}"/>')
+            rows.append(f'    <tlLogic id="{tls.getID()}" type="static" programID="cut_{pid}" offset="0">\n'
+                        + "\n".join(phases) + "\n    </tlLogic>")
+    if not long_phases:
+        return None
+    out = out_dir / "cut_phases.add.xml"
+    out.write_text("<additional>\n" + "\n".join(rows) + "\n</additional>\n")
+    return out
+
+
+def sumo_driver_time(net_file: str, run_dir: Path, edges: list[str], depart_lane: int, depart_pos: float,
+                     speed_mps: float, extra: tuple[str, ...], max_time_s: float) -> float | None:
+    """Travel time of SUMO's driver (the ego's body, max speed = the cap) on `edges` among the
+    run's background traffic, or None when it did not arrive within max_time_s."""
+    body, limits = VehicleParams(), SpeedParams(set_speed_mps=speed_mps)
+    with tempfile.TemporaryDirectory() as tmp:
+        routes = [str(run_dir / "background.rou.xml")] if (run_dir / "background.rou.xml").exists() else []
+        sim = start_sumo(sumo_command(net_file, tmp, routes=routes, fcd="none", extra=extra))
+        try:
+            sim.vehicletype.copy("DEFAULT_VEHTYPE", "ref")
+            sim.vehicletype.setLength("ref", body.length_m)
+            sim.vehicletype.setWidth("ref", body.width_m)
+            sim.vehicletype.setMinGap("ref", limits.min_gap_m)
+            sim.vehicletype.setAccel("ref", limits.accel_mps2)
+            sim.vehicletype.setDecel("ref", limits.decel_mps2)
+            sim.vehicletype.setMaxSpeed("ref", speed_mps)
+            sim.route.add("ref_route", edges)
+            sim.vehicle.add(REF_ID, "ref_route", typeID="ref", depart="now", departLane=str(depart_lane),
+                            departPos=repr(depart_pos), departSpeed="0")
+            while sim.simulation.getTime() < max_time_s:
+                sim.simulationStep()
+                if REF_ID in sim.simulation.getArrivedIDList():
+                    return float(sim.simulation.getTime())
+            return None
+        finally:
+            close_sumo(sim)
+
+
+def one_run(job: dict) -> dict:
+    """The ego's run and SUMO's driver's on the same route and background (a process each)."""
+    out = Path(job["out"])
+    out.mkdir(parents=True, exist_ok=True)
+    extra = ()
+    cut = cut_phases_file(job["net"], out, job["max_phase_s"]) if job["net"] else None
+    if cut is not None:
+        extra = ("--additional-files", str(cut))
+    cfg = RunConfig(origin=job["from"], destination=job["to"], net=job["net"], out_dir=str(out),
+                    traffic=job["traffic"], seed=job["seed"], speed_mps=job["speed"], figures=False,
+                    sumo_args=extra)
+    row = {k: job[k] for k in ("net", "from", "to", "traffic", "seed")}
+    try:
+        m = run_scenario(cfg, progress=False).metrics
+    except Exception as exc:  # noqa: BLE001 - a refusal or a SUMO error is a failed run
+        return {**row, "ok": False, "error": f"{type(exc).__name__}: {exc}"}
+    ego_time = m["sim_time_s"] if m["reached_destination"] else None
+    plan = json.loads((out / "plan.json").read_text())
+    lane = plan["lane_plan"][0]["entry_lane"]
+    ref = sumo_driver_time(str(cfg.net_path), out, plan["route"]["edges"], lane,
+                           min(plan["depart_pos"] + VehicleParams().front_bumper_offset_m, 1e9),
+                           job["speed"], extra, 3.0 * (ego_time or m["sim_time_s"]) + 300.0)
+    return {**row, "ok": bool(m["reached_destination"] and m["collisions_ego"] == 0
+                              and m.get("max_abs_lateral_error_m", 1e9) <= 0.4),
+            "arrived": m["reached_destination"], "collisions_ego": m["collisions_ego"],
+            "max_abs_lateral_error_m": m.get("max_abs_lateral_error_m"), "ego_time_s": ego_time,
+            "sumo_driver_time_s": ref, "ratio": (ego_time / ref) if ego_time and ref else None,
+            "stopped_time_by_reason_s": m.get("stopped_time_by_reason_s"), "stuck": m.get("stuck"),
+            "jump_warnings": _jump_warnings(out / "sumo.log")}
+
+
+def _jump_warnings(log: Path) -> int:
+    if not log.exists():
+        return 0
+    return sum(1 for ln in log.read_text(errors="replace").splitlines() if "'ego' moved by TraCI" in ln)
+
+
+def random_pairs(net_file: str, count: int, seed: int) -> list[tuple[str, str]]:
+    """Seeded random pairs of passenger roads with a route between them."""
+    network = load_network(net_file)
+    from sumo_crossroads.network import shortest_route
+    from sumo_crossroads.errors import CrossroadsError
+
+    roads = sorted(r for r, road in network.roads.items()
+                   if network.net.getEdge(road.edge_id).allows("passenger"))
+    rng, pairs, tries = random.Random(seed), [], 0
+    while len(pairs) < count and tries < 100 * count:
+        tries += 1
+        a, b = rng.sample(roads, 2)
+        try:
+            shortest_route(network, a, b)
+        except CrossroadsError:
+            continue
+        pairs.append((a, b))
+    return pairs
+
+
+def run_jobs(jobs: list[dict], workers: int) -> list[dict]:
+    with mp.get_context("spawn").Pool(workers, maxtasksperchild=1) as pool:
+        return pool.map(one_run, jobs, chunksize=1)
+
+
+def summarise(rows: list[dict]) -> dict:
+    ratios = [r["ratio"] for r in rows if r.get("ratio")]
+    return {"runs": len(rows), "ok": sum(r["ok"] for r in rows),
+            "ok_rate": sum(r["ok"] for r in rows) / max(len(rows), 1),
+            "median_ratio": statistics.median(ratios) if ratios else None,
+            "max_ratio": max(ratios) if ratios else None,
+            "jump_warnings": sum(r.get("jump_warnings", 0) for r in rows)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--net", required=True, help="a .net.xml (or .net.xml.gz)")
+    ap.add_argument("pair", nargs="*", help="FROM TO (or use --random)")
+    ap.add_argument("--random", type=int, default=0, help="this many seeded random routable pairs")
+    ap.add_argument("--route-seed", type=int, default=7)
+    ap.add_argument("--traffic", type=int, default=80)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--speed", type=float, default=3.0)
+    ap.add_argument("--max-phase-s", type=float, default=30.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="vs_sumo_runs")
+    ap.add_argument("--json", help="write the rows and the summary here")
+    args = ap.parse_args(argv)
+    pairs = [tuple(args.pair)] if args.pair else random_pairs(args.net, args.random, args.route_seed)
+    if not pairs or any(len(p) != 2 for p in pairs):
+        print("error: give FROM TO or --random N", file=sys.stderr)
+        return 2
+    jobs = [{"net": args.net, "from": a, "to": b, "traffic": args.traffic, "seed": args.seed, "speed": args.speed,
+             "max_phase_s": args.max_phase_s, "out": str(Path(args.out) / f"{i:03d}_{a}_{b}".replace("/", "_"))}
+            for i, (a, b) in enumerate(pairs)]
+    rows = run_jobs(jobs, args.workers)
+    for r in rows:
+        print(json.dumps(r))
+    summary = summarise(rows)
+    print(json.dumps(summary))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
