@@ -99,7 +99,7 @@ def one_run(job: dict) -> dict:
     ego_time = m["sim_time_s"] if m["reached_destination"] else None
     plan = json.loads((out / "plan.json").read_text())
     lane = plan["lane_plan"][0]["entry_lane"]
-    ref = sumo_driver_time(str(cfg.net_path), out, plan["route"]["edges"], lane,
+    ref = None if not job.get("reference", True) else sumo_driver_time(str(cfg.net_path), out, plan["route"]["edges"], lane,
                            min(plan["depart_pos"] + VehicleParams().front_bumper_offset_m, 1e9),
                            job["speed"], extra, 3.0 * (ego_time or m["sim_time_s"]) + 300.0)
     return {**row, "ok": bool(m["reached_destination"] and m["collisions_ego"] == 0

@@ -174,7 +174,8 @@ class EgoVehicle:
             sim.vehicletype.setAccel(type_id, p.accel_mps2)
             sim.vehicletype.setDecel(type_id, p.decel_mps2)
             sim.vehicletype.setEmergencyDecel(type_id, p.emergency_decel_mps2)
-            sim.vehicletype.setMaxSpeed(type_id, max(2.0 * p.set_speed_mps, 5.0))  # front bumper is faster in curves
+            # (the vType's max speed stays the default car's: the set speed is a driving choice, and
+            # SUMO measures moveToXY steps along its lanes, which is longer where a path cuts a corner)
             sim.vehicletype.setColor(type_id, color)
             sim.vehicletype.setParameter(type_id, FCD_DEVICE_PARAM, "true")
         route_id = f"{self.veh_id}__route"
