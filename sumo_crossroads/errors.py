@@ -34,3 +34,17 @@ class ControlError(CrossroadsError):
 
 class SimulationError(CrossroadsError):
     """SUMO failed to start, or reported an error during a run."""
+
+
+class OutputError(CrossroadsError):
+    """An output cannot be written: its path is a directory, a device or a symlink (only regular
+    files are replaced), its folder is missing or read-only, or the disk is full."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM while the CLI runs (see `cli.main`): a KeyboardInterrupt, so that every
+    `except KeyboardInterrupt` cleanup runs for both; `signum` says which one."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum

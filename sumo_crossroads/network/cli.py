@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
-from .build import DEFAULT_JUNCTION_RADIUS_M, JUNCTION_TYPES, TLS_TYPES, build_network, grid_spec
-from .fig1 import build_fig1
+from ..fileio import check_output_target
+from .build import DEFAULT_JUNCTION_RADIUS_M, JUNCTION_TYPES, TLS_TYPES, build_network, grid_spec, plain_xml
+from .fig1 import build_fig1, fig1_spec
 from .roads import load_network
 from .routing import shortest_route
 
@@ -70,7 +72,14 @@ def register(subparsers) -> None:
     route.set_defaults(func=_cmd_route)
 
 
+def _check_targets(spec, out_dir: str) -> None:
+    """Refuse before building when an output path is a directory, a device or a symlink."""
+    for name in [*plain_xml(spec), f"{spec.name}.net.xml"]:
+        check_output_target(Path(out_dir) / name)
+
+
 def _cmd_fig1(args: argparse.Namespace) -> int:
+    _check_targets(fig1_spec(), args.out)
     print(build_fig1(args.out))
     return 0
 
@@ -86,6 +95,7 @@ def _cmd_grid(args: argparse.Namespace) -> int:
         tls_type=args.tls_type,
         junction_radius=args.junction_radius,
     )
+    _check_targets(spec, args.out)
     print(build_network(spec, args.out))
     return 0
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
+from ..fileio import check_output_target, write_atomic
 from .params import PlannerParams
 
 _DEFAULTS = PlannerParams()
@@ -49,26 +48,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=_cmd_plan)
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _write_atomic(path: str, write) -> None:
-    """Write through a temporary file beside `path`, renamed into place only when complete."""
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent or ".")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the file the usual mode
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _cmd_plan(args: argparse.Namespace) -> int:
     from ..network import load_network
     from .planner import plan
@@ -77,8 +56,10 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         raise ValueError(f"--ds must be at least 0.001 m, got {args.ds}")
     for name in ("out", "plot"):
         value = getattr(args, name)
-        if value is not None and not Path(value).resolve().parent.is_dir():
-            raise OSError(f"--{name}: directory of {value} does not exist")
+        if value is not None:
+            if not Path(value).resolve().parent.is_dir():
+                raise OSError(f"--{name}: directory of {value} does not exist")
+            check_output_target(value)  # before planning: a device or symlink is refused at once
     params = PlannerParams(
         turn_xc=args.turn_xc,
         lane_change_length=args.lane_change_length,
@@ -90,15 +71,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     result = plan(network, args.origin, args.destination, params, args.depart_pos, args.depart_lane)
     data = result.to_json_dict(network, ds=args.ds) if args.out else None
     if args.out:
-        def dump(tmp: str) -> None:
-            with open(tmp, "w", encoding="utf-8") as f:
-                json.dump(data, f)
-
-        _write_atomic(args.out, dump)
+        write_atomic(args.out, json.dumps(data))
     if args.plot:
         from .plot import plot_plans
 
-        _write_atomic(args.plot, lambda tmp: plot_plans(network, [result], tmp))
+        write_atomic(args.plot, lambda tmp: plot_plans(network, [result], tmp))
     print(f"route {result.route}")
     print(f"path {result.path.length:.2f} m, {len(result.path.primitives)} primitives")
     for m in result.maneuvers:
