@@ -382,7 +382,11 @@ class MpcController:
         return lb + [-rT - d for d in steps], ub + [rT - d for d in steps]
 
     def step(self, state, s: float, v: float, phi_actual: float | None = None) -> float:
-        """The steering phi (rad) to command over the next period."""
+        """The steering phi (rad) to command over the next period. A non-finite state, progress or
+        speed raises ControlError."""
+        x, y, theta = state
+        if not math.isfinite(x + y + theta + s + v):  # one check: NaN or inf in any of them
+            raise ControlError(f"non-finite state (x, y, theta) = ({x!r}, {y!r}, {theta!r}), s = {s!r}, v = {v!r}")
         if not v >= 0.0:
             raise ValueError(f"speed must be >= 0, got {v!r}")
         if v < self.mpc.min_speed_mps:
