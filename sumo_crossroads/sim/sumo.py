@@ -3,9 +3,16 @@
 
 from __future__ import annotations
 
+import atexit
+import hashlib
 import itertools
 import os
+import shutil
+import signal
+import socket
+import subprocess
 import tempfile
+import time
 import xml.parsers.expat
 from collections.abc import Sequence
 from contextlib import contextmanager
@@ -23,6 +30,36 @@ FCD_MODES = ("ego", "all", "none")
 FCD_DEVICE_PARAM = "has.fcd.device"
 
 _labels = itertools.count()
+# How long a traci close waits for SUMO to write its outputs and exit before it is killed.
+CLOSE_TIMEOUT_S = 10.0
+# How long SUMO may take to load before its traci socket answers.
+CONNECT_TIMEOUT_S = 120.0
+
+_alias_dir: str | None = None
+
+
+def comma_free_path(path: str | os.PathLike) -> str:
+    """`path` as a string SUMO reads as one file name. SUMO splits the values of its file options
+    (net, route and additional files) at commas, so a path with a comma is replaced by a symlink
+    to it in a private temporary folder (removed at exit)."""
+    text = str(path)
+    if "," not in text:
+        return text
+    global _alias_dir
+    if _alias_dir is None:
+        folder = tempfile.mkdtemp(prefix="sumo-crossroads-aliases-")
+        if "," in folder:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise SimulationError(f"SUMO cannot read {text}: its name has a comma (a list separator for SUMO) "
+                                  f"and the temporary folder {folder} has one too; rename it or set TMPDIR")
+        _alias_dir = folder
+        atexit.register(shutil.rmtree, folder, True)
+    absolute = os.path.abspath(text)
+    name = os.path.basename(absolute).replace(",", "_")
+    alias = os.path.join(_alias_dir, hashlib.sha1(absolute.encode("utf-8", "surrogateescape")).hexdigest()[:16] + "-" + name)
+    if not os.path.islink(alias):
+        os.symlink(absolute, alias)
+    return alias
 
 
 def sumo_command(
@@ -56,7 +93,7 @@ def sumo_command(
     run_dir = Path(run_dir)
     cmd = [
         sumolib.checkBinary("sumo-gui" if gui else "sumo"),
-        "--net-file", str(net),
+        "--net-file", comma_free_path(net),
         "--step-length", repr(float(step_length)),
         "--seed", str(int(seed)),
         "--time-to-teleport", "-1",
@@ -71,7 +108,7 @@ def sumo_command(
     if lateral_resolution is not None:
         cmd += ["--lateral-resolution", repr(float(lateral_resolution))]
     if routes:
-        cmd += ["--route-files", ",".join(str(r) for r in routes)]
+        cmd += ["--route-files", ",".join(comma_free_path(r) for r in routes)]
     if fcd != "none":
         cmd += ["--fcd-output", str(run_dir / FCD_FILE)]
     if fcd == "ego":
@@ -109,7 +146,7 @@ def _check_inputs(cmd: Sequence[str]) -> None:
 
 @contextmanager
 def _stderr_to(path: str):
-    """Send file descriptor 2 (SUMO's C++ std::cerr, and a traci child's stderr) to `path`."""
+    """Send file descriptor 2 (SUMO's C++ std::cerr inside libsumo) to `path`."""
     saved = os.dup(2)
     try:
         with open(path, "wb") as fh:
@@ -121,46 +158,110 @@ def _stderr_to(path: str):
 
 
 def _sumo_errors(text: str) -> str:
-    lines = [ln.strip() for ln in text.splitlines()]
-    errors = [ln.removeprefix("Error:").strip() for ln in lines if ln.startswith("Error:")]
-    return "; ".join(errors) or "; ".join(ln for ln in lines if ln and not ln.startswith("Quitting"))
+    """SUMO's (or a SUMO tool's) error message, whole, on one line: everything from the first
+    `Error:` line on (an error's reason often follows on the next line), without warnings and the
+    closing `Quitting (on error).`"""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    first = next((i for i, ln in enumerate(lines) if ln.startswith("Error:")), None)
+    if first is not None:
+        lines = lines[first:]
+    lines = [ln.removeprefix("Error:").strip() for ln in lines
+             if not ln.startswith(("Quitting", "Warning:", "Retrying", "Could not connect", "Step #"))]
+    return " ".join(ln for ln in lines if ln)
+
+
+def libsumo_running() -> bool:
+    """Whether a libsumo simulation is open in this process."""
+    import libsumo
+
+    try:
+        return bool(libsumo.simulation.isLoaded())
+    except Exception:  # noqa: BLE001 - an older libsumo without isLoaded
+        return False
 
 
 def start_sumo(cmd: Sequence[str], *, backend: str = "libsumo", label: str | None = None):
     """Start SUMO with `cmd` (e.g. from `sumo_command`) and return the simulation handle: the
     `libsumo` module, or a `traci` Connection (backend "traci", required for sumo-gui).
 
-    libsumo runs one simulation per process: close it (`close_sumo`) before starting another.
-    A failure to start raises SimulationError carrying SUMO's own message."""
+    libsumo runs one simulation per process: starting a second one while the first is open is a
+    SimulationError (close it with `close_sumo` first, or use traci). A traci SUMO runs in its own
+    process group, so that a Ctrl-C or SIGTERM sent to the terminal's group reaches only this
+    process, which then closes SUMO properly (`close_sumo`). A failure to start raises
+    SimulationError carrying SUMO's own message."""
     if backend not in ("libsumo", "traci"):
         raise ValueError(f"backend must be 'libsumo' or 'traci', got {backend!r}")
     cmd = [str(a) for a in cmd]
     _check_inputs(cmd)
+    if backend == "libsumo" and libsumo_running():
+        raise SimulationError("a libsumo simulation is already open in this process (libsumo runs one at a "
+                              "time): close it with close_sumo first, or use the traci backend")
     with tempfile.TemporaryDirectory(prefix="sumo-start-") as tmp:
         capture = os.path.join(tmp, "stderr.txt")
         try:
-            with _stderr_to(capture):
-                handle = _start(cmd, backend, label)
-        except Exception as exc:  # libsumo.TraCIException, traci.FatalTraCIError, OSError
-            with open(capture, errors="replace") as fh:
-                message = _sumo_errors(fh.read()) or str(exc)
+            if backend == "libsumo":
+                with _stderr_to(capture):
+                    return _start_libsumo(cmd)
+            return _start_traci(cmd, label, capture)
+        except (Exception, KeyboardInterrupt) as exc:  # libsumo.TraCIException, OSError, a signal
             if backend == "libsumo":
                 _close_quietly_libsumo()
+            if not isinstance(exc, Exception):
+                raise
+            with open(capture, errors="replace") as fh:
+                message = _sumo_errors(fh.read()) or str(exc)
             raise SimulationError(f"SUMO failed to start: {message}") from None
-    return handle
 
 
-def _start(cmd: list[str], backend: str, label: str | None):
-    if backend == "libsumo":
-        import libsumo
+def _start_libsumo(cmd: list[str]):
+    import libsumo
 
-        libsumo.start(cmd)
-        return libsumo
-    import traci
+    libsumo.start(cmd)
+    return libsumo
+
+
+def _start_traci(cmd: list[str], label: str | None, capture: str):
+    """SUMO as a child in its own session, then a traci Connection to it (as traci.start does,
+    without its retry messages on stdout)."""
+    from sumolib.miscutils import getFreeSocketPort
+    from traci.connection import Connection
 
     label = label or f"sumo-crossroads-{os.getpid()}-{next(_labels)}"
-    traci.start(cmd, label=label, numRetries=20, stdout=open(os.devnull, "w"))  # noqa: SIM115
-    return traci.getConnection(label)
+    port = getFreeSocketPort()
+    with open(capture, "wb") as err:
+        proc = subprocess.Popen([*cmd, "--remote-port", str(port)], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+    try:
+        deadline = time.monotonic() + CONNECT_TIMEOUT_S
+        while True:
+            if proc.poll() is not None:
+                raise SimulationError(f"SUMO exited with status {proc.returncode}")
+            try:
+                return Connection("localhost", port, proc, None, True, label)
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise SimulationError(f"no traci connection to SUMO within {CONNECT_TIMEOUT_S:g} s") from None
+                time.sleep(0.05)
+    except BaseException:
+        _end_process(proc, 0.0)
+        raise
+
+
+def _end_process(proc: subprocess.Popen | None, timeout_s: float) -> None:
+    """Wait up to timeout_s for SUMO to exit, then kill its process group; never leaves it running."""
+    if proc is None:
+        return
+    try:
+        proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        pass
+    finally:
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except OSError:
+                proc.kill()
+            proc.wait()
 
 
 def _close_quietly_libsumo() -> None:
@@ -173,11 +274,53 @@ def _close_quietly_libsumo() -> None:
 
 
 def close_sumo(sim) -> None:
-    """Close the simulation started by `start_sumo` (flushes fcd and collision outputs). Safe to
-    call twice and after SUMO has already stopped."""
+    """Close the simulation started by `start_sumo`: SUMO writes and closes its fcd and collision
+    outputs and exits. Safe to call twice and after SUMO has already stopped.
+
+    traci: a call cut short by a signal leaves the socket mid-message, so the rest of SUMO's
+    answer is read and dropped first; SUMO is given CLOSE_TIMEOUT_S to finish, then killed."""
+    if getattr(sim, "__name__", "") == "libsumo":
+        _close_quietly_libsumo()
+        return
+    proc = getattr(sim, "_process", None)
     try:
-        sim.close()
+        sock = getattr(sim, "_socket", None)
+        if sock is not None:
+            sock.settimeout(CLOSE_TIMEOUT_S)
+            if getattr(sim, "_string", b"") or getattr(sim, "_queue", None):
+                _drain(sock)
+                sim._string, sim._queue = bytes(), []
+            sim.close(wait=False)
     except Exception:  # noqa: BLE001 - already closed or the connection is gone
+        pass
+    finally:
+        _forget_connection(sim)
+        _end_process(proc, CLOSE_TIMEOUT_S)
+
+
+def _drain(sock: socket.socket, quiet_s: float = 0.5) -> None:
+    """Read and drop whatever SUMO still sends until it has been quiet for quiet_s."""
+    sock.settimeout(quiet_s)
+    try:
+        while sock.recv(65536):
+            pass
+    except OSError:  # socket.timeout: quiet now
+        pass
+    sock.settimeout(CLOSE_TIMEOUT_S)
+
+
+def _forget_connection(sim) -> None:
+    """Drop `sim` from traci's table of connections (a close cut short leaves it there)."""
+    try:
+        from traci import connection
+
+        for key, con in list(connection._connections.items()):
+            if con is sim:
+                del connection._connections[key]
+        if getattr(sim, "_socket", None) is not None:
+            sim._socket.close()
+            sim._socket = None
+    except Exception:  # noqa: BLE001 - best effort
         pass
 
 
