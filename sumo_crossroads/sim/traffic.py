@@ -5,14 +5,24 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
+import signal
 import subprocess
 import sys
+import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ..errors import SimulationError
+from ..fileio import TEMP_PREFIX, check_output_target, write_atomic
+from .sumo import _sumo_errors, comma_free_path
 
 BACKGROUND_FILE = "background.rou.xml"
+# At most this many background vehicles (randomTrips' output grows by about 8 MB/s without bound).
+MAX_BACKGROUND_VEHICLES = 100_000
+# Road length one vehicle occupies in a queue: SUMO's default vType (5 m long, 2.5 m gap).
+VEHICLE_SPACE_M = 7.5
+RANDOM_TRIPS_TIMEOUT_S = 600.0
 
 
 def sumo_tool(name: str) -> Path:
@@ -58,22 +68,33 @@ def background_traffic(
     of `net` (RoadNetwork.net), so that the fringe check does not read the file again."""
     if isinstance(vehicles, bool) or not isinstance(vehicles, int) or vehicles < 0:
         raise ValueError(f"the number of background vehicles must be an integer >= 0, got {vehicles!r}")
+    if vehicles > MAX_BACKGROUND_VEHICLES:
+        raise ValueError(f"at most {MAX_BACKGROUND_VEHICLES:,} background vehicles, got {vehicles:,}")
     if not (math.isfinite(duration_s) and duration_s > 0 and math.isfinite(begin_s) and begin_s >= 0):
         raise ValueError(f"need begin_s >= 0 and duration_s > 0, got {begin_s!r}, {duration_s!r}")
     run_dir = Path(run_dir)
-    out = run_dir / BACKGROUND_FILE
+    out = check_output_target(run_dir / BACKGROUND_FILE)
     if vehicles == 0:
-        out.write_text("<routes>\n</routes>\n")
+        write_atomic(out, "<routes>\n</routes>\n")
         return out
-    if fringe_factor == "max" and not _has_fringe(sumo_net if sumo_net is not None else net):
+    loaded = sumo_net if sumo_net is not None else _read_net(net)
+    capacity = network_capacity(loaded)
+    if vehicles > capacity:
+        raise ValueError(f"{vehicles:,} background vehicles do not fit on {net}: its lanes hold about "
+                         f"{capacity:,} vehicles ({VEHICLE_SPACE_M:g} m each)")
+    if fringe_factor == "max" and not _has_fringe(loaded):
         fringe_factor = 1
-    trips = run_dir / "background.trips.xml"
-    tmp_out = run_dir / (BACKGROUND_FILE + ".part")
+    # randomTrips and duarouter write into a private folder (relative names: no comma reaches
+    # their list-valued options), which is removed whatever happens.
+    try:
+        work = tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}traffic-", dir=run_dir)
+    except OSError as exc:
+        raise SimulationError(f"cannot write into {run_dir}: {exc.strerror or exc}") from None
     cmd = [
         sys.executable, str(sumo_tool("randomTrips.py")),
-        "--net-file", str(net),
-        "--output-trip-file", str(trips),
-        "--route-file", str(tmp_out),
+        "--net-file", comma_free_path(os.path.abspath(net)),
+        "--output-trip-file", "trips.xml",
+        "--route-file", "routes.rou.xml",
         "--seed", str(int(seed)),
         "--begin", repr(float(begin_s)),
         "--end", repr(float(begin_s + duration_s)),
@@ -86,18 +107,67 @@ def background_traffic(
         "--remove-loops",
     ]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        raise SimulationError(f"randomTrips.py failed: {exc}") from None
+        returncode, text = _run_tool(cmd, work)
+        routes = Path(work) / "routes.rou.xml"
+        if returncode != 0 or not routes.is_file():
+            raise SimulationError("randomTrips.py failed: " + (_tool_errors(text) or f"exit status {returncode}"))
+        check_output_target(out)
+        try:
+            os.replace(routes, out)
+        except OSError as exc:
+            raise SimulationError(f"cannot write {out}: {exc.strerror or exc}") from None
     finally:
-        for leftover in (trips, run_dir / "background.rou.alt.xml"):
-            leftover.unlink(missing_ok=True)
-    if proc.returncode != 0 or not tmp_out.is_file():
-        tmp_out.unlink(missing_ok=True)
-        lines = [ln for ln in (proc.stderr + proc.stdout).splitlines() if ln.strip()]
-        raise SimulationError("randomTrips.py failed: " + (lines[-1] if lines else f"exit {proc.returncode}"))
-    os.replace(tmp_out, out)
+        shutil.rmtree(work, ignore_errors=True)
     return out
+
+
+def _run_tool(cmd: list[str], cwd: str) -> tuple[int, str]:
+    """Run a SUMO tool in its own process group (a Ctrl-C to the terminal does not reach it, and
+    it and its children, e.g. duarouter, are killed on any exception, a KeyboardInterrupt or a
+    timeout included); return its exit status and its stderr + stdout."""
+    log = os.path.join(cwd, "tool.log")
+    with open(log, "wb") as fh:
+        proc = subprocess.Popen(cmd, cwd=cwd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+    try:
+        returncode = proc.wait(RANDOM_TRIPS_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise SimulationError(f"randomTrips.py took longer than {RANDOM_TRIPS_TIMEOUT_S:g} s") from None
+    finally:
+        try:  # the whole group: the tool's children (duarouter) outlive a killed randomTrips
+            os.killpg(proc.pid, signal.SIGKILL)
+        except OSError:  # the group has ended
+            pass
+        proc.wait()
+    with open(log, errors="replace") as fh:
+        return returncode, fh.read()
+
+
+def _tool_errors(text: str) -> str:
+    """The tool's error, whole, on one line: SUMO's `Error:` lines with what follows them, else
+    the last line of a Python traceback, else all it printed."""
+    if "Error:" in text:
+        return _sumo_errors(text)
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    if "Traceback (most recent call last):" in lines:
+        return lines[-1]
+    return " ".join(lines)
+
+
+def _read_net(net):
+    import sumolib
+
+    try:
+        return sumolib.net.readNet(str(net))
+    except Exception as exc:  # noqa: BLE001 - sumolib raises whatever expat or its parser raise
+        raise SimulationError(f"cannot read the network {net}: {exc}") from None
+
+
+def network_capacity(net) -> int:
+    """About how many vehicles the network's lanes hold bumper to bumper (a sumolib Net)."""
+    length = sum(lane.getLength() for edge in net.getEdges() if not edge.getID().startswith(":")
+                 for lane in edge.getLanes())
+    return int(length // VEHICLE_SPACE_M)
 
 
 def _has_fringe(net) -> bool:
