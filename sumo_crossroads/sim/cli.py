@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..cli import exit_status
 from ..control import MODELS, ActuatorParams, MpcParams
 from .scenario import RunConfig, RunResult, run_scenario
-
-_EXIT_INTERRUPTED = 130
 
 
 def _non_negative_int(text: str) -> int:
@@ -97,9 +96,9 @@ def _cmd_run(args) -> int:
                   out_dir=args.out or f"runs/{args.origin}-{args.destination}")
     try:
         result = run_scenario(cfg, progress=False if args.quiet else None)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"interrupted: SUMO closed, outputs so far in {cfg.out_dir}", file=sys.stderr)
-        return _EXIT_INTERRUPTED
+        return exit_status(exc)
     print(_HEADER)
     print(_summary_row(f"{args.origin}->{args.destination}", result))
     print(f"outputs: {result.out_dir}")
@@ -122,9 +121,9 @@ def _cmd_demo(args) -> int:
     try:
         results = run_demo(args.out, traffic=args.traffic, seed=args.seed,
                            base=base, progress=False if args.quiet else None)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"interrupted: SUMO closed, outputs so far in {args.out}", file=sys.stderr)
-        return _EXIT_INTERRUPTED
+        return exit_status(exc)
     print("Silva, Caldas, Grassi (2017) on the Fig. 1 network, r11 -> r15, "
           f"{base.speed_mps:g} m/s, model {base.model}")
     print(_HEADER)
@@ -145,7 +144,7 @@ def register(subparsers) -> None:
             "ego with the MPC, placing it every step with moveToXY. Writes metrics.json, "
             "trajectory.csv, plan.json, fcd.xml, collisions.xml, background.rou.xml, sumo.log and "
             "PNG figures into --out. Exit status: 0 when the ego arrived without a collision, 1 when "
-            "it did not arrive in time or collided, 2 on bad input or a SUMO error, 130 on Ctrl-C."))
+            "it did not arrive in time or collided, 2 on bad input or a SUMO error, 130 on Ctrl-C (SIGINT), 143 on SIGTERM."))
     run.add_argument("origin", metavar="FROM", help="departure road (edge id, e.g. r11)")
     run.add_argument("destination", metavar="TO", help="destination road (edge id, e.g. r15)")
     run.add_argument("--net", default=None, metavar="NET", help="SUMO .net.xml (default: the bundled Fig. 1 network)")
