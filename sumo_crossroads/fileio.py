@@ -80,3 +80,57 @@ def write_atomic(path: str | os.PathLike, data: str | bytes | Callable[[str], No
         Path(tmp).unlink(missing_ok=True)
         raise
     return target
+
+
+class DirLock:
+    """An exclusive lock on a folder (fcntl.flock on a lock file in it, removed on release), for
+    one run at a time in a run directory. `acquire` raises OutputError naming the folder when
+    another process holds it."""
+
+    NAME = ".sumo-crossroads.lock"
+
+    def __init__(self, folder: str | os.PathLike):
+        self.path = Path(folder) / self.NAME
+        self._fd: int | None = None
+
+    def acquire(self) -> DirLock:
+        import fcntl
+
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+            except OSError as exc:
+                raise OutputError(f"cannot lock {self.path.parent}: {exc.strerror or exc}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise OutputError(f"{self.path.parent} is in use by another run (locked by {self.NAME}); "
+                                  "wait for it or choose another output directory") from None
+            except BaseException:
+                os.close(fd)
+                raise
+            try:  # the holder before us may have removed the file after we opened it: lock the new one
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fd = fd
+                return self
+            os.close(fd)
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            self.path.unlink(missing_ok=True)
+        except OSError:  # a vanished or read-only folder: the lock ends with the descriptor anyway
+            pass
+        os.close(self._fd)
+        self._fd = None
+
+    def __enter__(self) -> DirLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()

@@ -7,10 +7,13 @@ collisions.xml, the background route file and the figures). The `run` and `demo`
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
+import shutil
 import sys
+import tempfile
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -19,15 +22,17 @@ from pathlib import Path
 import numpy as np
 
 from ..control import MODELS, ActuatorParams, MpcParams, VehicleParams, vehicle_model
-from ..errors import CrossroadsError, SimulationError
+from ..errors import CrossroadsError, OutputError, SimulationError
+from ..fileio import TEMP_PREFIX, DirLock, check_output_target, write_atomic
 from ..network import RoadNetwork, fig1_net_path, load_network
 from ..planning import Plan, PlannerParams, plan
 from .driver import MpcDriver
 from .ego import EgoVehicle
 from .lanes_along import plan_lane_track
 from .safety import SpeedParams
-from .sumo import COLLISION_FILE, close_sumo, start_sumo, sumo_command, traci_errors
-from .traffic import background_traffic
+from .sumo import (COLLISION_FILE, FCD_FILE, SUMO_LOG_FILE, close_sumo, start_sumo, sumo_command,
+                   traci_errors)
+from .traffic import BACKGROUND_FILE, background_traffic
 
 EGO_ID = "ego"
 OPTIONAL = {"optional": True}  # RunMetrics field metadata: None means "not measured in this run"
@@ -160,33 +165,72 @@ def lane_changes_of(p: Plan) -> tuple[tuple[float, float, int], ...]:
                  for m in p.maneuvers if m.kind == "lane_change")
 
 
-def _prepare_out_dir(out_dir: Path) -> None:
+def _prepare_out_dir(out_dir: Path) -> list[Path]:
+    """Create out_dir (and missing parents); return the folders created, deepest first."""
+    created = []
+    folder = out_dir.absolute()
+    while not folder.exists() and folder != folder.parent:
+        created.append(folder)
+        folder = folder.parent
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SimulationError(f"cannot create output directory {out_dir}: {exc.strerror or exc}") from None
+    if not out_dir.is_dir():
+        raise SimulationError(f"output directory {out_dir} is not a directory")
     if not os.access(out_dir, os.W_OK | os.X_OK):
+        _remove_folders(created)
         raise SimulationError(f"output directory {out_dir} is not writable")
+    return created
+
+
+def _remove_folders(folders: list[Path]) -> None:
+    """Remove the folders a failed run created (deepest first), as long as they are empty."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            break
 
 
 def _write_json(file: Path, data) -> None:
-    tmp = file.with_suffix(file.suffix + ".tmp")
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=1)
-        fh.write("\n")
-    os.replace(tmp, file)
+    write_atomic(file, json.dumps(data, indent=1) + "\n")
 
 
-# What a run writes into its directory: removed first, so that no file of an earlier run in the
-# same directory passes for this run's.
+# What a run writes into its directory: removed once the new run has started, so that no file of
+# an earlier run in the same directory passes for this run's.
 RUN_OUTPUTS = ("metrics.json", "trajectory.csv", "plan.json", "fcd.xml", "collisions.xml", "sumo.log",
                "background.rou.xml", "fig11_paths.png", "fig12_lateral_error.png", "fig13_heading.png",
                "fig14_curvature.png", "map_driven.png")
+# What SUMO and the traffic generator write into the staging folder before the run has started.
+STAGED_OUTPUTS = (FCD_FILE, COLLISION_FILE, SUMO_LOG_FILE, BACKGROUND_FILE)
+
+
+def _check_output_targets(out_dir: Path) -> None:
+    """Every output path is absent or a regular file (not a directory, device or symlink)."""
+    for name in RUN_OUTPUTS:
+        check_output_target(out_dir / name)
 
 
 def _remove_outputs_of_earlier_runs(out_dir: Path) -> None:
     for name in RUN_OUTPUTS:
-        (out_dir / name).unlink(missing_ok=True)
+        try:
+            (check_output_target(out_dir / name)).unlink(missing_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot remove {out_dir / name} of an earlier run: {exc.strerror or exc}") from None
+
+
+def _check_sumo_output(file: Path, closing_tag: str) -> None:
+    """SUMO ends a complete output with its closing tag; a full disk or a vanished folder leaves
+    it cut short (SUMO does not report the failed write)."""
+    try:
+        with open(file, "rb") as fh:
+            fh.seek(max(0, fh.seek(0, io.SEEK_END) - 256))
+            tail = fh.read()
+    except OSError as exc:
+        raise OutputError(f"SUMO's output {file} cannot be read back: {exc.strerror or exc}") from None
+    if not tail.rstrip().endswith(closing_tag.encode()):
+        raise OutputError(f"SUMO's output {file} is incomplete (a full disk?): it does not end with {closing_tag}")
 
 
 def read_collisions(file: Path, ego_id: str = EGO_ID) -> tuple[int, int, list[dict]]:
@@ -218,12 +262,13 @@ def _trajectory_columns(ego: EgoVehicle, driver: MpcDriver, p: Plan, model) -> d
 
 
 def _write_trajectory(file: Path, cols: dict) -> None:
-    tmp = file.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(TRAJECTORY_COLUMNS)
-        w.writerows(np.column_stack([cols[c] for c in TRAJECTORY_COLUMNS]).round(6).tolist())
-    os.replace(tmp, file)
+    def write(tmp: str) -> None:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(TRAJECTORY_COLUMNS)
+            w.writerows(np.column_stack([cols[c] for c in TRAJECTORY_COLUMNS]).round(6).tolist())
+
+    write_atomic(file, write)
 
 
 def _write_figures(out_dir: Path, cols: dict, p: Plan, network: RoadNetwork) -> list[str]:
@@ -231,13 +276,23 @@ def _write_figures(out_dir: Path, cols: dict, p: Plan, network: RoadNetwork) -> 
     from .plot import plot_driven
 
     _s, px, py, _th, _k = p.path.sample(0.5)
-    files = write_tracking_figures(
-        out_dir, s=cols["s"], x=cols["x"], y=cols["y"], theta=cols["theta"], theta_ref=cols["theta_ref"],
-        kappa=cols["kappa"], kappa_ref=cols["kappa_ref"], lateral_error=cols["lateral_error"],
-        path_x=px, path_y=py)
+    # drawn into a private folder, then each figure moved in whole
+    tmp = tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}figures-", dir=out_dir)
+    try:
+        files = write_tracking_figures(
+            tmp, s=cols["s"], x=cols["x"], y=cols["y"], theta=cols["theta"], theta_ref=cols["theta_ref"],
+            kappa=cols["kappa"], kappa_ref=cols["kappa_ref"], lateral_error=cols["lateral_error"],
+            path_x=px, path_y=py)
+        names = [os.path.basename(f) for f in files]
+        for name in names:
+            os.replace(os.path.join(tmp, name), check_output_target(out_dir / name))
+    except OSError as exc:
+        raise OutputError(f"cannot write the figures into {out_dir}: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     map_file = out_dir / "map_driven.png"
-    plot_driven(network, p, cols["x"], cols["y"], map_file)
-    return [os.path.basename(f) for f in files] + [map_file.name]
+    write_atomic(map_file, lambda tmp_file: plot_driven(network, p, cols["x"], cols["y"], tmp_file))
+    return names + [map_file.name]
 
 
 class _Progress:
@@ -272,16 +327,31 @@ def sumo_version(sim) -> str:
 
 def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = None,
                  progress: bool | None = None) -> RunResult:
-    """Run one scenario (see the module doc). Bad input raises a CrossroadsError or ValueError
-    before anything is written; a SUMO error mid-run raises SimulationError naming the simulation
-    time, after the outputs so far are written. Ctrl-C closes SUMO and keeps what was written
-    (metrics.json then says "interrupted": true) before re-raising KeyboardInterrupt."""
+    """Run one scenario (see the module doc).
+
+    Bad input, a SUMO start-up failure (SUMO's own message), a run directory in use by another
+    run (it is locked while a run uses it) or a Ctrl-C / SIGTERM before SUMO has started raise
+    before an earlier run's outputs in the directory are touched, leaving no new file behind:
+    the traffic and SUMO's outputs go to a staging folder first and replace the earlier outputs
+    only once SUMO has started. After that, a SUMO error mid-run raises SimulationError naming the
+    simulation time, and a KeyboardInterrupt (Ctrl-C, or SIGTERM under the CLI) closes SUMO,
+    writes metrics.json with "interrupted": true and is re-raised; either way SUMO's outputs are
+    closed and complete. A failed write (a full disk, a vanished folder) is an OutputError naming
+    the file."""
     run = start_run(config, network)
-    drive = drive_run(run, progress)
-    metrics, cols = measure(run, drive)
-    metrics = write_outputs(run, metrics, cols)
+    try:
+        drive = drive_run(run, progress)
+        try:
+            metrics, cols = measure(run, drive)
+            metrics = write_outputs(run, metrics, cols)
+        except KeyboardInterrupt as exc:  # while writing: metrics.json says so, without figures
+            drive.interrupted, drive.interrupt = True, drive.interrupt or exc
+            metrics, cols = measure(run, drive)
+            metrics = write_outputs(run, metrics, cols, figures=False)
+    finally:
+        run.release()
     if drive.interrupted:
-        raise KeyboardInterrupt
+        raise drive.interrupt or KeyboardInterrupt()
     if drive.error is not None:
         raise drive.error
     return RunResult(metrics, cols or {}, run.plan, run.out_dir)
@@ -301,6 +371,13 @@ class StartedRun:
     wall0: float  # perf_counter at the start of the run
     wall_sumo_start_s: float
     wall_started: float  # perf_counter once SUMO is up
+    lock: DirLock | None = None  # held until `release`
+
+    def release(self) -> None:
+        """End the run's hold on its directory (after drive_run closed SUMO)."""
+        if self.lock is not None:
+            self.lock.release()
+            self.lock = None
 
 
 @dataclass
@@ -314,12 +391,15 @@ class DriveOutcome:
     wall_loop_s: float
     interrupted: bool = False
     error: CrossroadsError | None = None
+    interrupt: KeyboardInterrupt | None = None  # re-raised by run_scenario (its signal sets the exit status)
 
 
 def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedRun:
-    """Plan the route and path, prepare the run directory (outputs of an earlier run removed),
-    write the background traffic, start SUMO and write plan.json. Bad input raises before
-    anything is written."""
+    """Plan the route and path, lock the run directory, write the background traffic and start
+    SUMO (both into a staging folder), then replace the outputs of an earlier run with the staged
+    files and write plan.json. Anything failing before SUMO has started (bad input, SUMO's
+    refusal, a KeyboardInterrupt) leaves the directory as it was. Release the lock with
+    `StartedRun.release` once the run is over."""
     wall0 = time.perf_counter()
     net_path = config.net_path
     if network is None:
@@ -329,27 +409,55 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     if config.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise SimulationError("--gui needs a display (DISPLAY is not set); run headless without --gui")
     out_dir = Path(config.out_dir)
-    _prepare_out_dir(out_dir)
-    _remove_outputs_of_earlier_runs(out_dir)
-
-    routes = []
-    if config.traffic > 0:
-        routes.append(background_traffic(net_path, out_dir, config.traffic, seed=config.seed,
-                                         duration_s=config.traffic_duration_s, sumo_net=network.net))
-    cmd = sumo_command(net_path, out_dir, step_length=config.mpc.sampling_period_s, seed=config.seed,
-                       routes=routes, gui=config.gui, fcd=config.fcd,
-                       lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args)
     max_time = config.max_time_s if config.max_time_s is not None else 3.0 * p.path.length / config.speed_mps + 120.0
-    wall_start = time.perf_counter()
+    created = _prepare_out_dir(out_dir)
+    lock = DirLock(out_dir)
+    stage: str | None = None
     try:
+        try:
+            lock.acquire()
+        except OutputError as exc:
+            raise SimulationError(str(exc)) from None
+        _check_output_targets(out_dir)
+        try:
+            stage = tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}run-", dir=out_dir)
+        except OSError as exc:
+            raise SimulationError(f"cannot write into {out_dir}: {exc.strerror or exc}") from None
+        routes = []
+        if config.traffic > 0:
+            routes.append(background_traffic(net_path, stage, config.traffic, seed=config.seed,
+                                             duration_s=config.traffic_duration_s, sumo_net=network.net))
+        cmd = sumo_command(net_path, stage, step_length=config.mpc.sampling_period_s, seed=config.seed,
+                           routes=routes, gui=config.gui, fcd=config.fcd,
+                           lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args)
+        wall_start = time.perf_counter()
         sim = start_sumo(cmd, backend=config.backend)
-    except SimulationError:
-        _remove_outputs_of_earlier_runs(out_dir)  # nothing of a run that never started
+    except BaseException:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+        lock.release()
+        _remove_folders(created)
         raise
     wall_started = time.perf_counter()
-    _write_json(out_dir / "plan.json", p.to_json_dict(network))
-    return StartedRun(config, network, p, driver, out_dir, sim, max_time, wall0,
-                      wall_started - wall_start, wall_started)
+    run = StartedRun(config, network, p, driver, out_dir, sim, max_time, wall0,
+                     wall_started - wall_start, wall_started, lock)
+    try:  # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
+        _remove_outputs_of_earlier_runs(out_dir)
+        for name in STAGED_OUTPUTS:
+            staged = os.path.join(stage, name)
+            if os.path.exists(staged):
+                try:
+                    os.replace(staged, out_dir / name)
+                except OSError as exc:
+                    raise OutputError(f"cannot write {out_dir / name}: {exc.strerror or exc}") from None
+        shutil.rmtree(stage, ignore_errors=True)
+        _write_json(out_dir / "plan.json", p.to_json_dict(network))
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        close_sumo(sim)
+        run.release()
+        raise
+    return run
 
 
 def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
@@ -374,13 +482,16 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
                 bar.update(t, out.ego.state.s, out.ego.v)
         except errors as exc:
             raise SimulationError(f"SUMO error at t={_safe_time(sim):.2f} s: {exc}") from None
-    except KeyboardInterrupt:
-        out.interrupted = True
+    except KeyboardInterrupt as exc:
+        out.interrupted, out.interrupt = True, exc
     except SimulationError as exc:
         out.error = exc
     finally:
-        out.sim_time_s = _safe_time(sim)
-        close_sumo(sim)
+        try:
+            out.sim_time_s = _safe_time(sim)
+        except KeyboardInterrupt as exc:  # the signal came just as the loop ended
+            out.interrupted, out.interrupt = True, exc
+        close_sumo(sim)  # a signal during it is delivered at its end at the latest
         bar.close()
     out.wall_loop_s = time.perf_counter() - run.wall_started
     return out
@@ -428,14 +539,21 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
     return metrics, cols
 
 
-def write_outputs(run: StartedRun, metrics: RunMetrics, cols: dict | None) -> RunMetrics:
-    """Write trajectory.csv, the figures (if the config asks) and metrics.json; returns the
-    metrics with the figures and the list of output files filled in."""
+def write_outputs(run: StartedRun, metrics: RunMetrics, cols: dict | None, figures: bool = True) -> RunMetrics:
+    """Check that SUMO's outputs are complete, write trajectory.csv, the figures (if the config
+    asks and `figures`) and metrics.json; returns the metrics with the figures and the list of
+    output files filled in. A failed write is an OutputError naming the file."""
+    if not run.out_dir.is_dir():
+        raise OutputError(f"the run directory {run.out_dir} vanished during the run")
+    _check_sumo_output(run.out_dir / COLLISION_FILE, "</collisions>")
+    if run.config.fcd != "none":
+        _check_sumo_output(run.out_dir / FCD_FILE, "</fcd-export>")
     if cols is not None and cols["t"].size:
         _write_trajectory(run.out_dir / "trajectory.csv", cols)
-        if run.config.figures:
+        if run.config.figures and figures:
             metrics = replace(metrics, figures=_write_figures(run.out_dir, cols, run.plan, run.network))
-    metrics = replace(metrics, outputs=sorted(f.name for f in run.out_dir.iterdir() if f.is_file()))
+    metrics = replace(metrics, outputs=sorted(f.name for f in run.out_dir.iterdir()
+                                              if f.is_file() and not f.name.startswith(".sumo-crossroads")))
     _write_json(run.out_dir / "metrics.json", metrics.to_json_dict())
     return metrics
 

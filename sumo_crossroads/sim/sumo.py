@@ -118,11 +118,12 @@ def sumo_command(
     return cmd + [str(a) for a in extra]
 
 
-def _option_files(cmd: Sequence[str], *names: str) -> list[str]:
+def _option_files(cmd: Sequence[str], *names: str, split: bool = True) -> list[str]:
+    """The values of the options `names` in cmd; input file options are comma-separated lists."""
     files = []
     for i, arg in enumerate(cmd[:-1]):
         if arg in names:
-            files += [f for f in cmd[i + 1].split(",") if f]
+            files += [f for f in cmd[i + 1].split(",") if f] if split else [cmd[i + 1]]
     return files
 
 
@@ -138,7 +139,7 @@ def _check_inputs(cmd: Sequence[str]) -> None:
             raise SimulationError(f"SUMO cannot read {name}: {exc.strerror or exc}") from None
         except xml.parsers.expat.ExpatError as exc:
             raise SimulationError(f"SUMO input {name} is not well-formed XML: {exc}") from None
-    for name in _option_files(cmd, "--fcd-output", "--collision-output", "--error-log"):
+    for name in _option_files(cmd, "--fcd-output", "--collision-output", "--error-log", split=False):
         folder = os.path.dirname(os.path.abspath(name))
         if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
             raise SimulationError(f"SUMO output folder {folder} does not exist or is not writable")
