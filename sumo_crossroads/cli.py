@@ -4,12 +4,10 @@ itself here; the CLI calls the same functions users call."""
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
-from contextlib import contextmanager
 
-from .errors import CrossroadsError, Interrupted
+from .errors import CrossroadsError
+from .signals import exit_status, received, signals_as_interrupts
 
 # Each module provides `register(subparsers)`, adding its subcommand(s) with `set_defaults(func=...)`;
 # `func(args)` returns an exit status (0 on success).
@@ -48,35 +46,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-@contextmanager
-def signals_as_interrupts():
-    """SIGINT and SIGTERM raise Interrupted (a KeyboardInterrupt) in the main thread, so that one
-    cleanup path serves both. Only the first signal raises: later ones are ignored while that
-    cleanup (closing SUMO, writing metrics.json) runs, so that no second signal is needed and none
-    cuts the cleanup short."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    received: list[int] = []
-
-    def handler(signum, _frame):
-        received.append(signum)
-        if len(received) == 1:
-            raise Interrupted(signum)
-
-    saved = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, old in saved.items():
-            signal.signal(sig, old)
-
-
-def exit_status(exc: KeyboardInterrupt) -> int:
-    """The shell's status for a process ended by the signal: 130 for SIGINT, 143 for SIGTERM."""
-    return 128 + int(getattr(exc, "signum", signal.SIGINT))
-
-
 def main(argv: list[str] | None = None) -> int:
     """Exit status 0 on success, 1 when a run failed its goal, 2 on bad input or an error, 130 on
     SIGINT (Ctrl-C) and 143 on SIGTERM."""
@@ -86,6 +55,11 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt as exc:
             print("interrupted", file=sys.stderr)
             return exit_status(exc)
+        except Exception:
+            if received() is None:
+                raise
+            print("interrupted", file=sys.stderr)  # the signal surfaced as another exception
+            return exit_status(received())
 
 
 def _main(argv: list[str] | None) -> int:
@@ -97,6 +71,8 @@ def _main(argv: list[str] | None) -> int:
         sys.stderr.close()
         return 0
     except (CrossroadsError, ValueError, OSError) as exc:
+        if received() is not None:  # the signal, surfaced as another exception
+            raise
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..cli import exit_status
 from ..control import MODELS, ActuatorParams, MpcParams
+from ..signals import exit_status
 from .scenario import RunConfig, RunResult, run_scenario
 
 

@@ -26,11 +26,12 @@ from ..errors import CrossroadsError, OutputError, SimulationError
 from ..fileio import TEMP_PREFIX, DirLock, check_output_target, write_atomic
 from ..network import RoadNetwork, fig1_net_path, load_network
 from ..planning import Plan, PlannerParams, plan
+from ..signals import received
 from .driver import MpcDriver
 from .ego import EgoVehicle
 from .lanes_along import plan_lane_track
 from .safety import SpeedParams
-from .sumo import (COLLISION_FILE, FCD_FILE, SUMO_LOG_FILE, close_sumo, start_sumo, sumo_command,
+from .sumo import (COLLISION_FILE, FCD_FILE, SUMO_LOG_FILE, close_sumo, resync, start_sumo, sumo_command,
                    traci_errors)
 from .traffic import BACKGROUND_FILE, background_traffic
 
@@ -344,7 +345,11 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
         try:
             metrics, cols = measure(run, drive)
             metrics = write_outputs(run, metrics, cols)
-        except KeyboardInterrupt as exc:  # while writing: metrics.json says so, without figures
+        except (KeyboardInterrupt, Exception) as exc:  # while writing: metrics.json says so, without figures
+            if not isinstance(exc, KeyboardInterrupt):
+                if received() is None:
+                    raise
+                exc = received()  # the signal surfaced as another exception (in an import, say)
             drive.interrupted, drive.interrupt = True, drive.interrupt or exc
             metrics, cols = measure(run, drive)
             metrics = write_outputs(run, metrics, cols, figures=False)
@@ -408,6 +413,11 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, lane_changes_of(p))
     if config.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise SimulationError("--gui needs a display (DISPLAY is not set); run headless without --gui")
+    if config.figures:  # imported now, not while writing (where a signal would cut the import short)
+        import matplotlib.backends.backend_agg  # noqa: F401
+
+        from ..control import plot as _control_plot  # noqa: F401
+        from . import plot as _sim_plot  # noqa: F401
     out_dir = Path(config.out_dir)
     max_time = config.max_time_s if config.max_time_s is not None else 3.0 * p.path.length / config.speed_mps + 120.0
     created = _prepare_out_dir(out_dir)
@@ -467,11 +477,11 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
     bar = _Progress(run.plan.path.length, progress)
     out = DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"), sumo_version=sumo_version(sim), wall_loop_s=0.0)
     try:
-        out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,
-                             speed=SpeedParams(set_speed_mps=config.speed_mps),
-                             lane_track=plan_lane_track(run.plan, run.network, config.vehicle))
         errors = traci_errors(sim)
         try:
+            out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,
+                                 speed=SpeedParams(set_speed_mps=config.speed_mps),
+                                 lane_track=plan_lane_track(run.plan, run.network, config.vehicle))
             t = sim.simulation.getTime()
             while t < run.max_time_s:
                 sim.simulationStep()
@@ -488,6 +498,7 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
         out.error = exc
     finally:
         try:
+            resync(sim)  # a traci call cut short by the signal
             out.sim_time_s = _safe_time(sim)
         except KeyboardInterrupt as exc:  # the signal came just as the loop ended
             out.interrupted, out.interrupt = True, exc

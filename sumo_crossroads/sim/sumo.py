@@ -90,7 +90,7 @@ def sumo_command(
         raise ValueError(f"fcd must be one of {', '.join(FCD_MODES)}, got {fcd!r}")
     if lateral_resolution is not None and not lateral_resolution > 0:
         raise ValueError(f"lateral resolution must be positive (m) or None, got {lateral_resolution!r}")
-    run_dir = Path(run_dir)
+    run_dir = Path(comma_free_path(run_dir))  # SUMO splits output paths at commas too
     cmd = [
         sumolib.checkBinary("sumo-gui" if gui else "sumo"),
         "--net-file", comma_free_path(net),
@@ -238,11 +238,18 @@ def _start_traci(cmd: list[str], label: str | None, capture: str):
             if proc.poll() is not None:
                 raise SimulationError(f"SUMO exited with status {proc.returncode}")
             try:
-                return Connection("localhost", port, proc, None, True, label)
+                conn = Connection("localhost", port, proc, None, True, label)
             except OSError:
                 if time.monotonic() > deadline:
                     raise SimulationError(f"no traci connection to SUMO within {CONNECT_TIMEOUT_S:g} s") from None
                 time.sleep(0.05)
+                continue
+            try:  # SUMO answers once it has loaded everything and opened its outputs
+                conn.getVersion()
+            except BaseException:
+                _forget_connection(conn)
+                raise
+            return conn
     except BaseException:
         _end_process(proc, 0.0)
         raise
@@ -285,18 +292,27 @@ def close_sumo(sim) -> None:
         return
     proc = getattr(sim, "_process", None)
     try:
-        sock = getattr(sim, "_socket", None)
-        if sock is not None:
-            sock.settimeout(CLOSE_TIMEOUT_S)
-            if getattr(sim, "_string", b"") or getattr(sim, "_queue", None):
-                _drain(sock)
-                sim._string, sim._queue = bytes(), []
+        resync(sim)
+        if getattr(sim, "_socket", None) is not None:
+            sim._socket.settimeout(CLOSE_TIMEOUT_S)
             sim.close(wait=False)
     except Exception:  # noqa: BLE001 - already closed or the connection is gone
         pass
     finally:
         _forget_connection(sim)
         _end_process(proc, CLOSE_TIMEOUT_S)
+
+
+def resync(sim) -> None:
+    """After a traci call cut short by a signal (Ctrl-C in the socket read, or while the command
+    was being packed), read and drop the rest of SUMO's answer and the unsent command, so that
+    the next call is read as a command again instead of waiting forever. No-op for libsumo and
+    for a connection between calls."""
+    sock = getattr(sim, "_socket", None)
+    if sock is None or not (getattr(sim, "_string", b"") or getattr(sim, "_queue", None)):
+        return
+    _drain(sock)
+    sim._string, sim._queue = bytes(), []
 
 
 def _drain(sock: socket.socket, quiet_s: float = 0.5) -> None:
@@ -307,7 +323,7 @@ def _drain(sock: socket.socket, quiet_s: float = 0.5) -> None:
             pass
     except OSError:  # socket.timeout: quiet now
         pass
-    sock.settimeout(CLOSE_TIMEOUT_S)
+    sock.settimeout(None)
 
 
 def _forget_connection(sim) -> None:
