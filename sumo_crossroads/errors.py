@@ -28,6 +28,22 @@ class PlanningError(CrossroadsError):
     """A route cannot be turned into a drivable continuous-curvature path."""
 
 
+class PlanningAt(PlanningError):
+    """A PlanningError located on a road or in a junction of the route (`road`, `junction`: names
+    or None), so that the planner can look for a route avoiding it."""
+
+    def __init__(self, message: str, road: str | None = None, junction: str | None = None):
+        super().__init__(message)
+        self.road, self.junction = road, junction
+
+
+class LaneChangeRoomError(PlanningAt):
+    """The lane changes planned on `road` do not fit on it."""
+
+    def __init__(self, message: str, road: str):
+        super().__init__(message, road=road)
+
+
 class ControlError(CrossroadsError):
     """The controller cannot produce a valid input (empty bounds, failed solve)."""
 

@@ -63,20 +63,20 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     assert np.abs(np.diff(theta)).max() <= params.kappa_max * 0.1 + 1e-9
     # ends: on the departure lane, at the end of a lane of the destination road
     roads = plan.route.roads
-    first = net.getEdge(network.road(roads[0]).edge_id).getLane(plan.lane_plan.roads[0].entry_lane)
+    first = network.edge(roads[0]).getLane(plan.lane_plan.roads[0].entry_lane)
     start = np.array([[x[0], y[0]]])
     dist, _ = distance_to_polyline(start, _polyline(first))
     assert dist[0] <= on_lane_tol, dist
     err = start_heading_error(_polyline(first), start[0], theta[0])
     assert err <= max(heading_tol, 1e-9), (theta[0], err)
-    last_lanes = net.getEdge(network.road(roads[-1]).edge_id).getLanes()
+    last_lanes = network.edge(roads[-1]).getLanes()
     end = np.array([x[-1], y[-1]])
     assert min(math.dist(end, _polyline(lane)[-1]) for lane in last_lanes) <= on_lane_tol
     # every sample on a lane of the route's roads (within half a width) or inside a junction crossed
     pts = np.c_[x, y]
     inside = np.zeros(len(pts), bool)
     for name in roads:
-        for lane in net.getEdge(network.road(name).edge_id).getLanes():
+        for lane in network.edge(name).getLanes():
             d, _ = distance_to_polyline(pts, _polyline(lane))
             inside |= d <= 0.5 * lane.getWidth() + 0.05
     for j in plan.lane_plan.junctions:
@@ -84,8 +84,8 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
         shape = np.asarray(node.getShape(), float)[:, :2]
         if len(shape) >= 3:
             inside |= MplPath(shape).contains_points(pts, radius=0.05) | MplPath(shape[::-1]).contains_points(pts, radius=0.05)
-        for conn in net.getEdge(network.road(j.from_road).edge_id).getOutgoing().get(
-                net.getEdge(network.road(j.to_road).edge_id), []):
+        for conn in network.edge(j.from_road).getOutgoing().get(
+                network.edge(j.to_road), []):
             via = conn.getViaLaneID()
             if via:
                 lane = net.getLane(via)
@@ -96,7 +96,7 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     for m in plan.maneuvers:
         if m.kind != "straight" or m.road is None or m.s_end - m.s_start < 0.5:
             continue
-        lane = net.getEdge(network.road(m.road).edge_id).getLane(m.from_lane)
+        lane = network.edge(m.road).getLane(m.from_lane)
         sel = (s > m.s_start + 0.05) & (s < m.s_end - 0.05)
         err = heading_error(pts[sel], theta[sel], _polyline(lane), 0.5 * lane.getWidth())
         assert np.all(err <= heading_tol), (m, err.max())

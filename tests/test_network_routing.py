@@ -242,3 +242,11 @@ def test_bad_grid_arguments(tmp_path, capsys):
     assert re.search(r"rows, cols >= 1", _cli_error(capsys, ["network", "grid", "--rows", "0", "--cols", "3", "--out", str(tmp_path)]))
     _cli_error(capsys, ["network", "grid", "--rows", "2", "--cols", "2", "--lane-width", "-1", "--out", str(tmp_path)])
     assert not any(tmp_path.iterdir())
+
+
+def test_edge_accessor_is_the_roads_sumo_edge(fig1):
+    for name, road in fig1.roads.items():
+        edge = fig1.edge(name)
+        assert edge.getID() == road.edge_id and len(edge.getLanes()) == road.num_lanes
+    with pytest.raises(UnknownRoadError, match="r11"):
+        fig1.edge("r111")

@@ -108,7 +108,7 @@ def test_shrink_turn_takes_the_largest_clean_xc_above_the_floor():
 
     import numpy as np
 
-    from sumo_crossroads.planning.reference import Joint, Leg, joint_turn, shrink_turn
+    from sumo_crossroads.planning.legs import Joint, Leg, joint_turn, shrink_turn
 
     kappa_max = 0.2
     corner = np.array([50.0, 0.0])

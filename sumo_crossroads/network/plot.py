@@ -62,7 +62,7 @@ def draw_network(ax, network: RoadNetwork, color: str = "0.8") -> None:
         if len(shape) >= 3:
             ax.add_patch(Polygon(np.asarray(shape)[:, :2], closed=True, color=color, lw=0, zorder=1))
     for road in network.roads.values():
-        lanes = net.getEdge(road.edge_id).getLanes()
+        lanes = network.edge(road.name).getLanes()
         shapes = []
         for lane in lanes:
             shape = np.asarray(lane.getShape())[:, :2]
@@ -110,7 +110,7 @@ def plot_map(
     fig, ax = _axes((9, 9 * (ymax - ymin) / (xmax - xmin)))
     draw_network(ax, network, color="0.35")
     for road in network.roads.values():
-        edge = net.getEdge(road.edge_id)
+        edge = network.edge(road.name)
         for lane in edge.getLanes():
             shape = np.asarray(lane.getShape())[:, :2]
             directions = {c.getDirection() for c in lane.getOutgoing()}
@@ -161,7 +161,7 @@ def plot_digraph(network: RoadNetwork, road: str, path: str | os.PathLike, radiu
     graph = network.graph
     nodes = set(nx.ego_graph(graph, road, radius=radius, undirected=True))
     sub = graph.subgraph(nodes)
-    pos = {n: np.asarray(network.net.getEdge(network.roads[n].edge_id).getRawShape())[:, :2].mean(axis=0) for n in sub}
+    pos = {n: np.asarray(network.edge(n).getRawShape())[:, :2].mean(axis=0) for n in sub}
     fig, ax = _axes((6, 3.6))
     colors = ["tab:orange" if n == road else "tab:blue" for n in sub]
     nx.draw_networkx_nodes(sub, pos, ax=ax, node_color=colors, node_size=900)

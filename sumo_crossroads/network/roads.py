@@ -84,6 +84,11 @@ class RoadNetwork:
         except (KeyError, TypeError):
             raise UnknownRoadError(_unknown_road_message(name, self.roads, self.path)) from None
 
+    def edge(self, name: str):
+        """The sumolib Edge of road `name` (its lanes: `.getLanes()`, `.getLane(index)`);
+        UnknownRoadError if there is none."""
+        return self.net.getEdge(self.road(name).edge_id)
+
 
 def _unknown_road_message(name: str, roads: dict[str, Road], path: Path) -> str:
     close = difflib.get_close_matches(str(name), list(roads), n=3, cutoff=0.5)

@@ -25,12 +25,12 @@ def corridor(network, roads, junctions) -> tuple[list, list]:
     lanes as (shape (n, 2), half width + margin)), junction polygons first."""
     net = network.net
     polygons = []
-    lanes = [lane for name in roads for lane in net.getEdge(network.road(name).edge_id).getLanes()]
+    lanes = [lane for name in roads for lane in network.edge(name).getLanes()]
     for j in junctions:
         shape = np.asarray(net.getNode(j.junction).getShape(), float)
         if len(shape) >= 3:
             polygons.append(shape[:, :2])
-        edge_a, edge_b = net.getEdge(network.road(j.from_road).edge_id), net.getEdge(network.road(j.to_road).edge_id)
+        edge_a, edge_b = network.edge(j.from_road), network.edge(j.to_road)
         lanes += [net.getLane(c.getViaLaneID()) for c in edge_a.getOutgoing().get(edge_b, []) if c.getViaLaneID()]
     strips = [(np.asarray(lane.getShape(), float)[:, :2], 0.5 * lane.getWidth() + _MARGIN_M) for lane in lanes]
     return polygons, strips

@@ -62,7 +62,7 @@ def _drivable(lane, vclass: str) -> bool:
 
 def drivable_lanes(network: RoadNetwork, road: str, vclass: str = "passenger") -> tuple[int, ...]:
     """SUMO indices of the lanes of `road` that `vclass` may use."""
-    edge = network.net.getEdge(network.road(road).edge_id)
+    edge = network.edge(road)
     return tuple(lane.getIndex() for lane in edge.getLanes() if _drivable(lane, vclass))
 
 
@@ -90,8 +90,8 @@ def choose_connection(connections, direction: str, current_lane: int | None):
 
 
 def _connections(network: RoadNetwork, a: str, b: str, vclass: str) -> list:
-    edge_a = network.net.getEdge(network.road(a).edge_id)
-    edge_b = network.net.getEdge(network.road(b).edge_id)
+    edge_a = network.edge(a)
+    edge_b = network.edge(b)
     conns = edge_a.getOutgoing().get(edge_b, [])
     usable = [c for c in conns if _drivable(c.getFromLane(), vclass) and _drivable(c.getToLane(), vclass)]
     if not usable:
@@ -116,7 +116,7 @@ def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None)
         if entry is None:
             entry = from_lane
         roads.append(RoadLanes(a, entry, from_lane))
-        junction = network.net.getEdge(network.road(a).edge_id).getToNode().getID()
+        junction = network.edge(a).getToNode().getID()
         junctions.append(JunctionLanes(junction, a, b, from_lane, to_lane, c.getDirection()))
         entry = to_lane
     last = route.roads[-1]

@@ -9,13 +9,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PlanningError
+from ..errors import LaneChangeRoomError, PlanningAt, PlanningError
 from ..geometry import Path
 from ..network import RoadNetwork, Route, shortest_route
 from .corridor import CHECK_DS_M, corridor, leaves_message, off_corridor
 from .lanes import LanePlan, lane_plan
 from .params import PlannerParams
-from .reference import LaneChangeRoomError, Leg, Maneuver, PlanningAt, build_legs, fit, realize, shrink_turn, split_turn
+from .legs import Leg, Maneuver, build_legs, fit, realize, shrink_turn, split_turn
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,7 +71,7 @@ class Plan:
 
 def _depart(legs: list[Leg], network: RoadNetwork, road: str, lane: int, depart_pos: float) -> list[Leg]:
     """Drop the legs before the departure position (m along the SUMO lane) and start there."""
-    sumo_lane = network.net.getEdge(network.road(road).edge_id).getLane(lane)
+    sumo_lane = network.edge(road).getLane(lane)
     length = sumo_lane.getLength()
     if not (isinstance(depart_pos, (int, float)) and math.isfinite(depart_pos) and 0.0 <= depart_pos < length):
         raise PlanningError(f"departure position {depart_pos!r} m is not on lane {lane} of road {road} (0 <= pos < {length:.2f})")
@@ -166,7 +166,7 @@ _TURN_DS_M = 0.05  # corridor check spacing along one turn being shrunk, m
 
 def _shrink_leaving_turns(corr, legs, joints, params, spans, bad) -> bool:
     """Shrink the xc of each turn (junction, smoothing or S curve) that leaves the corridor until it
-    stays in (see reference.shrink_turn); True if any was shrunk."""
+    stays in (see legs.shrink_turn); True if any was shrunk."""
     leaves = lambda p: len(off_corridor(corr, p, _TURN_DS_M)) > 0  # noqa: E731
     shrunk = False
     for s0, s1, i in spans:
@@ -177,7 +177,7 @@ def _shrink_leaving_turns(corr, legs, joints, params, spans, bad) -> bool:
 
 def _split_leaving_turns(legs, joints, spans, bad):
     """Copies of legs and joints with each junction turn that leaves the corridor split at the
-    lanes' ends (see reference.split_turn), or (None, None) if there is none."""
+    lanes' ends (see legs.split_turn), or (None, None) if there is none."""
     hit = sorted({i for s0, s1, i in spans if np.any((bad >= s0 - CHECK_DS_M) & (bad <= s1 + CHECK_DS_M))}, reverse=True)
     legs2, joints2 = [copy.copy(leg) for leg in legs], [copy.copy(j) for j in joints]
     if not any([split_turn(legs2, joints2, i) for i in hit]):
@@ -237,7 +237,7 @@ def _arcs_at(network: RoadNetwork, route: Route, exc: PlanningAt) -> set:
     for k, (a, b) in enumerate(zip(route.roads, route.roads[1:])):
         if exc.road is not None and exc.road in (a, b):
             arcs.add((a, b))
-        if exc.junction is not None and exc.junction == network.net.getEdge(network.road(a).edge_id).getToNode().getID():
+        if exc.junction is not None and exc.junction == network.edge(a).getToNode().getID():
             arcs.add((a, b))
     return arcs
 
@@ -253,8 +253,8 @@ def _drivable_arcs(network: RoadNetwork, vclass: str) -> frozenset:
         for a, b, data in network.graph.edges(data=True):
             if data["direction"] == "t":
                 continue
-            edge_a = network.net.getEdge(network.roads[a].edge_id)
-            edge_b = network.net.getEdge(network.roads[b].edge_id)
+            edge_a = network.edge(a)
+            edge_b = network.edge(b)
             if any(c.getFromLane().allows(vclass) and c.getToLane().allows(vclass)
                    for c in edge_a.getOutgoing().get(edge_b, [])):
                 arcs.add((a, b))

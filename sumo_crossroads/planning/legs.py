@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..errors import GeometryError, PlanningError
+from ..errors import GeometryError, LaneChangeRoomError, PlanningAt, PlanningError
 from ..geometry import Line, Path, Pose, lane_change, turn
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
@@ -128,7 +128,7 @@ def _wrap(a: float) -> float:
 def _lane_shape(network, road: str, index: int, cache: dict) -> np.ndarray:
     key = (road, index)
     if key not in cache:
-        lane = network.net.getEdge(network.road(road).edge_id).getLane(index)
+        lane = network.edge(road).getLane(index)
         cache[key] = simplify(lane.getShape())
     return cache[key]
 
@@ -279,22 +279,6 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams) -> tuple[list[Le
 
 def _leg_name(leg: Leg) -> str:
     return f"road {leg.road}" if leg.road is not None else f"the connector through junction {leg.junction}"
-
-
-class PlanningAt(PlanningError):
-    """A PlanningError located on a road or in a junction of the route (`road`, `junction`: names
-    or None), so that the planner can look for a route avoiding it."""
-
-    def __init__(self, message: str, road: str | None = None, junction: str | None = None):
-        super().__init__(message)
-        self.road, self.junction = road, junction
-
-
-class LaneChangeRoomError(PlanningAt):
-    """The lane changes planned on `road` do not fit on it."""
-
-    def __init__(self, message: str, road: str):
-        super().__init__(message, road=road)
 
 
 class _ShortLeg(Exception):
