@@ -57,6 +57,7 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     assert max(jumps, default=0.0) <= KAPPA_TOL, max(jumps)
     s, x, y, theta, kappa = path.sample(0.1)
     assert np.abs(kappa).max() <= params.kappa_max + KAPPA_TOL
+    check_integrals(s, x, y, theta, kappa, params.max_sharpness)
     # position and heading continuous between samples (no jumps): steps of about ds
     steps = np.hypot(np.diff(x), np.diff(y))
     assert np.all(steps <= np.diff(s) + 1e-9) and np.all(steps >= 0.99 * np.diff(s) - 1e-9)
@@ -100,6 +101,25 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
         sel = (s > m.s_start + 0.05) & (s < m.s_end - 0.05)
         err = heading_error(pts[sel], theta[sel], _polyline(lane), 0.5 * lane.getWidth())
         assert np.all(err <= heading_tol), (m, err.max())
+
+
+def check_integrals(s, x, y, theta, kappa, max_sharpness: float, gear=None) -> None:
+    """Assert, from samples alone (independently of how the path was built): curvature changes
+    at most max_sharpness per metre between samples (no curvature step); the heading agrees with
+    the integrated curvature (trapezoids) and each step's displacement with the heading at its
+    middle (times the gear: +1 forward, -1 reverse; a cusp sample may have either gear on each side)."""
+    ds = np.diff(s)
+    dk = np.abs(np.diff(kappa))
+    assert np.all(dk <= max_sharpness * ds * (1 + 1e-6) + 1e-9), (
+        f"curvature step at s = {s[np.argmax(dk - max_sharpness * ds)]:.2f} m: "
+        f"{np.max(dk / np.maximum(ds, 1e-12)):.4g} 1/m^2 > {max_sharpness}")
+    dtheta = np.diff(np.unwrap(theta))
+    trapezoid = 0.5 * (kappa[1:] + kappa[:-1]) * ds
+    assert np.all(np.abs(dtheta - trapezoid) <= max_sharpness * ds**2 / 4 + 1e-9), "heading disagrees with curvature"
+    g = np.ones(len(ds)) if gear is None else np.asarray(gear, float)[1:]
+    mid = np.unwrap(theta)[:-1] + 0.5 * dtheta
+    gap = np.hypot(np.diff(x) - g * ds * np.cos(mid), np.diff(y) - g * ds * np.sin(mid))
+    assert np.all(gap <= ds**3 * 0.05 + 1e-7), f"position disagrees with heading at s = {s[np.argmax(gap)]:.2f} m"
 
 
 def heading_error(points, theta, poly, radius) -> np.ndarray:

@@ -133,7 +133,7 @@ def test_params_change_the_path(fig1):
 @pytest.mark.parametrize(
     "kwargs",
     [dict(turn_xc=0.0), dict(kappa_max=-0.2), dict(lane_change_length=math.nan), dict(lane_change_gap=-1.0),
-     dict(turn_xc="5"), dict(vclass="")],
+     dict(turn_xc="5"), dict(vclass=""), dict(max_sharpness=0.0), dict(max_sharpness=math.inf)],
 )
 def test_params_are_validated(kwargs):
     with pytest.raises(ValueError):

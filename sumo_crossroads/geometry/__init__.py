@@ -1,11 +1,12 @@
 """Continuous-curvature path geometry (no SUMO): clothoid trigonometry, line/clothoid/arc
 primitives in closed form, `Path`, and the paper's turn and lane-change maneuvers."""
 
-from .clothoid import HalfTurn, cosc, dcosc, dsinc, sinc, solve_half_turn
-from .maneuvers import lane_change, turn
+from .clothoid import HalfTurn, cosc, dcosc, dsinc, min_xc, sinc, solve_half_turn
+from .maneuvers import lane_change, min_lane_change_length, turn
 from .path import Arc, Clothoid, Line, Path, Pose
 
 __all__ = [
     "Arc", "Clothoid", "HalfTurn", "Line", "Path", "Pose",
-    "cosc", "dcosc", "dsinc", "lane_change", "sinc", "solve_half_turn", "turn",
+    "cosc", "dcosc", "dsinc", "lane_change", "min_lane_change_length", "min_xc", "sinc", "solve_half_turn",
+    "turn",
 ]

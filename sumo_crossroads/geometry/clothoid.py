@@ -189,3 +189,34 @@ def solve_half_turn(delta: float, xc: float, kappa_max: float) -> HalfTurn:
         clothoid_length=2.0 * delta_c / kappa_max,
         arc_length=alpha / kappa_max,
     )
+
+
+def min_xc(delta: float, kappa_max: float, max_sharpness: float) -> float:
+    """The smallest xc of a half-turn of deflection delta (0 < delta < pi/2) whose clothoid's
+    sharpness is at most max_sharpness (1/m^2) with curvature at most kappa_max: the half-turn's
+    sharpness falls as xc grows, and at the bound it is either a clothoid alone of length
+    sqrt(2 delta / sigma) (when its peak sqrt(2 delta sigma) <= kappa_max: Eq. 3) or a clothoid
+    0 -> kappa_max of deflection delta_c = kappa_max^2 / (2 sigma) plus an arc (f(alpha) = 0 of
+    paper-notes section 4 solved for xc)."""
+    _check_positive(delta=delta, kappa_max=kappa_max, max_sharpness=max_sharpness)
+    if delta >= math.pi / 2:
+        raise GeometryError(f"half-turn deflection delta = {delta!r} rad must be below pi/2 (turns below pi)")
+    sigma = float(max_sharpness)
+    if 2.0 * delta * sigma <= kappa_max * kappa_max:
+        c, _ = _cosc_sinc_scalar(delta)
+        return math.sqrt(2.0 * delta / sigma) * c
+    delta_c = kappa_max * kappa_max / (2.0 * sigma)
+    alpha = delta - delta_c
+    c, s = _cosc_sinc_scalar(delta_c)
+    return (2.0 * delta_c * (c * math.cos(alpha) + s * math.sin(alpha)) + math.sin(alpha)) / kappa_max
+
+
+def check_sharpness(half: HalfTurn, max_sharpness: float | None, what: str) -> None:
+    """GeometryError (with the numbers) when the half-turn's clothoid is sharper than max_sharpness."""
+    if max_sharpness is not None and half.sigma > max_sharpness * (1.0 + 1e-9):
+        need = min_xc(half.delta, half.kappa_max, max_sharpness)
+        raise GeometryError(
+            f"{what}: clothoid sharpness {half.sigma:.4g} 1/m^2 exceeds max_sharpness = {max_sharpness:g} 1/m^2 "
+            f"(xc = {half.xc:.3f} m, needs xc >= {need:.3f} m for a half-turn of {half.delta:.4f} rad "
+            f"with kappa_max = {half.kappa_max:g} 1/m)"
+        )

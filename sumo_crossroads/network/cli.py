@@ -65,7 +65,7 @@ def register(subparsers) -> None:
     )
     route.add_argument("origin", metavar="FROM", help="departure road, e.g. r11")
     route.add_argument("destination", metavar="TO", help="destination road, e.g. r15")
-    route.add_argument("--net", metavar="NET", help="SUMO .net.xml (default: the bundled Fig. 1 map)")
+    route.add_argument("--net", metavar="NET", help="SUMO .net.xml or .net.xml.gz (default: the bundled Fig. 1 map)")
     route.add_argument("--json", action="store_true", help='print {"route": [...], "turns": [...], "cost": ...}')
     route.set_defaults(func=_cmd_route)
 

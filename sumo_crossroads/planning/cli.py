@@ -26,7 +26,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("origin", metavar="FROM", help="departure road (edge id), e.g. r11")
     p.add_argument("destination", metavar="TO", help="destination road (edge id), e.g. r15")
-    p.add_argument("--net", metavar="NET", help="SUMO .net.xml (default: the bundled Fig. 1 map)")
+    p.add_argument("--net", metavar="NET", help="SUMO .net.xml or .net.xml.gz (default: the bundled Fig. 1 map)")
     p.add_argument("--out", metavar="JSON", help="write route, maneuvers, params and samples every --ds m to this file")
     p.add_argument("--plot", metavar="PNG", help="draw the path on the map and its curvature into this PNG")
     p.add_argument("--depart-pos", type=float, default=None, metavar="M",
@@ -42,6 +42,8 @@ def register(subparsers) -> None:
                         f"(default {_DEFAULTS.lane_change_gap:g})")
     p.add_argument("--kappa-max", type=float, default=_DEFAULTS.kappa_max, metavar="1/M",
                    help=f"curvature bound |kappa| <= kappa_max, 1/m (default {_DEFAULTS.kappa_max:g})")
+    p.add_argument("--max-sharpness", type=float, default=_DEFAULTS.max_sharpness, metavar="1/M2",
+                   help=f"bound on every clothoid's |d kappa / d s|, 1/m^2 (default {_DEFAULTS.max_sharpness:g})")
     p.add_argument("--reroutes", type=int, default=_DEFAULTS.reroutes, metavar="N",
                    help="other routes to try when the shortest one's path does not fit at a junction or on a road "
                         f"(default {_DEFAULTS.reroutes}; 0: only the shortest route)")
@@ -84,6 +86,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         lane_change_length=args.lane_change_length,
         lane_change_gap=args.lane_change_gap,
         kappa_max=args.kappa_max,
+        max_sharpness=args.max_sharpness,
         reroutes=args.reroutes,
     )
     network = load_network(args.net)

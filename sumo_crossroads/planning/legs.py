@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import GeometryError, LaneChangeRoomError, PlanningAt, PlanningError
-from ..geometry import Line, Path, Pose, lane_change, turn
+from ..geometry import Line, Path, Pose, lane_change, min_lane_change_length, min_xc, turn
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
 
@@ -141,12 +141,6 @@ def _segment_legs(road: str, lane: int, p: np.ndarray, first: int, last: int) ->
     return legs
 
 
-def min_lane_change_length(offset: float, kappa_max: float) -> float:
-    """The shortest lane change of lateral `offset` m within kappa_max (geometry.lane_change's bound)."""
-    w = abs(offset)
-    return max(math.sqrt(max(4.0 * w / kappa_max - w * w, 0.0)) * _XC_MARGIN, 0.1)
-
-
 def _parallel_segment(q: np.ndarray, origin: np.ndarray, u: np.ndarray, lo: float, hi: float):
     """The segment of polyline q parallel to the line (origin, u) overlapping [lo, hi] along it:
     (segment index, lateral offset, overlap lo, overlap hi) or None."""
@@ -199,7 +193,8 @@ def _road_legs(network, rl: RoadLanes, params: PlannerParams, cache: dict) -> li
     i, u, length, offsets, lo, hi, j_entry, t_entry = best
     widths = [b - a for a, b in zip(offsets, offsets[1:] + (0.0,))]
     leg = Leg(px[i].copy(), u, rl.road, rl.lanes, offsets + (0.0,), t_entry, length, par=(lo, hi))
-    leg.lane_change_min = max(min_lane_change_length(w, params.kappa_max) for w in widths)
+    leg.lane_change_min = max(max(min_lane_change_length(w, params.kappa_max, params.max_sharpness), 0.1)
+                              for w in widths)
     return _segment_legs(rl.road, rl.entry_lane, pe, 0, j_entry) + [leg] + _segment_legs(rl.road, rl.exit_lane, px, i + 1, len(px) - 1)
 
 
@@ -314,9 +309,16 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
             del legs[i]
 
 
+def min_turn_xc(delta: float, params: PlannerParams) -> float:
+    """The smallest xc of a turn with half deflection delta within kappa_max and max_sharpness
+    (slightly above the bounds, so that the turn is feasible)."""
+    return max(_XC_MARGIN * math.sin(delta) / params.kappa_max,
+               (1.0 + 1e-6) * min_xc(delta, params.kappa_max, params.max_sharpness))
+
+
 def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
     """Set each joint's T: xc = turn_xc where the neighbouring corners leave room, else shrunk
-    (never below sin(delta) / kappa_max); each leg keeps room for its lane changes at their
+    (never below min_turn_xc: kappa_max and max_sharpness); each leg keeps room for its lane changes at their
     shortest. Raises PlanningError naming the road and the lengths."""
     kappa_max = params.kappa_max
     for j in joints:
@@ -330,7 +332,7 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
                              j.road, j.junction)
         c = math.cos(delta)
         j.T = params.turn_xc / c
-        j.T_min = _XC_MARGIN * math.sin(delta) / kappa_max / c
+        j.T_min = min_turn_xc(delta, params) / c
     n = len(legs)
     for _ in range(4 * n + 10):
         changed = False
@@ -349,7 +351,7 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
                     need += f" and {leg.num_lane_changes} lane change(s) of at least {leg.lane_change_min:.2f} m each"
                 raise _ShortLeg(i, (
                     f"{_leg_name(leg)}: {leg.t1 - leg.t0:.2f} m between corners is too short for {need} "
-                    f"(kappa_max = {kappa_max} 1/m)"
+                    f"(kappa_max = {kappa_max} 1/m, max_sharpness = {params.max_sharpness} 1/m^2)"
                 ))
             f = room / (t_in + t_out)
             new_in, new_out = max(min_in, t_in * f), max(min_out, t_out * f)
@@ -384,7 +386,8 @@ def place_lane_changes(leg: Leg, lo: float, hi: float, params: PlannerParams) ->
             if length < leg.lane_change_min - _EPS:
                 raise LaneChangeRoomError(
                     f"road {leg.road}: {max(room, 0.0):.2f} m of straight lane for {m} lane change(s), each needing "
-                    f"at least {leg.lane_change_min:.2f} m (kappa_max = {params.kappa_max} 1/m)", leg.road
+                    f"at least {leg.lane_change_min:.2f} m (kappa_max = {params.kappa_max} 1/m, "
+                    f"max_sharpness = {params.max_sharpness} 1/m^2)", leg.road
                 )
     start = hi - m * (length + gap)
     return [(start + k * (length + gap), length) for k in range(m)]
@@ -472,7 +475,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
             straight(t, t_lc, here)
             w = leg.offsets[lane_k + 1] - leg.offsets[lane_k]
             try:
-                p = lane_change(pose, w, length, kappa_max)
+                p = lane_change(pose, w, length, kappa_max, params.max_sharpness)
             except GeometryError as exc:
                 raise PlanningAt(f"road {leg.road}: lane change: {exc}", leg.road) from None
             emit("lane_change", leg.road, None, here, (leg.road, leg.lanes[lane_k + 1]), p.primitives)
@@ -495,7 +498,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
         carry = 0.0
         xc = jout.T * math.cos(_half(jout.deflection))
         try:
-            p = turn(pose, d, xc, kappa_max)
+            p = turn(pose, d, xc, kappa_max, params.max_sharpness)
         except GeometryError as exc:
             where = f"junction {jout.junction}" if jout.junction else f"road {jout.road}"
             raise PlanningAt(f"{where}: turn: {exc}", jout.road, jout.junction) from None
@@ -508,7 +511,8 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
 
 
 
-def joint_turn(legs: list[Leg], joints: list[Joint], i: int, T: float, kappa_max: float) -> Path:
+def joint_turn(legs: list[Leg], joints: list[Joint], i: int, T: float, kappa_max: float,
+               max_sharpness: float | None = None) -> Path:
     """The turn of joints[i] alone, T m from its corner (as realize places it), with the straight
     pieces between it and the ends of the lanes it joins (the parts of the path its T moves)."""
     a, b, joint = legs[i], legs[i + 1], joints[i]
@@ -517,7 +521,8 @@ def joint_turn(legs: list[Leg], joints: list[Joint], i: int, T: float, kappa_max
     start = Pose(float(q[0]), float(q[1]), a.angle)
     pieces = [Line(a.t1 - T - t_a)] if a.t1 - T - t_a > _EPS else []
     pose = Path(start, pieces).end_pose if pieces else start
-    pieces += list(turn(pose, joint.deflection, T * math.cos(_half(joint.deflection)), kappa_max).primitives)
+    xc = T * math.cos(_half(joint.deflection))
+    pieces += list(turn(pose, joint.deflection, xc, kappa_max, max_sharpness).primitives)
     if t_b - (b.t0 + T) > _EPS:
         pieces.append(Line(t_b - b.t0 - T))
     return Path(start, pieces)
@@ -525,7 +530,7 @@ def joint_turn(legs: list[Leg], joints: list[Joint], i: int, T: float, kappa_max
 
 def shrink_turn(legs: list[Leg], joints: list[Joint], i: int, kappa_max: float, leaves,
                 scan: int = 8, steps: int = 8) -> bool:
-    """Shrink joints[i].T (so its xc) towards the floor sin(delta) / kappa_max (exclusive) to the
+    """Shrink joints[i].T (so its xc) towards its floor T_min (kappa_max and max_sharpness) to the
     largest T whose turn does not leave the corridor (`leaves(path)`, see joint_turn): a scan of
     `scan` values from T down to the floor, then bisection between the first clean one and the
     one above it. False (T unchanged) when no scanned value is clean."""

@@ -14,7 +14,9 @@ class PlannerParams:
     between consecutive lane changes and after the last one before the turn, m (shrunk to 0 on a
     short road before the lane changes are shortened); kappa_max: curvature bound, 1/m;
     vclass: the SUMO vehicle class whose lanes may be driven; reroutes: how many other routes plan()
-    tries when a route's path cannot be planned at one of its junctions or roads (0: none)."""
+    tries when a route's path cannot be planned at one of its junctions or roads (0: none);
+    max_sharpness: bound on every clothoid's |d kappa / d s|, 1/m^2 (a turn or lane change
+    that would need sharper clothoids is made larger where there is room, else refused)."""
 
     turn_xc: float = 5.0
     lane_change_length: float = 15.0
@@ -22,9 +24,10 @@ class PlannerParams:
     kappa_max: float = 0.2
     vclass: str = "passenger"
     reroutes: int = 4
+    max_sharpness: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("turn_xc", "lane_change_length", "kappa_max"):
+        for name in ("turn_xc", "lane_change_length", "kappa_max", "max_sharpness"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
                 raise ValueError(f"PlannerParams.{name} must be a finite number > 0, got {value!r}")
