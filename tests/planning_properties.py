@@ -57,7 +57,8 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     assert max(jumps, default=0.0) <= KAPPA_TOL, max(jumps)
     s, x, y, theta, kappa = path.sample(0.1)
     assert np.abs(kappa).max() <= params.kappa_max + KAPPA_TOL
-    check_integrals(s, x, y, theta, kappa, params.max_sharpness)
+    gear = path.gear_at(s) if hasattr(path, "gear_at") else None
+    check_integrals(s, x, y, theta, kappa, params.max_sharpness, gear)
     # position and heading continuous between samples (no jumps): steps of about ds
     steps = np.hypot(np.diff(x), np.diff(y))
     assert np.all(steps <= np.diff(s) + 1e-9) and np.all(steps >= 0.99 * np.diff(s) - 1e-9)

@@ -214,7 +214,7 @@ def test_standstill_holds_the_steering(turn_path):
     phi = ctl.step((x, y + 0.3, th), 45.0, 3.0)
     assert ctl.step((x + 5.0, y - 2.0, th + 1.0), 45.0, 0.0) == phi
     with pytest.raises(ValueError):
-        ctl.step((x, y, th), 45.0, -1.0)
+        ctl.step((x, y, th), 45.0, math.nan)
 
 
 def test_reference_is_indexed_by_progress(turn_path):

@@ -251,10 +251,12 @@ class MpcController:
 
     def _build(self, state, s, v):
         """Upper triangle of H / (2R) (CSC order), f / (2R), l, u, phi_ref at j = 0..N-1 (lists),
-        predicted at max(v, the prediction speed floor)."""
-        N, vT = self._N, max(v, self._v_floor) * self._T
+        predicted at max(|v|, the prediction speed floor) with the sign of v (v < 0: reverse; the
+        progress along the reference still grows)."""
+        N, speed_T = self._N, max(abs(v), self._v_floor) * self._T
+        vT = math.copysign(speed_T, v)
         p = min(s * self._inv_ds, self._max_pos) if s > 0.0 else 0.0  # Path.project may pass the end
-        dp, pmax = vT * self._inv_ds, self._max_pos
+        dp, pmax = speed_T * self._inv_ds, self._max_pos
         rows, drows = self._rows, self._drows
         i = int(p)
         w = p - i
@@ -330,9 +332,10 @@ class MpcController:
         Returns u_ref where `_build` returns phi_ref. The reference is read on floats as in
         `_build`; M = [Bbar | Abar x~(k)] is built with numpy from the structure of A_j, and
         M' Qbar M holds H and f."""
-        N, vT = self._N, max(v, self._v_floor) * self._T
+        N, speed_T = self._N, max(abs(v), self._v_floor) * self._T
+        vT = math.copysign(speed_T, v)
         p = min(s * self._inv_ds, self._max_pos) if s > 0.0 else 0.0  # Path.project may pass the end
-        dp, pmax, inv_a = vT * self._inv_ds, self._max_pos, 1.0 / self._lag
+        dp, pmax, inv_a = speed_T * self._inv_ds, self._max_pos, 1.0 / self._lag
         rows, drows = self._rows, self._drows
         x, y, theta = state
         cols, phi_ref, lb, ub, u_ref = [], [], [], [], []
@@ -382,10 +385,11 @@ class MpcController:
         return lb + [-rT - d for d in steps], ub + [rT - d for d in steps]
 
     def step(self, state, s: float, v: float, phi_actual: float | None = None) -> float:
-        """The steering phi (rad) to command over the next period."""
-        if not v >= 0.0:
-            raise ValueError(f"speed must be >= 0, got {v!r}")
-        if v < self.mpc.min_speed_mps:
+        """The steering phi (rad) to command over the next period; v < 0 drives in reverse (on a
+        reference built with gear -1)."""
+        if not math.isfinite(v):
+            raise ValueError(f"speed must be finite, got {v!r}")
+        if abs(v) < self.mpc.min_speed_mps:
             if self.phi_prev is None:
                 phi_ref = float(np.interp(s, self.reference.s, self.reference.phi_ref))
                 self.phi_prev = min(max(phi_ref, -self.u_max), self.u_max)

@@ -33,8 +33,13 @@ class Reference:
         return float(self.s[-1])
 
     @classmethod
-    def from_samples(cls, model, s, x, y, psi, kappa) -> "Reference":
-        """From a path sampled at uniformly spaced s starting at 0 (psi may wrap; it is unwrapped)."""
+    def from_samples(cls, model, s, x, y, psi, kappa, gear: int = 1) -> "Reference":
+        """From a path sampled at uniformly spaced s starting at 0 (psi may wrap; it is unwrapped).
+        psi is the vehicle's heading and kappa = d psi / ds along the driven arc length; `gear` -1
+        for a piece driven in reverse, where the model's steering for kappa is that of -kappa
+        (theta' = kappa |v| with v < 0)."""
+        if gear not in (1, -1):
+            raise ValueError(f"gear must be +1 or -1, got {gear!r}")
         s = np.asarray(s, dtype=float)
         if s.ndim != 1 or s.size < 2 or s[0] != 0.0:
             raise ControlError("reference samples need at least two points starting at s = 0")
@@ -43,7 +48,7 @@ class Reference:
             raise ControlError("reference samples must be uniformly spaced in s")
         kappa = np.asarray(kappa, dtype=float)
         with np.errstate(invalid="ignore"):
-            phi_ref = np.asarray(model.steering(kappa), dtype=float)
+            phi_ref = np.asarray(model.steering(gear * kappa), dtype=float)
         if not np.all(np.isfinite(phi_ref)):
             raise ControlError(f"the path's curvature (max |kappa| {np.max(np.abs(kappa)):.4g}) has no "
                                f"steering angle in the {model.name} model")
@@ -52,15 +57,19 @@ class Reference:
                    psi, kappa, phi_ref, psi - model.slip(phi_ref))
 
     @classmethod
-    def from_path(cls, path, model, ds: float = 0.05) -> "Reference":
-        """Sample `path` (a geometry Path) every ~ds metres (uniform, ending exactly at its end)."""
+    def from_path(cls, path, model, ds: float = 0.05, gear: int = 1) -> "Reference":
+        """Sample `path` (a geometry Path) every ~ds metres (uniform, ending exactly at its end).
+        With gear -1 the path is a reverse piece given in its direction of travel (as in a
+        GearedPath): the vehicle's heading is the path's plus pi."""
         if not (ds > 0):
             raise ValueError(f"reference spacing ds must be > 0, got {ds!r}")
         length = float(path.length)
         n = max(2, int(np.ceil(length / ds)) + 1)
         s = np.linspace(0.0, length, n)
         x, y, psi, kappa = path.evaluate(s)
-        return cls.from_samples(model, s, x, y, psi, kappa)
+        if gear == -1:
+            psi = psi + np.pi
+        return cls.from_samples(model, s, x, y, psi, kappa, gear)
 
     def at(self, s):
         """(x_ref, y_ref, theta_ref, phi_ref, kappa_ref, psi) at progress s (array or scalar)."""

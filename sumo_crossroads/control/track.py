@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -41,6 +41,7 @@ class TrackResult:
     rms_error: float
     failed_solves: int
     reached_end: bool
+    final_state: np.ndarray | None = None  # (x, y, theta) after the last step
 
 
 def advance(ctl: MpcController, path, state, s: float, v: float,
@@ -64,14 +65,24 @@ def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str
           vehicle: VehicleParams = VehicleParams(), mpc: MpcParams = MpcParams(),
           initial_offset: float = 0.0, initial_heading_error: float = 0.0,
           actuator: ActuatorParams | None = None, max_time_s: float | None = None,
-          strict: bool = False, controller: MpcController | None = None) -> TrackResult:
+          strict: bool = False, controller: MpcController | None = None, gear: int = 1,
+          initial_state=None) -> TrackResult:
     """Drive `path` from its start (shifted `initial_offset` m to the left, heading off by
     `initial_heading_error` rad) until the guiding point's progress reaches the path's end.
 
     speed: m/s, constant or a function (t, s) -> v. The plant is the model integrated with RK4
     over each period T (with the steering actuator if given); the controller sees the progress
     s = Path.project of the guiding point, hinted with the previous s.
+    gear -1: `path` is a reverse piece in its direction of travel (GearedPath), driven at -speed
+    (the controller's reference built with that gear). initial_state (x, y, theta): start there
+    instead (e.g. where the previous piece ended).
     """
+    if controller is None and gear != 1:
+        from .reference import Reference
+        from .vehicle import vehicle_model
+
+        controller = MpcController(Reference.from_path(path, vehicle_model(model, vehicle), mpc.reference_ds_m, gear),
+                                   vehicle, mpc, model, strict)
     ctl = controller if controller is not None else MpcController(path, vehicle, mpc, model, strict)
     ctl.reset()
     ref, m, T = ctl.reference, ctl.model, ctl.mpc.sampling_period_s
@@ -84,6 +95,8 @@ def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str
     x0, y0, th0, phi0, _, psi0 = (float(a) for a in ref.at(0.0))
     state = np.array([x0 - initial_offset * math.sin(psi0), y0 + initial_offset * math.cos(psi0),
                       th0 + initial_heading_error])
+    if initial_state is not None:
+        state = np.array(initial_state, dtype=float)[:3]
     phi_act = phi0 if actuator is not None else None
     rec = {k: [] for k in ("t", "x", "y", "theta", "phi", "phi_actual", "v", "s", "e")}
     s, end = 0.0, path.length
@@ -94,7 +107,7 @@ def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str
         if s >= end:
             reached = True
             break
-        v = float(speed_of(t, s))
+        v = gear * float(speed_of(t, s))
         phi, new_state, new_phi_act, new_s, new_e = advance(ctl, path, state, s, v, actuator, phi_act)
         for key, val in zip(rec, (t, state[0], state[1], state[2], phi,
                                   phi if actuator is None else phi_act, v, s, e)):
@@ -110,7 +123,46 @@ def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str
         lateral_error=err,
         max_abs_error=float(np.max(np.abs(err))) if err.size else 0.0,
         rms_error=float(np.sqrt(np.mean(err ** 2))) if err.size else 0.0,
-        failed_solves=ctl.failed_solves, reached_end=reached)
+        failed_solves=ctl.failed_solves, reached_end=reached, final_state=np.array(state[:3], dtype=float))
+
+
+def stopping_speed(speed: float, length: float, decel_mps2: float = 1.0, creep_mps: float = 0.2):
+    """A speed profile (t, s) -> v for one piece of `length` m ending at a standstill (a cusp):
+    `speed`, braking at decel_mps2 to reach creep_mps at the end (so the end is reached; the
+    next piece starts from a stop)."""
+    return lambda t, s: min(speed, max(math.sqrt(max(2.0 * decel_mps2 * (length - s), 0.0)), creep_mps))
+
+
+REVERSE_HORIZON = 10  # MPC steps at least, on reverse pieces
+
+
+def reverse_mpc(mpc: MpcParams) -> MpcParams:
+    """The MPC for a reverse piece: a horizon of at least REVERSE_HORIZON steps. Reversing, the
+    paper's model (Eq. 8, guiding point between the axles, phi acting as its slip) has a
+    right-half-plane zero at 2 |v| / D (the point first swings the wrong way): with the paper's
+    N = 5 (0.25 s) the loop diverges; 10 steps (0.5 s) hold it (measured: a 0.3 m offset on a
+    straight reverse at 2 m/s decays; with N = 5 it grows past 10 m)."""
+    return replace(mpc, horizon=max(mpc.horizon, REVERSE_HORIZON))
+
+
+def track_geared(path, speed: float = 3.0, model: str = "paper", vehicle: VehicleParams = VehicleParams(),
+                 mpc: MpcParams = MpcParams(), decel_mps2: float = 1.0, **kwargs) -> list[TrackResult]:
+    """Drive a GearedPath (or a Path) piece by piece: each piece with its own controller (reverse
+    pieces at negative speed), braking to a stop at each cusp (stopping_speed), the next piece
+    starting from the state where the previous one ended. One TrackResult per piece (s local to
+    the piece)."""
+    pieces = path.pieces if hasattr(path, "pieces") else ((path, 1),)
+    results, state = [], None
+    for k, (piece, gear) in enumerate(pieces):
+        last = k == len(pieces) - 1
+        v = speed if last else stopping_speed(speed, piece.length, decel_mps2)
+        r = track(piece, v, model, vehicle, mpc if gear > 0 else reverse_mpc(mpc), gear=gear, initial_state=state,
+                  **kwargs)
+        results.append(r)
+        if not r.reached_end or r.x.size == 0:
+            break
+        state = r.final_state
+    return results
 
 
 def r11_r15_like_path(kappa_max: float = 0.2, xc: float = 5.0):

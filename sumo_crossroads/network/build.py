@@ -345,3 +345,30 @@ def sumo_example_networks() -> Path:
     import sumo
 
     return Path(os.path.dirname(sumo.__file__)) / "tools" / "game"
+
+
+def build_dead_end(out_dir: str | os.PathLike, lanes: int = 1, length_m: float = 100.0,
+                   lane_width_m: float = 3.2) -> Path:
+    """A two-way street from a junction J0 (where a side road `side` leaves) to a dead end J1:
+    roads `in` (J0 -> J1) and `out` (J1 -> J0) with `lanes` lanes each; netconvert's turnaround at
+    the dead end is the only way from `in` to `out`. Written as out_dir/dead_end<lanes>.net.xml;
+    returns its path. Raises NetworkError."""
+    if not (isinstance(lanes, int) and lanes >= 1 and length_m > 0 and lane_width_m > 0):
+        raise ValueError(f"dead end needs lanes >= 1, length > 0, lane width > 0; got {lanes}, {length_m}, {lane_width_m}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    name = f"dead_end{lanes}"
+    nodes = (f'<nodes>\n  <node id="S" x="{_fmt(-length_m)}" y="0"/>\n  <node id="J0" x="0" y="0" type="priority"/>\n'
+             f'  <node id="J1" x="{_fmt(length_m)}" y="0" type="dead_end"/>\n</nodes>\n')
+    edges = ("<edges>\n"
+             f'  <edge id="side" from="S" to="J0" numLanes="{lanes}" speed="13.89" width="{_fmt(lane_width_m)}"/>\n'
+             f'  <edge id="in" from="J0" to="J1" numLanes="{lanes}" speed="13.89" width="{_fmt(lane_width_m)}"/>\n'
+             f'  <edge id="out" from="J1" to="J0" numLanes="{lanes}" speed="13.89" width="{_fmt(lane_width_m)}"/>\n'
+             "</edges>\n")
+    with tempfile.TemporaryDirectory(dir=out) as tmp:
+        (Path(tmp) / f"{name}.nod.xml").write_text(nodes, encoding="utf-8")
+        (Path(tmp) / f"{name}.edg.xml").write_text(edges, encoding="utf-8")
+        _run_netconvert([f"--node-files={name}.nod.xml", f"--edge-files={name}.edg.xml",
+                         "--offset.disable-normalization", "-o", f"{name}.net.xml"], cwd=Path(tmp))
+        os.replace(Path(tmp) / f"{name}.net.xml", out / f"{name}.net.xml")
+    return out / f"{name}.net.xml"

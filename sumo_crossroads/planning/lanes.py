@@ -2,7 +2,7 @@
 
 Right turns from the rightmost lane that has one, left turns from the leftmost, straight on from
 the current lane where it continues, else from the nearest lane that does (the paper's Section 2
-rule). SUMO lane indices throughout (0 = rightmost).
+rule); turnarounds from the rightmost lane onto the rightmost lane (the widest turn). SUMO lane indices throughout (0 = rightmost).
 """
 
 from __future__ import annotations
@@ -104,8 +104,6 @@ def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None)
     entry = depart_lane
     for k, (a, b) in enumerate(zip(route.roads, route.roads[1:])):
         direction = route.turns[k]
-        if direction == "t":
-            raise PlanningError(f"route turns around from road {a} to road {b}: turnarounds are not planned")
         conns = conns_per_junction[k]
         if into and k in into:
             conns = [c for c in conns if c.getToLane().getIndex() == into[k]]
@@ -113,6 +111,10 @@ def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None)
                 raise PlanningError(f"road {b}: no lane of road {a} continues into its lane {into[k]}")
         c = choose_connection(conns, direction, entry)
         from_lane, to_lane = c.getFromLane().getIndex(), c.getToLane().getIndex()
+        if direction == "t":  # turn around from and onto the rightmost lanes: the most room
+            from_lane, to_lane = min(drivable_lanes(network, a, vclass)), min(drivable_lanes(network, b, vclass))
+            if into and k in into:
+                to_lane = into[k]
         if entry is None:
             entry = from_lane
         roads.append(RoadLanes(a, entry, from_lane))
@@ -156,7 +158,7 @@ def lane_plan(network: RoadNetwork, route: Route, depart_lane: int | None = None
         if depart_lane not in lanes0:
             raise PlanningError(f"departure lane {depart_lane} of road {first} is closed to vehicle class {vclass!r}")
     conns = [_connections(network, a, b, vclass) for a, b in zip(route.roads, route.roads[1:])]
-    if depart_lane is not None or not conns or route.turns[0] in _RIGHT + _LEFT:
+    if depart_lane is not None or not conns or route.turns[0] in _RIGHT + _LEFT + ("t",):
         return _forward(network, route, depart_lane, vclass, conns, into)
     candidates = sorted({c.getFromLane().getIndex() for c in conns[0]})
     best = None

@@ -18,8 +18,10 @@ import numpy as np
 
 from ..errors import GeometryError, LaneChangeRoomError, PlanningAt, PlanningError
 from ..geometry import Line, Path, Pose, lane_change, min_lane_change_length, min_xc, turn
+from ..geometry.gears import GearedPath
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
+from .turnaround import Turnaround, plan_turnaround
 
 _DEDUP_M = 0.05  # points of a lane shape closer than this are one point
 _SIMPLIFY_M = 0.02  # Douglas-Peucker tolerance (SUMO writes coordinates to 0.01 m)
@@ -106,7 +108,9 @@ class Leg:
 @dataclass
 class Joint:
     """The corner between legs[i] and legs[i + 1]: kind 'turn' (junction), 'smoothing' (lane shape
-    vertex) or 's_curve' (connector through a junction); deflection rad, T m from the corner."""
+    vertex), 's_curve' (connector through a junction), or a turnaround ('u_turn',
+    'multi_point_turn': `turnaround` holds its shape, T is its length on legs[i] and T_after on
+    legs[i + 1], both fixed); deflection rad, T m from the corner."""
 
     kind: str
     deflection: float
@@ -114,6 +118,13 @@ class Joint:
     junction: str | None
     T: float = 0.0
     T_min: float = 0.0
+    T_after: float | None = None
+    turnaround: Turnaround | None = None
+
+    @property
+    def T_next(self) -> float:
+        """The length the joint takes on the leg after it."""
+        return self.T if self.T_after is None else self.T_after
 
 
 def _unit(v) -> tuple[np.ndarray, float]:
@@ -260,12 +271,21 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams) -> tuple[list[Le
         legs.append(c)
         add_joint(c, b, c.point(c.raw_end, 0), "s_curve", None, junction)
 
+    def turn_around(a: Leg, b: Leg, junction: str) -> None:
+        shape = plan_turnaround(network, a, b, junction, a.road, b.road, params)
+        a.t1, b.t0 = a.raw_end, b.raw_start
+        joints.append(Joint(shape.kind, _wrap(b.angle - a.angle), None, junction, shape.back, shape.back,
+                            shape.ahead, shape))
+
     for k, road_legs in enumerate(per_road):
         for i, leg in enumerate(road_legs):
             if legs:
                 if i == 0:
                     jl = lanes.junctions[k - 1]
-                    join(legs[-1], leg, "turn", None, jl.junction)
+                    if jl.direction == "t":
+                        turn_around(legs[-1], leg, jl.junction)
+                    else:
+                        join(legs[-1], leg, "turn", None, jl.junction)
                 else:
                     join(legs[-1], leg, "smoothing", leg.road, None)
             legs.append(leg)
@@ -292,6 +312,8 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
             return fit_turns(legs, joints, params)
         except _ShortLeg as short:
             i = short.index
+            if any(j.turnaround is not None for j in joints[max(i - 1, 0):i + 1]):
+                raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
             if legs[i].num_lane_changes:
                 raise LaneChangeRoomError(str(short), legs[i].road) from None
             if not (0 < i < len(legs) - 1):
@@ -322,6 +344,8 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
     shortest. Raises PlanningError naming the road and the lengths."""
     kappa_max = params.kappa_max
     for j in joints:
+        if j.turnaround is not None:
+            continue
         delta = _half(j.deflection)
         if delta == 0.0:
             j.T = j.T_min = 0.0
@@ -339,12 +363,13 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
         for i, leg in enumerate(legs):
             jin = joints[i - 1] if i > 0 else None
             jout = joints[i] if i < n - 1 else None
-            t_in, t_out = (jin.T if jin else 0.0), (jout.T if jout else 0.0)
+            t_in, t_out = (jin.T_next if jin else 0.0), (jout.T if jout else 0.0)
             reserve = leg.num_lane_changes * leg.lane_change_min
             room = leg.t1 - leg.t0 - reserve
             if t_in + t_out <= room + _EPS:
                 continue
-            min_in, min_out = (jin.T_min if jin else 0.0), (jout.T_min if jout else 0.0)
+            min_in = (jin.T_min if jin.turnaround is None else jin.T_next) if jin else 0.0
+            min_out = jout.T_min if jout else 0.0
             if min_in + min_out > room + _EPS:
                 need = f"turns needing at least {min_in:.2f} m + {min_out:.2f} m"
                 if reserve:
@@ -360,9 +385,9 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
                     new_out = room - min_in
                 else:
                     new_in = room - min_out
-            if jin:
+            if jin and jin.turnaround is None:
                 jin.T = new_in
-            if jout:
+            if jout and jout.turnaround is None:
                 jout.T = new_out
             changed = True
         if not changed:
@@ -422,6 +447,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
     (s_start, s_end, joint index) of each joint's turn."""
     kappa_max = params.kappa_max
     prims: list = []
+    segments: list = []  # (start pose of travel, primitives, gear) of each piece between cusps
     out: list[Maneuver] = []
     s = 0.0
     ends: list = []  # ((road, lane) at the leg's start, (road, lane) at its end); connectors None
@@ -448,13 +474,14 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
     first = legs[0]
     p0 = first.point(first.t0, 0)
     start = Pose(float(p0[0]), float(p0[1]), first.angle)
+    segments.append((start, prims, 1))
     pose = start
     heading = first.angle
     carry = 0.0  # deflections too small to turn, added to the next turn
     for i, leg in enumerate(legs):
         jin = joints[i - 1] if i > 0 else None
         jout = joints[i] if i < len(legs) - 1 else None
-        t = leg.t0 + (jin.T if jin else 0.0)
+        t = leg.t0 + (jin.T_next if jin else 0.0)
         t_end = leg.t1 - (jout.T if jout else 0.0)
         frm = ends[i][0]
         kind = "straight" if leg.road is not None else "s_curve"
@@ -488,6 +515,16 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
         # the pose at the turn's start, from the geometry (not the accumulated primitives)
         q = leg.point(t_end, -1)
         pose = Pose(float(q[0]), float(q[1]), heading)
+        if jout.turnaround is not None:
+            s_start = s
+            pose = _turn_around(jout, pose, segments, out)
+            prims = segments[-1][1]
+            s = s_start + jout.turnaround.shape.length
+            heading += jout.deflection + carry
+            carry = 0.0
+            out.append(Maneuver(jout.kind, None, jout.junction, ends[i][1][0], ends[i + 1][0][0], ends[i][1][1],
+                                ends[i + 1][0][1], s_start, s, _peak(jout.turnaround.shape.primitives)))
+            continue
         d = jout.deflection + carry
         if jout.T == 0.0 or abs(d) < _COLLINEAR_RAD:
             carry = d
@@ -507,7 +544,26 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
             spans.append((s, s + p.length, i))
         emit(jout.kind, jout.road, jout.junction, ends[i][1], ends[i + 1][0], p.primitives)
         pose = p.end_pose
-    return Path(start, prims), out
+    if len(segments) == 1:
+        return Path(start, prims), out
+    return GearedPath([(Path(st, pr), g) for st, pr, g in segments]), out
+
+
+def _turn_around(joint: Joint, pose: Pose, segments: list, out: list) -> Pose:
+    """Append the turnaround's pieces to `segments` from `pose` (its start, checked); the pose
+    after it."""
+    shape = joint.turnaround.shape
+    st = shape.start_pose
+    if math.hypot(st.x - pose.x, st.y - pose.y) > 1e-6 or abs(math.remainder(st.theta - pose.theta, 2 * math.pi)) > 1e-6:
+        raise PlanningError(f"junction {joint.junction}: turnaround does not start where the lane leaves it "
+                            "(internal error)")
+    pieces = shape.pieces if isinstance(shape, GearedPath) else ((shape, 1),)
+    segments[-1][1].extend(pieces[0][0].primitives)
+    for piece, gear in pieces[1:]:
+        segments.append((piece.start_pose, list(piece.primitives), gear))
+    if pieces[-1][1] < 0:
+        raise PlanningError(f"junction {joint.junction}: turnaround ends in reverse (internal error)")
+    return shape.end_pose
 
 
 

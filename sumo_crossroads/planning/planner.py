@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import LaneChangeRoomError, PlanningAt, PlanningError
 from ..geometry import Path
+from ..geometry.gears import GearedPath
 from ..network import RoadNetwork, Route, shortest_route
 from .corridor import CHECK_DS_M, corridor, leaves_message, off_corridor
 from .lanes import LanePlan, lane_plan
@@ -20,11 +21,12 @@ from .legs import Leg, Maneuver, build_legs, fit, realize, shrink_turn, split_tu
 
 @dataclass(frozen=True, eq=False)
 class Plan:
-    """`path` from the departure position to the end of the destination road; `edges` the SUMO
-    edge ids of the route (the ego's SUMO route)."""
+    """`path` from the departure position to the end of the destination road (a GearedPath when a
+    multi-point turn has reverse pieces); `edges` the SUMO edge ids of the route (the ego's SUMO
+    route)."""
 
     route: Route
-    path: Path
+    path: Path | GearedPath
     maneuvers: tuple[Maneuver, ...]
     params: PlannerParams
     lane_plan: LanePlan
@@ -32,8 +34,11 @@ class Plan:
     depart_pos: float
 
     def to_json_dict(self, network: RoadNetwork | None = None, ds: float = 0.1) -> dict:
-        """route, maneuvers, params and samples every `ds` m ({"s", "x", "y", "theta", "kappa"});
-        with `network` the maneuvers also give the paper's lane numbers j (lambda_{i-j})."""
+        """route, maneuvers, params and samples every `ds` m ({"s", "x", "y", "theta", "kappa"}, and
+        "gear" (+1 forward, -1 reverse) when the path has reverse pieces: s is then the driven arc
+        length, theta the vehicle's heading, kappa d(theta)/ds; a cusp is sampled once, with the
+        gear of the piece it ends); with `network` the maneuvers also give the paper's lane
+        numbers j (lambda_{i-j})."""
         s, x, y, theta, kappa = self.path.sample(ds)
 
         def lane(road: str, index: int) -> dict:
@@ -56,6 +61,9 @@ class Plan:
                 "s_end": m.s_end,
                 "peak_kappa": m.peak_kappa,
             })
+        samples = {"s": s.tolist(), "x": x.tolist(), "y": y.tolist(), "theta": theta.tolist(), "kappa": kappa.tolist()}
+        if isinstance(self.path, GearedPath):
+            samples["gear"] = self.path.gear_at(s).tolist()
         return {
             "route": {**self.route.to_json_dict(), "edges": list(self.edges)},
             "lane_plan": [
@@ -65,7 +73,7 @@ class Plan:
             "length": self.path.length,
             "maneuvers": maneuvers,
             "params": self.params.to_json_dict(),
-            "samples": {"s": s.tolist(), "x": x.tolist(), "y": y.tolist(), "theta": theta.tolist(), "kappa": kappa.tolist()},
+            "samples": samples,
         }
 
 
@@ -199,7 +207,7 @@ def plan(
     destination road. `depart_lane` (SUMO index) defaults to the lane the first maneuver needs.
     The path is checked to stay on its roads' lanes and in its junctions (skip with `check=False`).
     Where the shortest route turns around or uses lanes closed to `params.vclass`, the shortest
-    one that does neither is taken; where its path cannot be planned at a junction or on a road
+    one that does neither is taken (one that turns around only where there is no other); where its path cannot be planned at a junction or on a road
     (a turn or lane change that does not fit within kappa_max on the lanes), the shortest route
     avoiding that junction's turn or that road's turns is tried, up to `params.reroutes` times
     (not for a failure on the departure road when `depart_pos` or `depart_lane` is given).
@@ -207,7 +215,7 @@ def plan(
     route = shortest_route(network, origin, destination)
     allowed = _drivable_arcs(network, params.vclass)
     if any((a, b) not in allowed for a, b in zip(route.roads, route.roads[1:])):
-        route = _drivable_route(network, origin, destination, params.vclass)
+        route = _preferred_route(network, origin, destination, params.vclass)
     avoid: set = set()
     first, tried = None, 0
     while True:
@@ -224,7 +232,7 @@ def plan(
                 break
             avoid |= arcs
             try:
-                route = _drivable_route(network, origin, destination, params.vclass, avoid)
+                route = _preferred_route(network, origin, destination, params.vclass, avoid)
             except PlanningError:
                 break
             tried += 1
@@ -245,35 +253,46 @@ def _arcs_at(network: RoadNetwork, route: Route, exc: PlanningAt) -> set:
 _ARCS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-def _drivable_arcs(network: RoadNetwork, vclass: str) -> frozenset:
-    """Arcs (a, b) of the road digraph with a lane connection that `vclass` may drive, no turnarounds."""
+def _preferred_route(network: RoadNetwork, origin: str, destination: str, vclass: str, avoid=frozenset()) -> Route:
+    """The shortest drivable route without a turnaround, else the shortest one with turnarounds."""
+    try:
+        return _drivable_route(network, origin, destination, vclass, avoid)
+    except PlanningError:
+        return _drivable_route(network, origin, destination, vclass, avoid, turnarounds=True)
+
+
+def _drivable_arcs(network: RoadNetwork, vclass: str, turnarounds: bool = False) -> frozenset:
+    """Arcs (a, b) of the road digraph with a lane connection that `vclass` may drive (turnarounds,
+    SUMO's direction 't', only if `turnarounds`)."""
     per_net = _ARCS.setdefault(network, {})
-    if vclass not in per_net:
+    if (vclass, turnarounds) not in per_net:
         arcs = set()
         for a, b, data in network.graph.edges(data=True):
-            if data["direction"] == "t":
+            if data["direction"] == "t" and not turnarounds:
                 continue
             edge_a = network.edge(a)
             edge_b = network.edge(b)
             if any(c.getFromLane().allows(vclass) and c.getToLane().allows(vclass)
                    for c in edge_a.getOutgoing().get(edge_b, [])):
                 arcs.add((a, b))
-        per_net[vclass] = frozenset(arcs)
-    return per_net[vclass]
+        per_net[vclass, turnarounds] = frozenset(arcs)
+    return per_net[vclass, turnarounds]
 
 
-def _drivable_route(network: RoadNetwork, origin: str, destination: str, vclass: str, avoid=frozenset()) -> Route:
-    """The shortest route over connections `vclass` may drive that never turns around (nor takes
-    an arc of `avoid`)."""
+def _drivable_route(network: RoadNetwork, origin: str, destination: str, vclass: str, avoid=frozenset(),
+                    turnarounds: bool = False) -> Route:
+    """The shortest route over connections `vclass` may drive that takes no arc of `avoid` and
+    turns around only if `turnarounds`."""
     import networkx as nx
 
-    graph, arcs = network.graph, _drivable_arcs(network, vclass)
+    graph, arcs = network.graph, _drivable_arcs(network, vclass, turnarounds)
     view = nx.subgraph_view(graph, filter_edge=lambda a, b: (a, b) in arcs and (a, b) not in avoid)
     try:
         cost, roads = nx.bidirectional_dijkstra(view, origin, destination, weight="weight")
     except nx.NetworkXNoPath:
         raise PlanningError(
-            f"no route from {origin} to {destination} for vehicle class {vclass!r} without turning around"
+            f"no route from {origin} to {destination} for vehicle class {vclass!r}"
+            + ("" if turnarounds else " without turning around")
         ) from None
     turns = tuple(graph[a][b]["direction"] for a, b in zip(roads, roads[1:]))
     return Route(roads=tuple(roads), turns=turns, cost=float(cost))
