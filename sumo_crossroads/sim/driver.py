@@ -1,5 +1,6 @@
 """The MPC driver for the SUMO ego: the paper's tracker (control.MpcController) plus the vehicle
-model integrated over one period, behind the ego's driver seam (start / step)."""
+model integrated over one period, behind the ego's driver seam (start / step). A GearedPath is
+driven piece by piece: reverse pieces at negative speed, braking to a standstill at each cusp."""
 
 from __future__ import annotations
 
@@ -7,15 +8,24 @@ import math
 
 import numpy as np
 
-from ..control import ActuatorParams, MpcController, MpcParams, VehicleParams, advance
+from ..control import ActuatorParams, MpcController, MpcParams, Reference, VehicleParams, advance, reverse_mpc
+from ..control.vehicle import vehicle_model
 from .ego import EgoState
+
+CUSP_DECEL_MPS2 = 1.0  # braking towards a cusp [m/s^2]
+CUSP_CREEP_MPS = 0.2  # speed kept until the cusp is reached [m/s]
+_AT_CUSP_M = 1e-6
 
 
 class MpcDriver:
-    """Drives `path` (a geometry Path) with the condensed MPC on the `model` ("paper" or
-    "bicycle"). The controller is set up once here; each `step(state, v, dt)` is one call of
-    `control.advance`, so a run in SUMO and `control.track` step the same closed loop.
-    `lane_changes` ((s_start, s_end, side) each) are handed to the ego's gap acceptance."""
+    """Drives `path` (a geometry Path or GearedPath) with the condensed MPC on the `model`
+    ("paper" or "bicycle"). One controller per piece is set up here; each `step(state, v, dt)`
+    is one call of `control.advance` on the current piece, so a run in SUMO and
+    `control.track_geared` step the same closed loop. `v` is the speed magnitude the ego's
+    safety layer allows; the driver applies the gear, slows to a creep before each cusp and
+    stands still for the step in which it reaches it (then drives the next piece).
+    `speed_mps` is the signed speed of the last step (0 at a cusp). `lane_changes`
+    ((s_start, s_end, side) each) are handed to the ego's gap acceptance."""
 
     def __init__(self, path, model: str = "paper", vehicle: VehicleParams = VehicleParams(),
                  mpc: MpcParams = MpcParams(), actuator: ActuatorParams | None = None,
@@ -23,28 +33,84 @@ class MpcDriver:
         self.path = path
         self.length = float(path.length)
         self.lane_changes = tuple(lane_changes)
-        self.controller = MpcController(path, vehicle, mpc, model, strict)
+        self.pieces = tuple(path.pieces) if hasattr(path, "pieces") else ((path, 1),)
+        self.offsets = np.r_[0.0, np.cumsum([p.length for p, _ in self.pieces])]
+        m = vehicle_model(model, vehicle)
+        self.controllers = tuple(
+            MpcController(piece if gear > 0 else Reference.from_path(piece, m, mpc.reference_ds_m, gear),
+                          vehicle, mpc if gear > 0 else reverse_mpc(mpc), model, strict)
+            for piece, gear in self.pieces)
         self.actuator = actuator
         self.phi_actual: float | None = None
+        self.piece = 0
+        self.speed_mps = 0.0
+
+    @property
+    def controller(self) -> MpcController:
+        """The controller of the piece being driven."""
+        return self.controllers[self.piece]
+
+    @property
+    def failed_solves(self) -> int:
+        """Failed QP solves over all pieces."""
+        return sum(c.failed_solves for c in self.controllers)
+
+    def reference_at(self, s):
+        """(x_ref, y_ref, theta_ref, phi_ref, kappa_ref, psi) at progress s along the whole path
+        (arrays), each from its piece's reference (the vehicle's heading on reverse pieces)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        k = np.clip(np.searchsorted(self.offsets, s, side="left") - 1, 0, len(self.pieces) - 1)
+        out = [np.empty(s.shape) for _ in range(6)]
+        for i, c in enumerate(self.controllers):
+            m = k == i
+            if m.any():
+                for o, a in zip(out, c.reference.at(s[m] - self.offsets[i])):
+                    o[m] = a
+        return tuple(out)
 
     @property
     def sampling_period_s(self) -> float:
-        return self.controller.mpc.sampling_period_s
+        return self.controllers[0].mpc.sampling_period_s
 
     def start(self) -> EgoState:
         """The reference vehicle's pose at s = 0 (theta_ref, which differs from the path's tangent
         under the paper's model), steering phi_ref."""
-        self.controller.reset()
+        for c in self.controllers:
+            c.reset()
+        self.piece, self.speed_mps = 0, 0.0
         x, y, theta, phi, _kappa, _psi = (float(a) for a in self.controller.reference.at(0.0))
         self.phi_actual = phi if self.actuator is not None else None
         return EgoState(x, y, theta, 0.0, phi)
+
+    def _speed(self, v: float, s_local: float) -> float:
+        """The speed magnitude on the current piece: v, and before a cusp no more than the
+        braking profile allows (down to the creep speed)."""
+        if self.piece == len(self.pieces) - 1:
+            return v
+        left = self.pieces[self.piece][0].length - s_local
+        return min(v, max(math.sqrt(max(2.0 * CUSP_DECEL_MPS2 * left, 0.0)), CUSP_CREEP_MPS))
 
     def step(self, state: EgoState, v: float, dt: float) -> EgoState:
         if not math.isclose(dt, self.sampling_period_s, rel_tol=1e-9):
             raise ValueError(f"SUMO's step length {dt} s differs from the MPC's sampling period "
                              f"{self.sampling_period_s} s: start SUMO with --step-length {self.sampling_period_s}")
+        k = self.piece
+        piece, gear = self.pieces[k]
+        s_local = state.s - self.offsets[k]
+        last = k == len(self.pieces) - 1
+        if not last and s_local >= piece.length - _AT_CUSP_M:  # at the cusp: stand still, steer for the next piece
+            self.piece = k + 1
+            self.speed_mps = 0.0
+            phi = float(self.controller.reference.at(0.0)[3])
+            if self.phi_actual is not None:
+                phi = self.phi_actual
+            return EgoState(state.x, state.y, state.theta, float(self.offsets[k + 1]), phi)
+        signed = gear * self._speed(v, s_local)
         phi, xyz, self.phi_actual, s, _offset = advance(
-            self.controller, self.path, np.array((state.x, state.y, state.theta)), state.s, v,
+            self.controller, piece, np.array((state.x, state.y, state.theta)), s_local, signed,
             self.actuator, self.phi_actual)
-        return EgoState(float(xyz[0]), float(xyz[1]), float(xyz[2]), float(s),
+        if not last:
+            s = min(s, piece.length)
+        self.speed_mps = signed
+        return EgoState(float(xyz[0]), float(xyz[1]), float(xyz[2]), float(s + self.offsets[k]),
                         float(phi if self.phi_actual is None else self.phi_actual))
