@@ -1,7 +1,12 @@
-"""Planning success rate per network: random routable (origin, destination) road pairs, each either
-planned with the path properties of tests/planning_properties.check_plan or refused with a
-PlanningError, tallied by reason. Networks: generated grids, netgenerate --spider networks and
-SUMO's example networks (the installed sumo package's tools/game folder).
+"""Planning success rate per network: random (origin, destination) road pairs routable for a
+passenger car (turnaround routes included), each either planned with the path properties of
+tests/planning_properties.check_plan (curvature and sharpness bounds, heading against the
+integrated curvature, position against the integrated heading, corridor: written independently
+of the planner) or refused with a PlanningError, tallied by reason; anything else (another
+exception, a plan without the properties) is a defect. Networks: generated grids, seeded
+netgenerate --rand, --spider (with turnarounds) and 3-lane --grid networks, and every SUMO example
+network with passenger roads (the installed sumo package's tools/game and
+tools/sumolib/scenario folders, .net.xml and .net.xml.gz).
 
     /work/venv/bin/python tools/planning_success.py                 # 200 pairs each, seed 7
     /work/venv/bin/python tools/planning_success.py --pairs 50 --network A10KW/osm.net.xml
@@ -23,21 +28,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from planning_properties import check_plan  # noqa: E402
 
 from sumo_crossroads.errors import NoRouteError, PlanningError  # noqa: E402
-from sumo_crossroads.network import build_grid, build_spider, load_network, sumo_example_networks  # noqa: E402
+from sumo_crossroads.network import (build_grid, build_netgenerate_grid, build_random, build_spider,  # noqa: E402
+                                     load_network, sumo_example_networks)
 from sumo_crossroads.planning import PlannerParams, plan  # noqa: E402
 from sumo_crossroads.planning.lanes import drivable_lanes  # noqa: E402
 
-EXAMPLES = ("cross/cross.net.xml", "grid6/grid6.net.xml", "square/square.net.xml", "kuehne/kuehne.net.xml",
-            "DRT/osm.net.xml", "A10KW/osm.net.xml")
 SPIDERS = ((5, 3), (7, 2))
+RANDOM_SEEDS = (1, 2, 3)
 
 _REASONS = (  # (pattern in the PlanningError message, reason)
     ("leaves the lanes", "path left the lanes"),
     ("too short", "road too short"),
     ("of straight lane for", "road too short"),
     ("no straight stretch", "lanes not parallel"),
-    ("without turning around", "no allowed route"),
-    ("turnarounds are not planned", "turns around"),
+    ("turnaround from road", "turnaround does not fit"),
     ("hairpin", "hairpin"),
     ("may not use", "lane closed to the class"),
     ("connects to road", "no connection for the class"),
@@ -53,14 +57,28 @@ def reason(message: str) -> str:
     return re.sub(r"[-\w.#:]+ ", "", message, count=1)[:60]
 
 
+def example_networks() -> dict:
+    """name -> file of every SUMO example network (tools/game/*/, tools/sumolib/scenario/**)."""
+    tools = sumo_example_networks().parent
+    out = {}
+    for folder in (tools / "game", tools / "sumolib" / "scenario"):
+        for f in sorted(folder.rglob("*.net.xml*")):
+            if f.name.endswith((".net.xml", ".net.xml.gz")):
+                out[str(f.relative_to(folder.parent))] = f
+    return out
+
+
 def networks(out_dir: Path) -> dict:
-    """name -> network file for the whole sweep."""
+    """name -> network file for the whole sweep (networks without passenger roads are dropped
+    by `run`)."""
     nets = {"grid 3x5": build_grid(out_dir / "g35", 3, 5),
-            "grid 2x2, 3 lanes, 60 m": build_grid(out_dir / "g22", 2, 2, length=60.0, lanes=3)}
+            "grid 2x2, 3 lanes, 60 m": build_grid(out_dir / "g22", 2, 2, length=60.0, lanes=3),
+            "netgenerate grid 4x4, 3 lanes": build_netgenerate_grid(out_dir, 4, 100.0, 3)}
     for arms, circles in SPIDERS:
-        nets[f"spider {arms} arms x {circles} circles"] = build_spider(out_dir, arms, circles)
-    for rel in EXAMPLES:
-        nets[rel.split("/")[0] + ("/osm" if rel.endswith("osm.net.xml") else "")] = sumo_example_networks() / rel
+        nets[f"spider {arms} arms x {circles} circles"] = build_spider(out_dir, arms, circles, turnarounds=True)
+    for seed in RANDOM_SEEDS:
+        nets[f"netgenerate rand seed {seed}"] = build_random(out_dir, seed)
+    nets.update(example_networks())
     return nets
 
 
@@ -72,7 +90,10 @@ def sweep(network, pairs: int, seed: int, params: PlannerParams = PlannerParams(
     planned = failed = 0
     reasons: Counter = Counter()
     broken = []
-    while planned + failed + len(broken) < pairs:
+    refusals = []
+    draws = 0
+    while planned + failed + len(broken) < pairs and draws < 50 * pairs:
+        draws += 1
         origin, destination = rng.sample(names, 2)
         try:
             p = plan(network, origin, destination, params)
@@ -81,6 +102,7 @@ def sweep(network, pairs: int, seed: int, params: PlannerParams = PlannerParams(
         except PlanningError as exc:
             failed += 1
             reasons[reason(str(exc))] += 1
+            refusals.append(f"{origin}->{destination}: {exc}")
             continue
         except Exception as exc:  # noqa: BLE001 - reported as a defect, not a refusal
             broken.append(f"{origin}->{destination}: {type(exc).__name__}: {exc}")
@@ -91,7 +113,7 @@ def sweep(network, pairs: int, seed: int, params: PlannerParams = PlannerParams(
             broken.append(f"{origin}->{destination}: property: {str(exc)[:200]}")
             continue
         planned += 1
-    return {"planned": planned, "failed": failed, "reasons": reasons, "broken": broken}
+    return {"planned": planned, "failed": failed, "reasons": reasons, "broken": broken, "refusals": refusals}
 
 
 def run(pairs: int = 200, seed: int = 7, only: tuple[str, ...] = (), reroutes: int = PlannerParams().reroutes) -> dict:
@@ -101,19 +123,24 @@ def run(pairs: int = 200, seed: int = 7, only: tuple[str, ...] = (), reroutes: i
         for name, path in networks(Path(tmp)).items():
             if only and not any(o in name or o in str(path) for o in only):
                 continue
-            out[name] = sweep(load_network(path), pairs, seed, PlannerParams(reroutes=reroutes))
+            network = load_network(path)
+            if len([r for r in network.roads if drivable_lanes(network, r)]) < 2:
+                continue  # no passenger roads (rail, hiking paths)
+            out[name] = sweep(network, pairs, seed, PlannerParams(reroutes=reroutes))
     return out
 
 
 def table(results: dict) -> str:
-    lines = [f"{'network':<30} {'success':>8}  failures by reason"]
+    lines = [f"{'network':<58} {'pairs':>5} {'planned':>8} {'defective':>9}  refused by reason"]
+    totals = Counter()
     for name, r in results.items():
         total = r["planned"] + r["failed"] + len(r["broken"])
         rate = 100.0 * r["planned"] / total if total else 0.0
         why = ", ".join(f"{k} {v}" for k, v in r["reasons"].most_common())
-        if r["broken"]:
-            why += f"; BROKEN {len(r['broken'])}"
-        lines.append(f"{name:<30} {rate:7.1f}%  {why}")
+        totals.update(pairs=total, planned=r["planned"], broken=len(r["broken"]))
+        lines.append(f"{name:<58} {total:5d} {rate:7.1f}% {len(r['broken']):9d}  {why}")
+    rate = 100.0 * totals["planned"] / totals["pairs"] if totals["pairs"] else 0.0
+    lines.append(f"{'all':<58} {totals['pairs']:5d} {rate:7.1f}% {totals['broken']:9d}")
     return "\n".join(lines)
 
 
@@ -126,6 +153,7 @@ if __name__ == "__main__":
     parser.add_argument("--reroutes", type=int, default=PlannerParams().reroutes,
                         help="PlannerParams.reroutes: other routes plan() may try (default %(default)s; 0: none)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument("--refusals", action="store_true", help="also print every refusal's message")
     args = parser.parse_args()
     res = run(args.pairs, args.seed, tuple(args.network), args.reroutes)
     if args.json:
@@ -134,4 +162,7 @@ if __name__ == "__main__":
         print(table(res))
         for name, r in res.items():
             for b in r["broken"][:5]:
-                print(f"broken on {name}: {b}")
+                print(f"defective on {name}: {b}")
+            if args.refusals:
+                for b in r["refusals"]:
+                    print(f"refused on {name}: {b}")

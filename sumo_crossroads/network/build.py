@@ -318,19 +318,44 @@ def build_network(spec: NetworkSpec, out_dir: str | os.PathLike) -> Path:
 
 
 def build_spider(out_dir: str | os.PathLike, arms: int, circles: int, radius_m: float = 80.0,
-                 lanes: int = 2) -> Path:
-    """A `netgenerate --spider` network (junction angles of 360/arms degrees, two-way roads, no
-    turnarounds) as out_dir/spider<arms>x<circles>.net.xml; returns its path. Raises NetworkError."""
-    import sumolib
-
+                 lanes: int = 2, turnarounds: bool = False) -> Path:
+    """A `netgenerate --spider` network (junction angles of 360/arms degrees, two-way roads;
+    turnarounds only if `turnarounds`) as out_dir/spider<arms>x<circles>[t].net.xml; returns its
+    path. Raises NetworkError."""
     if not (arms >= 3 and circles >= 1 and radius_m > 0 and lanes >= 1):
         raise ValueError(f"spider needs arms >= 3, circles >= 1, radius > 0, lanes >= 1; got "
                          f"{arms}, {circles}, {radius_m}, {lanes}")
-    out = Path(out_dir) / f"spider{arms}x{circles}.net.xml"
+    out = Path(out_dir) / f"spider{arms}x{circles}{'t' if turnarounds else ''}.net.xml"
+    return _netgenerate(out, ["--spider", f"--spider.arm-number={arms}", f"--spider.circle-number={circles}",
+                              f"--spider.space-radius={radius_m}", f"--default.lanenumber={lanes}"]
+                        + ([] if turnarounds else ["--no-turnarounds"]))
+
+
+def build_random(out_dir: str | os.PathLike, seed: int, iterations: int = 60, lanes: int = 1) -> Path:
+    """A seeded `netgenerate --rand` network (random junction angles and road lengths, two-way
+    roads, SUMO's turnarounds) as out_dir/rand<seed>.net.xml; returns its path."""
+    if not (isinstance(seed, int) and iterations >= 1 and lanes >= 1):
+        raise ValueError(f"random network needs an integer seed, iterations >= 1, lanes >= 1; got {seed!r}, "
+                         f"{iterations}, {lanes}")
+    return _netgenerate(Path(out_dir) / f"rand{seed}.net.xml",
+                        ["--rand", f"--seed={seed}", f"--rand.iterations={iterations}", f"--default.lanenumber={lanes}"])
+
+
+def build_netgenerate_grid(out_dir: str | os.PathLike, number: int = 4, length_m: float = 100.0,
+                           lanes: int = 3) -> Path:
+    """A `netgenerate --grid` network of two-way roads with `lanes` lanes (SUMO's turnarounds) as
+    out_dir/ngrid<number>x<lanes>.net.xml; returns its path."""
+    if not (number >= 2 and length_m > 0 and lanes >= 1):
+        raise ValueError(f"grid needs number >= 2, length > 0, lanes >= 1; got {number}, {length_m}, {lanes}")
+    return _netgenerate(Path(out_dir) / f"ngrid{number}x{lanes}.net.xml",
+                        ["--grid", f"--grid.number={number}", f"--grid.length={length_m}", f"--default.lanenumber={lanes}"])
+
+
+def _netgenerate(out: Path, args: list[str]) -> Path:
+    import sumolib
+
     out.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [sumolib.checkBinary("netgenerate"), "--spider", f"--spider.arm-number={arms}",
-           f"--spider.circle-number={circles}", f"--spider.space-radius={radius_m}",
-           f"--default.lanenumber={lanes}", "--no-turnarounds", "-o", str(out)]
+    cmd = [sumolib.checkBinary("netgenerate"), *args, "-o", str(out)]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as exc:

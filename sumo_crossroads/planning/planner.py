@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import LaneChangeRoomError, PlanningAt, PlanningError
+from ..errors import LaneChangeRoomError, NoRouteError, PlanningAt, PlanningError
 from ..geometry import Path
 from ..geometry.gears import GearedPath
 from ..network import RoadNetwork, Route, shortest_route
@@ -211,7 +211,8 @@ def plan(
     (a turn or lane change that does not fit within kappa_max on the lanes), the shortest route
     avoiding that junction's turn or that road's turns is tried, up to `params.reroutes` times
     (not for a failure on the departure road when `depart_pos` or `depart_lane` is given).
-    Raises UnknownRoadError, NoRouteError or PlanningError (the first route's reason)."""
+    Raises UnknownRoadError, NoRouteError (also when no route is drivable by `params.vclass`) or
+    PlanningError (the first route's reason)."""
     route = shortest_route(network, origin, destination)
     allowed = _drivable_arcs(network, params.vclass)
     if any((a, b) not in allowed for a, b in zip(route.roads, route.roads[1:])):
@@ -233,7 +234,7 @@ def plan(
             avoid |= arcs
             try:
                 route = _preferred_route(network, origin, destination, params.vclass, avoid)
-            except PlanningError:
+            except NoRouteError:
                 break
             tried += 1
     raise PlanningError(f"{first} (and {tried} other route(s) avoiding it failed too)" if tried else str(first)) from None
@@ -257,7 +258,7 @@ def _preferred_route(network: RoadNetwork, origin: str, destination: str, vclass
     """The shortest drivable route without a turnaround, else the shortest one with turnarounds."""
     try:
         return _drivable_route(network, origin, destination, vclass, avoid)
-    except PlanningError:
+    except NoRouteError:
         return _drivable_route(network, origin, destination, vclass, avoid, turnarounds=True)
 
 
@@ -290,7 +291,7 @@ def _drivable_route(network: RoadNetwork, origin: str, destination: str, vclass:
     try:
         cost, roads = nx.bidirectional_dijkstra(view, origin, destination, weight="weight")
     except nx.NetworkXNoPath:
-        raise PlanningError(
+        raise NoRouteError(
             f"no route from {origin} to {destination} for vehicle class {vclass!r}"
             + ("" if turnarounds else " without turning around")
         ) from None
