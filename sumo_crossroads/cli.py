@@ -14,6 +14,7 @@ _COMMAND_MODULES = [
     ".network.cli",
     ".planning.cli",
     ".sim.cli",
+    ".sweep.cli",
 ]
 
 
