@@ -178,7 +178,7 @@ def _dask_submitter(address: str):
         try:
             futures = {client.submit(run_isolated, asdict(t), str(run_dir_of(out_dir, t)), pure=False,
                                      key=f"sweep-{t.run_id}-{t.params_hash}-{time.time_ns()}"): t for t in tasks}
-            for fut in as_completed(futures):
+            for fut in as_completed(futures, loop=client.loop):
                 task = futures[fut]
                 try:
                     outcome = fut.result()

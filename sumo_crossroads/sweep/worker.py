@@ -6,7 +6,7 @@ never an exception of the caller.
 
 An outcome is plain JSON data: {"outcome": "finished" | "error" | "interrupted", "metrics":
 metrics.json's dict or None, "error": message or None, "wall_time_s": the run's wall time seen
-from the caller, process start included}."""
+from the caller, process start included, "process": "fork" | "subprocess"}."""
 
 from __future__ import annotations
 
@@ -59,10 +59,11 @@ def run_isolated(task: RunTask | dict, run_dir: str | Path) -> dict:
     if _STOPPING.is_set():
         return {"outcome": "interrupted", "metrics": None, "error": "interrupted", "wall_time_s": 0.0}
     if multiprocessing.current_process().daemon:
-        outcome = _run_in_subprocess(task, str(run_dir))
+        outcome, how = _run_in_subprocess(task, str(run_dir)), "subprocess"
     else:
-        outcome = _run_in_fork(task, str(run_dir))
+        outcome, how = _run_in_fork(task, str(run_dir)), "fork"
     outcome["wall_time_s"] = time.perf_counter() - t0
+    outcome["process"] = how
     return outcome
 
 
