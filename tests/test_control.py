@@ -213,7 +213,7 @@ def test_standstill_holds_the_steering(turn_path):
     x, y, th, _ = turn_path.evaluate(45.0)
     phi = ctl.step((x, y + 0.3, th), 45.0, 3.0)
     assert ctl.step((x + 5.0, y - 2.0, th + 1.0), 45.0, 0.0) == phi
-    with pytest.raises(ValueError):
+    with pytest.raises(ControlError):
         ctl.step((x, y, th), 45.0, math.nan)
 
 

@@ -74,6 +74,7 @@ class LongitudinalSafety:
         self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
         self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
+        self._s = 0.0  # the ego's progress at the last speed() call
 
     def _lane_len(self, lane: str) -> float:
         length = self._lane_length.get(lane)
@@ -88,6 +89,7 @@ class LongitudinalSafety:
         p = self.params
         vehicle = self.sim.vehicle
         ego = self.veh_id
+        self._s = s
         v_next = min(p.set_speed_mps, v + p.accel_mps2 * dt)
         reason, foe = "cruise", ""
         leader = vehicle.getLeader(ego, p.lookahead_m)
@@ -118,6 +120,13 @@ class LongitudinalSafety:
                     if v_stop < v_next:
                         v_next, reason, foe = v_stop, "gap", blocker
                 break
+            if s_start <= s < s_end:  # under way: hold still while a vehicle is beside on the target lane
+                beside = self._beside(self._target_lane(side, s_end))
+                if beside is not None:
+                    v_hold = max(v - p.emergency_decel_mps2 * dt, 0.0)
+                    if v_hold < v_next:
+                        v_next, reason, foe = v_hold, "gap", beside
+                break
         yielding = self._yield_speed(v)
         if yielding is not None and yielding[0] < v_next:
             v_next, reason, foe = yielding[0], "yield", yielding[1]
@@ -125,33 +134,77 @@ class LongitudinalSafety:
         v_next = max(v_next, v - p.emergency_decel_mps2 * dt)
         return v_next if v_next > _V_STOP else 0.0
 
+    def _target_lane(self, side: int, s: float | None = None) -> str:
+        """The lane a change to `side` goes to: from the lane track at progress s where there is
+        one, else the neighbour of the ego's lane on its edge ("" if there is none)."""
+        track = self.lane_track
+        if track is not None and s is not None:
+            lane = track.lane_ids[track.index_at(s)]
+            if not lane.startswith(":"):
+                return lane
+        lane = self.sim.vehicle.getLaneID(self.veh_id)
+        if not lane or lane.startswith(":"):
+            return ""
+        edge, index = lane.rsplit("_", 1)
+        target = int(index) + (1 if side > 0 else -1)
+        return f"{edge}_{target}" if 0 <= target < self.sim.edge.getLaneNumber(edge) else ""
+
     def _gap_blocker(self, v: float, s_start: float, s_end: float, side: int) -> str | None:
         """The vehicle that keeps a lane change over [s_start, s_end] to `side` from starting
-        now, or None: the nearest follower on the target lane that would not stay behind, the
-        nearest leader there that would not stay ahead for the change's duration, or, where the
-        change ends on a road the ego has not reached yet (a short road after a junction), a
-        vehicle on the target lane within the stretch the change needs."""
+        now, or None. On the target lane (every vehicle there, not only the nearest: SUMO's
+        neighbour query misses some), a follower must stay behind and a leader ahead for the
+        change's duration with a margin; where the change ends on a road the ego has not
+        reached yet (a short road after a junction), no vehicle may stand within the stretch
+        the change needs."""
         p, vehicle, ego = self.params, self.sim.vehicle, self.veh_id
         t_lc = (s_end - s_start) / max(p.set_speed_mps, 0.5) + p.set_speed_mps / p.accel_mps2 + p.yield_margin_s
-        left = side > 0  # (couldChangeLane is False for a moveToXY-driven vehicle even on a free road)
-        for fid, gap in vehicle.getNeighbors(ego, 1 if left else 0):
-            if gap < max(vehicle.getSpeed(fid) - v, 0.0) * t_lc + _LANE_CHANGE_GAP_M:
-                return fid
-        for lid, gap in vehicle.getNeighbors(ego, 3 if left else 2):
-            if gap < max(v - vehicle.getSpeed(lid), 0.0) * t_lc + _LANE_CHANGE_GAP_M:
-                return lid
+        target = self._target_lane(side, s_end)
+        if not target:
+            return None
+        ego_lane = vehicle.getLaneID(ego)
+        if ego_lane.rsplit("_", 1)[0] == target.rsplit("_", 1)[0]:  # the change is on this road
+            ego_front = vehicle.getLanePosition(ego) + max(s_start - self._s, 0.0)
+            for other in self.sim.lane.getLastStepVehicleIDs(target):
+                if other == ego:
+                    continue
+                front = vehicle.getLanePosition(other)
+                back = front - vehicle.getLength(other)
+                v_other = vehicle.getSpeed(other)
+                if front <= ego_front - self.length_m:  # behind
+                    needed = max(v_other - v, 0.0) * t_lc + _LANE_CHANGE_GAP_M + v_other * p.yield_margin_s
+                    if ego_front - self.length_m - front < needed:
+                        return other
+                elif back >= ego_front:  # ahead
+                    if back - ego_front < max(v - v_other, 0.0) * t_lc + _LANE_CHANGE_GAP_M:
+                        return other
+                else:
+                    return other  # beside
+            return None
         track = self.lane_track
         if track is None:
             return None
-        target = track.lane_ids[track.index_at(s_end)]
-        if target.startswith(":") or target == track.lane_ids[track.index_at(s_start)]:
-            return None
-        if self.sim.vehicle.getLaneID(ego).rsplit("_", 1)[0] == target.rsplit("_", 1)[0]:
-            return None  # on that road already: getNeighbors sees its lanes
         pos_end = track.lane_pos(s_end) + self.length_m + _LANE_CHANGE_GAP_M
         for other in self.sim.lane.getLastStepVehicleIDs(target):
+            if other == ego:
+                continue
             back = vehicle.getLanePosition(other) - vehicle.getLength(other)
             if back < pos_end and vehicle.getLanePosition(other) > -_LANE_CHANGE_GAP_M:
+                return other
+        return None
+
+    def _beside(self, target: str) -> str | None:
+        """A vehicle on `target`, the lane a change under way goes to, that overlaps the ego's
+        length (with a margin): moving on would swing the ego into it."""
+        vehicle, ego = self.sim.vehicle, self.veh_id
+        lane = vehicle.getLaneID(ego)
+        if not target or not lane or lane.rsplit("_", 1)[0] != target.rsplit("_", 1)[0]:
+            return None
+        front = vehicle.getLanePosition(ego)
+        for other in self.sim.lane.getLastStepVehicleIDs(target):
+            if other == ego:
+                continue
+            o_front = vehicle.getLanePosition(other)
+            if o_front > front - self.length_m - 1.0 and o_front - vehicle.getLength(other) < front + 2.0:
                 return other
         return None
 
