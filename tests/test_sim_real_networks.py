@@ -155,3 +155,69 @@ def _segment_distance(p, a, b):
     ab = b - a
     t = np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0)
     return float(np.hypot(*(a + t * ab - p)))
+
+
+def _two_lane_ego(sim, net, lane_change, track):
+    path = lane_path(net, ["WC", "CE"], lane_index=0, start_m=5.0)
+    return EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(path, lane_changes=(lane_change,)), lane_track=track)
+
+
+def _track(sim, s_junction, s_next, target):
+    """A LaneTrack (a plain value) saying the path is on WC_0, the junction, then `target`."""
+    from sumo_crossroads.sim.lanes_along import LaneTrack
+
+    via = sim.lane.getLinks("WC_0")
+    internal = next(link[4] for link in via if link[0].startswith("CE_"))
+    return LaneTrack(np.array([0.0, s_junction, s_next]), ("WC_0", internal, target),
+                     ("WC", internal.rsplit("_", 1)[0], "CE"), (0, 0, int(target[-1])),
+                     np.array([0.0, s_next, s_next + 100.0]), np.array([0.0, 0.0, 100.0]))
+
+
+def test_a_lane_change_on_the_next_road_waits_for_its_target_lane(sims, tmp_path):
+    net = build_crossroads(tmp_path, lanes=2)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    sim.route.add("r", ["CE"])
+    sim.vehicle.add("stopped", "r", depart="now", departLane="1", departPos="9", departSpeed="0")
+    sim.vehicle.setSpeedMode("stopped", 0)
+    sim.vehicle.setSpeed("stopped", 0.0)
+    sim.simulationStep()
+    s_junction = sim.lane.getLength("WC_0") - 5.0
+    s_next = s_junction + 12.0
+    lane_change = (s_next + 0.5, s_next + 12.0, +1)  # starts right after the junction
+    ego = _two_lane_ego(sim, net, lane_change, _track(sim, s_junction, s_next, "CE_1"))
+    for _ in range(1200):
+        sim.simulationStep()
+        ego.step()
+    assert ego.state.s < lane_change[0] and ego.v == 0.0  # it waits before the change: the lane is taken
+    assert ego.safety.reason == "gap" and ego.safety.foe == "stopped"
+    assert ego.stop_foes["gap"] == {"stopped"}
+
+
+def test_a_lane_change_under_way_holds_while_a_vehicle_is_beside(sims, tmp_path):
+    net = build_crossroads(tmp_path, lanes=2)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    s_junction = sim.lane.getLength("WC_0") - 5.0
+    ego = _two_lane_ego(sim, net, (20.0, 35.0, +1), _track(sim, s_junction, s_junction + 12.0, "CE_1"))
+    ego.safety.lane_track = None  # the change is on WC: the target is the neighbour WC_1
+    sim.simulationStep()
+    ego.step()
+    while ego.state.s < 21.0:  # the change is under way
+        sim.simulationStep()
+        ego.step()
+    sim.route.add("r", ["WC", "CE"])
+    front = sim.vehicle.getLanePosition("ego")
+    sim.vehicle.add("beside", "r", depart="now", departLane="1", departPos=repr(front + 3.0), departSpeed="0")
+    sim.vehicle.setSpeedMode("beside", 0)
+    sim.vehicle.setSpeed("beside", 0.0)
+    for _ in range(400):
+        sim.simulationStep()
+        ego.step()
+    assert ego.v == 0.0 and ego.safety.reason == "gap" and ego.safety.foe == "beside"
+    assert ego.state.s < 35.0
+    sim.vehicle.setSpeed("beside", 13.0)  # it leaves: the change goes on
+    for _ in range(400):
+        sim.simulationStep()
+        ego.step()
+    assert ego.state.s > 35.0
+    close_sumo(sim)
+    assert collisions(tmp_path) == []
