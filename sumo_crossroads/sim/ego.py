@@ -20,7 +20,8 @@ from .sumo import FCD_DEVICE_PARAM, traci_errors
 KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the exact position (2)
 TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
 STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reason)
-PROGRESS_M = 0.5  # progress along the path that counts as moving on (stuck detection)
+PROGRESS_M = 0.5
+DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end  # progress along the path that counts as moving on (stuck detection)
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,6 +182,10 @@ class EgoVehicle:
         route_id = f"{self.veh_id}__route"
         sim.route.add(route_id, list(self.route_edges))
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
+        # SUMO refuses for good a departure too fast to stop before the end of the lane (an
+        # unprioritised junction right ahead): depart no faster than that allows
+        to_end = sim.lane.getLength(f"{self.route_edges[0]}_{lane}") - pos
+        self.v = min(self.v, math.sqrt(2.0 * p.decel_mps2 * max(to_end - DEPART_STOP_MARGIN_M, 0.0)))
         sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departLane=str(lane),
                         departPos=repr(pos), departSpeed=repr(float(self.v)))
         sim.vehicle.setSpeedMode(self.veh_id, 0)

@@ -152,8 +152,10 @@ class LongitudinalSafety:
     def _gap_blocker(self, v: float, s_start: float, s_end: float, side: int) -> str | None:
         """The vehicle that keeps a lane change over [s_start, s_end] to `side` from starting
         now, or None. On the target lane (every vehicle there, not only the nearest: SUMO's
-        neighbour query misses some), a follower must stay behind and a leader ahead for the
-        change's duration with a margin; where the change ends on a road the ego has not
+        neighbour query misses some), a follower must stay behind for the change's duration with
+        a margin, a leader must leave room to end the change behind it (the ego then follows it,
+        slowing on the way if need be: its lateral motion is tied to its progress); where the
+        change ends on a road the ego has not
         reached yet (a short road after a junction), no vehicle may stand within the stretch
         the change needs."""
         p, vehicle, ego = self.params, self.sim.vehicle, self.veh_id
@@ -174,8 +176,8 @@ class LongitudinalSafety:
                     needed = max(v_other - v, 0.0) * t_lc + _LANE_CHANGE_GAP_M + v_other * p.yield_margin_s
                     if ego_front - self.length_m - front < needed:
                         return other
-                elif back >= ego_front:  # ahead
-                    if back - ego_front < max(v - v_other, 0.0) * t_lc + _LANE_CHANGE_GAP_M:
+                elif back >= ego_front:  # ahead: room to end the change behind it (then it is the leader)
+                    if back - (ego_front + s_end - s_start) < p.min_gap_m + _LANE_CHANGE_GAP_M:
                         return other
                 else:
                     return other  # beside
