@@ -32,19 +32,19 @@ REF_ID = "sumo_driver"
 
 
 def cut_phases_file(net_file: str, out_dir: Path, max_phase_s: float = 30.0) -> Path | None:
-    """An additional file with every traffic light's programs, phases cut to max_phase_s (new
-    program ids, which SUMO then runs), or None when no phase is longer."""
+    """An additional file giving each traffic light one program that runs the phases of all its
+    programs in turn (hand-switched game networks give some links green only in another
+    program), each phase cut to max_phase_s; None when no light has a longer phase."""
     net = sumolib.net.readNet(net_file, withPrograms=True)
     rows, long_phases = [], False
     for tls in net.getTrafficLights():
-        for pid, program in tls.getPrograms().items():
-            phases = []
+        phases = []
+        for _pid, program in sorted(tls.getPrograms().items()):
             for ph in program.getPhases():
-                duration = min(float(ph.duration), max_phase_s)
                 long_phases |= float(ph.duration) > max_phase_s
-                phases.append(f'        <phase duration="{duration:g}" state="{ph.state}"/>')
-            rows.append(f'    <tlLogic id="{tls.getID()}" type="static" programID="cut_{pid}" offset="0">\n'
-                        + "\n".join(phases) + "\n    </tlLogic>")
+                phases.append(f'        <phase duration="{min(float(ph.duration), max_phase_s):g}" state="{ph.state}"/>')
+        rows.append(f'    <tlLogic id="{tls.getID()}" type="static" programID="cut" offset="0">\n'
+                    + "\n".join(phases) + "\n    </tlLogic>")
     if not long_phases:
         return None
     out = out_dir / "cut_phases.add.xml"

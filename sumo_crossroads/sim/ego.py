@@ -21,6 +21,7 @@ KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the e
 TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
 STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reason)
 PROGRESS_M = 0.5
+STUCK_AT_LIGHT_FACTOR = 5.0  # waiting at a red light counts as stuck only after 5 x stuck_after_s
 DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end  # progress along the path that counts as moving on (stuck detection)
 
 
@@ -85,7 +86,7 @@ class EgoVehicle:
 
     `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap),
     `stop_foes` the vehicles behind each. When the ego makes no progress for `stuck_after_s`
-    (None: never), `step()` ends it: it is removed from SUMO and `stuck` says why ("deadlock"
+    (None: never; at a red light five times that), `step()` ends it: it is removed from SUMO and `stuck` says why ("deadlock"
     when the vehicle it waits for stands as well)."""
 
     def __init__(
@@ -210,7 +211,10 @@ class EgoVehicle:
         if self.state.s > s_last + PROGRESS_M:
             self._progress = (t, self.state.s)
             return False
-        if self.stuck_after_s is None or t - t_last < self.stuck_after_s:
+        limit = self.stuck_after_s
+        if limit is not None and self.safety.reason == "light":
+            limit *= STUCK_AT_LIGHT_FACTOR
+        if limit is None or t - t_last < limit:
             return False
         reason, foe = self.safety.reason, self.safety.foe
         vehicle = self.sim.vehicle
