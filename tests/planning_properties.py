@@ -8,6 +8,7 @@ import numpy as np
 from matplotlib.path import Path as MplPath
 
 KAPPA_TOL = 1e-9
+LANE_TOL_M = 0.06  # beyond half a lane's width: a painted median of 0.1 m (+ SUMO's 0.01 m rounding) is crossed
 
 
 def _polyline(lane) -> np.ndarray:
@@ -80,7 +81,7 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     for name in roads:
         for lane in network.edge(name).getLanes():
             d, _ = distance_to_polyline(pts, _polyline(lane))
-            inside |= d <= 0.5 * lane.getWidth() + 0.05
+            inside |= d <= 0.5 * lane.getWidth() + LANE_TOL_M
     for j in plan.lane_plan.junctions:
         node = net.getNode(j.junction)
         shape = np.asarray(node.getShape(), float)[:, :2]

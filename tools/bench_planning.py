@@ -1,5 +1,7 @@
 """Planning benchmark: plan() (route + lane plan + path + corridor check) after the network is loaded,
-for r11 -> r15 on the Fig. 1 map (target <= 5 ms) and random routes on a 60 x 60 grid (<= 50 ms).
+for r11 -> r15 on the Fig. 1 map (target <= 5 ms), random routes on a 60 x 60 grid (<= 50 ms) and
+turnaround plans on dead-end streets: a three-point turn (1 lane each way) and a U-turn (3 lanes)
+(<= 20 ms).
 
     /work/venv/bin/python tools/bench_planning.py           # 60 x 60 grid, 200 random routes
     /work/venv/bin/python tools/bench_planning.py --quick   # 20 x 20 grid, 50 routes
@@ -16,7 +18,7 @@ import time
 
 import networkx as nx
 
-from sumo_crossroads.network import build_grid, load_network
+from sumo_crossroads.network import build_dead_end, build_grid, load_network
 from sumo_crossroads.planning import plan
 
 
@@ -54,7 +56,14 @@ def run(quick: bool, network=None, size: int | None = None) -> dict:
     grid = _times(network, pairs)
     grid_nocheck = _times(network, pairs, check=False)
     lengths = [plan(network, a, b, check=False).path.length for a, b in pairs[:20]]
+    turnaround = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for lanes, kind in ((1, "multi_point_turn"), (3, "u_turn")):
+            dead_end = load_network(build_dead_end(tmp, lanes=lanes))
+            assert any(m.kind == kind for m in plan(dead_end, "in", "out").maneuvers)
+            turnaround[f"turnaround_{kind}_median_ms"] = _ms(_times(dead_end, [("in", "out")], repeat=20 if quick else 100))
     return {
+        **turnaround,
         "fig1_r11_r15_median_ms": _ms(r11),
         "fig1_r11_r15_no_check_median_ms": _ms(r11_nocheck),
         "grid": f"{size}x{size}",

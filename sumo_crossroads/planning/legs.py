@@ -245,8 +245,37 @@ def _half(deflection: float) -> float:
     return 0.5 * abs(deflection)
 
 
-def build_legs(network, lanes: LanePlan, params: PlannerParams) -> tuple[list[Leg], list[Joint]]:
-    """Legs and joints of the whole route, corners set (t0, t1), T not yet fitted."""
+def via_shape(network, jl) -> np.ndarray | None:
+    """The centre line of the junction's internal lane(s) (SUMO's `via` lane of the connection
+    taken, and the internal lanes after it), simplified; None without internal lanes."""
+    conns = network.edge(jl.from_road).getOutgoing().get(network.edge(jl.to_road), [])
+    c = next((c for c in conns if c.getFromLane().getIndex() == jl.from_lane
+              and c.getToLane().getIndex() == jl.to_lane), None)
+    if c is None or not c.getViaLaneID():
+        return None
+    net = network.net
+    points = []
+    lane = net.getLane(c.getViaLaneID())
+    for _ in range(8):  # an internal lane may continue into another one (internal junctions)
+        points += [p[:2] for p in lane.getShape()]
+        nxt = [o.getToLane() for o in lane.getOutgoing() if o.getToLane().getID().startswith(":")]
+        if not nxt:
+            break
+        lane = nxt[0]
+    end = c.getToLane().getShape()[0][:2]
+    if math.dist(points[-1], end) > _DEDUP_M:
+        points.append(end)
+    start = c.getFromLane().getShape()[-1][:2]
+    if math.dist(points[0], start) > _DEDUP_M:
+        points.insert(0, start)
+    return simplify(points)
+
+
+def build_legs(network, lanes: LanePlan, params: PlannerParams,
+               via: frozenset = frozenset()) -> tuple[list[Leg], list[Joint]]:
+    """Legs and joints of the whole route, corners set (t0, t1), T not yet fitted. At the
+    junctions named in `via` the legs follow the connection's internal lane (via_shape) instead
+    of meeting at one corner."""
     cache: dict = {}
     per_road = [_road_legs(network, rl, params, cache) for rl in lanes.roads]
     t_pref = params.turn_xc / math.cos(math.pi / 4)
@@ -282,8 +311,16 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams) -> tuple[list[Le
             if legs:
                 if i == 0:
                     jl = lanes.junctions[k - 1]
+                    shape = via_shape(network, jl) if jl.junction in via and jl.direction != "t" else None
                     if jl.direction == "t":
                         turn_around(legs[-1], leg, jl.junction)
+                    elif shape is not None and len(shape) >= 2:
+                        for q0, q1 in zip(shape[:-1], shape[1:]):
+                            u, length = _unit(q1 - q0)
+                            inner = Leg(q0.copy(), u, None, (), (0.0,), 0.0, length, junction=jl.junction)
+                            join(legs[-1], inner, "turn", None, jl.junction)
+                            legs.append(inner)
+                        join(legs[-1], leg, "turn", None, jl.junction)
                     else:
                         join(legs[-1], leg, "turn", None, jl.junction)
                 else:

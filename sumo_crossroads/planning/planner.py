@@ -113,15 +113,51 @@ def plan_route(
     depart_lane: int | None = None,
     check: bool = True,
 ) -> Plan:
-    """The Plan of a given route (see `plan`); `check=False` skips the corridor check."""
+    """The Plan of a given route (see `plan`); `check=False` skips the corridor check. Where a
+    junction's turn does not fit (too short, or leaving the corridor), or a road is too short
+    for the turns at its ends, the legs there follow the junctions' internal lanes instead (up
+    to _VIA_ROUNDS times); the first failure is reported when that does not help either."""
     if not isinstance(params, PlannerParams):
         raise TypeError(f"params must be a PlannerParams, got {type(params).__name__}")
+    via: frozenset = frozenset()
+    first = None
+    for _ in range(_VIA_ROUNDS + 1):
+        try:
+            return _plan_route(network, route, params, depart_pos, depart_lane, check, via)
+        except PlanningAt as exc:
+            first = first or exc
+            more = _via_junctions(network, route, exc) - via
+            if not more:
+                break
+            via |= more
+    raise first
+
+
+_VIA_ROUNDS = 2
+
+
+def _via_junctions(network: RoadNetwork, route: Route, exc: PlanningAt) -> frozenset:
+    """The route's junctions where `exc` is located: its junction, or those at both ends of its road."""
+    out = set()
+    if exc.junction is not None:
+        out.add(exc.junction)
+    if exc.road is not None and exc.road in route.roads:
+        k = route.roads.index(exc.road)
+        edge = network.edge(exc.road)
+        if k > 0:
+            out.add(edge.getFromNode().getID())
+        if k < len(route.roads) - 1:
+            out.add(edge.getToNode().getID())
+    return frozenset(out)
+
+
+def _plan_route(network, route, params, depart_pos, depart_lane, check, via) -> Plan:
     pos = 0.0 if depart_pos is None else depart_pos
     into: dict[int, int] = {}  # junction k -> lane entered on road k + 1 (lane changes moved to road k)
     while True:
         lanes = lane_plan(network, route, depart_lane, params.vclass, into)
         try:
-            legs, joints = build_legs(network, lanes, params)
+            legs, joints = build_legs(network, lanes, params, via)
             kept = _depart(legs, network, route.roads[0], lanes.roads[0].entry_lane, pos)
             joints = joints[len(legs) - len(kept):]
             fit(kept, joints, params)

@@ -14,10 +14,11 @@ from ..errors import GeometryError, PlanningAt
 from ..geometry import Line, Path, Pose
 from ..geometry.gears import GearedPath, vehicle_pose
 from ..geometry.turnaround import three_point_turn, u_turn
+from .corridor import MEDIAN_GAP_M
 
 _END_MARGIN_M = 0.1  # the maneuver stays this far before the incoming lane's end
 _BAND_MARGIN_M = 0.05  # and this far inside the outer lane edges
-_TOUCH_M = 0.05  # lanes closer than this (edge to edge) are one stretch of road
+_TOUCH_M = MEDIAN_GAP_M + 1e-9  # lanes closer than this (edge to edge) are one stretch of road
 
 
 @dataclass
@@ -120,12 +121,13 @@ def _fit(kind, a, b, A, B0, w0, eps, band, params) -> Turnaround:
         e = shape.end_pose
         return shape, float((np.array([e.x, e.y]) - B0) @ b.n)
 
-    # the end lands on b's line: its offset from b's line is affine in the lateral target (secant)
+    # the end lands on b's line: its offset from b's line is nearly affine in the lateral target (secant)
     w1, (shape, f1) = w0, miss(w0)
-    if abs(f1) > 1e-9:
-        w2 = w0 + 1e-3
-        _, f2 = miss(w2)
-        w1 = w0 - f1 * (w2 - w0) / (f2 - f1)
+    w2, f2 = w0 + 1e-3, miss(w0 + 1e-3)[1]
+    for _ in range(6):
+        if abs(f1) <= 1e-9 or f1 == f2:
+            break
+        w1, w2, f2 = w1 - f1 * (w2 - w1) / (f2 - f1), w1, f1
         shape, f1 = miss(w1)
     if abs(f1) > 1e-6:
         raise GeometryError(f"{kind}: the end misses the far lane by {f1:.3g} m")
