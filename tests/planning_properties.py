@@ -86,7 +86,8 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
         node = net.getNode(j.junction)
         shape = np.asarray(node.getShape(), float)[:, :2]
         if len(shape) >= 3:
-            inside |= MplPath(shape).contains_points(pts, radius=0.05) | MplPath(shape[::-1]).contains_points(pts, radius=0.05)
+            ring = np.vstack([shape, shape[:1]])  # inside (even-odd), or within 5 cm of the boundary
+            inside |= MplPath(shape).contains_points(pts) | (distance_to_polyline(pts, ring)[0] <= 0.05)
         for conn in network.edge(j.from_road).getOutgoing().get(
                 network.edge(j.to_road), []):
             via = conn.getViaLaneID()

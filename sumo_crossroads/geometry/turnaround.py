@@ -40,6 +40,13 @@ def _local(pose: Pose, frame: Pose, mirror: bool) -> Pose:
     return Pose(frame.x + c * pose.x - s * y, frame.y + s * pose.x + c * y, frame.theta + th)
 
 
+def u_turn_width(eps: float, kappa_max: float, max_sharpness: float) -> float:
+    """The least distance (m) between the centre lines that a forward U-turn (see u_turn) needs."""
+    d1, d2 = 0.5 * math.pi, 0.5 * math.pi + abs(eps)
+    m = max(_xc_min(d1 / 2, kappa_max, max_sharpness), _xc_min(d2 / 2, kappa_max, max_sharpness))
+    return m * (2.0 * math.sin(d1 / 2) + 2.0 * math.cos(d2 / 2))
+
+
 def u_turn(pose: Pose, lateral: float, eps: float, kappa_max: float, max_sharpness: float,
            xc_pref: float) -> Path:
     """A forward U-turn from `pose` onto the antiparallel line `lateral` m to its left (negative:
@@ -162,4 +169,4 @@ def _with_line(path: Path, line: float) -> Path:
     return Path(path.start_pose, list(path.primitives) + [Line(line)]) if line > 0.0 else path
 
 
-__all__ = ["three_point_turn", "u_turn"]
+__all__ = ["three_point_turn", "u_turn", "u_turn_width"]

@@ -1,5 +1,6 @@
 """The corridor check: a planned path must stay on the lanes of its route's roads or inside the
-junctions it crosses (their polygons and internal lanes)."""
+junctions it crosses (their polygons and internal lanes). A lane's strip reaches MEDIAN_GAP_M / 2
+beyond its edge, so that the painted gaps SUMO leaves between adjacent lanes are crossed."""
 
 from __future__ import annotations
 
@@ -7,9 +8,10 @@ import numpy as np
 from matplotlib.path import Path as _Polygon
 
 
-CHECK_DS_M = 0.2  # corridor check spacing along a whole path, m
+CHECK_DS_M = 0.1  # corridor check spacing along a whole path, m (the spacing of plan.json and the sweep's checker)
 _MARGIN_M = 0.002  # m beyond half a lane width (SUMO writes coordinates to 0.01 m)
-MEDIAN_GAP_M = 0.11  # a turnaround may cross a gap this wide between the two roads' lanes (0.1 m, rounding)
+MEDIAN_GAP_M = 0.11  # gaps this wide between lanes are crossed (SUMO often spaces 3.2 m lanes 3.3 m apart)
+_LANE_MARGIN_M = 0.5 * MEDIAN_GAP_M  # m beyond half a lane width: adjacent lanes' strips touch across such a gap
 
 
 def _near_polyline(points: np.ndarray, poly: np.ndarray, radius: float) -> np.ndarray:
@@ -33,27 +35,8 @@ def corridor(network, roads, junctions) -> tuple[list, list]:
             polygons.append(shape[:, :2])
         edge_a, edge_b = network.edge(j.from_road), network.edge(j.to_road)
         lanes += [net.getLane(c.getViaLaneID()) for c in edge_a.getOutgoing().get(edge_b, []) if c.getViaLaneID()]
-    strips = [(np.asarray(lane.getShape(), float)[:, :2], 0.5 * lane.getWidth() + _MARGIN_M) for lane in lanes]
-    strips += [s for j in junctions if j.direction == "t" for s in _median(network, j)]
+    strips = [(np.asarray(lane.getShape(), float)[:, :2], 0.5 * lane.getWidth() + _LANE_MARGIN_M) for lane in lanes]
     return polygons, strips
-
-
-def _median(network, j) -> list:
-    """The strip between the leftmost lanes of a turnaround's two roads along the incoming lane's
-    last segment, where they are at most MEDIAN_GAP_M apart (a painted median: crossed)."""
-    la, lb = network.edge(j.from_road).getLanes()[-1], network.edge(j.to_road).getLanes()[-1]
-    a = np.asarray(la.getShape(), float)[-2:, :2]
-    d = a[1] - a[0]
-    norm = float(np.hypot(*d))
-    if norm == 0.0:
-        return []
-    n = np.array([-d[1], d[0]]) / norm
-    off = float((np.asarray(lb.getShape()[0][:2], float) - a[1]) @ n)
-    gap = off - 0.5 * (la.getWidth() + lb.getWidth())
-    if not 0.0 < gap <= MEDIAN_GAP_M:
-        return []
-    mid = a + (0.5 * la.getWidth() + 0.5 * gap) * n
-    return [(mid, 0.5 * gap + 2 * _MARGIN_M)]
 
 
 def inside(corr: tuple[list, list], pts: np.ndarray) -> np.ndarray:

@@ -2,7 +2,8 @@
 
 Right turns from the rightmost lane that has one, left turns from the leftmost, straight on from
 the current lane where it continues, else from the nearest lane that does (the paper's Section 2
-rule); turnarounds from the rightmost lane onto the rightmost lane (the widest turn). SUMO lane indices throughout (0 = rightmost).
+rule); turnarounds from the rightmost lane onto the rightmost lane (the widest turn), or, across
+a median, on SUMO's connection (its internal lane is followed). SUMO lane indices throughout (0 = rightmost).
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from dataclasses import dataclass
 
 from ..errors import PlanningError
 from ..network import RoadNetwork, Route
+from .corridor import MEDIAN_GAP_M
+from .turnaround import median_gap
 
 _RIGHT, _LEFT = ("r", "R"), ("l", "L")
 
@@ -111,7 +114,7 @@ def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None)
                 raise PlanningError(f"road {b}: no lane of road {a} continues into its lane {into[k]}")
         c = choose_connection(conns, direction, entry)
         from_lane, to_lane = c.getFromLane().getIndex(), c.getToLane().getIndex()
-        if direction == "t":  # turn around from and onto the rightmost lanes: the most room
+        if direction == "t" and median_gap(network, a, b) <= MEDIAN_GAP_M:  # from and onto the rightmost lanes: most room
             from_lane, to_lane = min(drivable_lanes(network, a, vclass)), min(drivable_lanes(network, b, vclass))
             if into and k in into:
                 to_lane = into[k]

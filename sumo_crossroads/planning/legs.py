@@ -19,9 +19,10 @@ import numpy as np
 from ..errors import GeometryError, LaneChangeRoomError, PlanningAt, PlanningError
 from ..geometry import Line, Path, Pose, lane_change, min_lane_change_length, min_xc, turn
 from ..geometry.gears import GearedPath
+from ..geometry.turnaround import u_turn_width
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
-from .turnaround import Turnaround, plan_turnaround
+from .turnaround import Turnaround, band, plan_turnaround
 
 _DEDUP_M = 0.05  # points of a lane shape closer than this are one point
 _SIMPLIFY_M = 0.02  # Douglas-Peucker tolerance (SUMO writes coordinates to 0.01 m)
@@ -311,8 +312,13 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams,
             if legs:
                 if i == 0:
                     jl = lanes.junctions[k - 1]
-                    shape = via_shape(network, jl) if jl.junction in via and jl.direction != "t" else None
-                    if jl.direction == "t":
+                    shape = None
+                    if jl.junction in via and jl.direction != "t" or (
+                            jl.direction == "t" and band(network, legs[-1], leg, legs[-1].road, leg.road) is None):
+                        shape = via_shape(network, jl)  # along the internal lane (a turnaround across a median)
+                    if jl.direction == "t" and shape is not None:
+                        check_median_u_turn(legs[-1], leg, jl, params)
+                    if jl.direction == "t" and shape is None:
                         turn_around(legs[-1], leg, jl.junction)
                     elif shape is not None and len(shape) >= 2:
                         for q0, q1 in zip(shape[:-1], shape[1:]):
@@ -327,6 +333,19 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams,
                     join(legs[-1], leg, "smoothing", leg.road, None)
             legs.append(leg)
     return legs, joints
+
+
+def check_median_u_turn(a: Leg, b: Leg, jl, params: PlannerParams) -> None:
+    """PlanningAt with the widths when a turnaround across a median (along the junction's internal
+    lane) cannot be a U-turn within kappa_max and max_sharpness."""
+    eps = _wrap(b.angle - a.angle - math.pi)
+    w = abs(float((b.point(b.raw_start, 0) - a.point(a.raw_end, -1)) @ a.n))
+    need = u_turn_width(eps, params.kappa_max, params.max_sharpness)
+    if w < need:
+        raise PlanningAt(f"junction {jl.junction}: turnaround from road {jl.from_road} to road {jl.to_road} across a "
+                         f"median: the lanes' centre lines are {w:.2f} m apart, a U-turn needs {need:.2f} m "
+                         f"(kappa_max = {params.kappa_max} 1/m, max_sharpness = {params.max_sharpness} 1/m^2)",
+                         None, jl.junction)
 
 
 def _leg_name(leg: Leg) -> str:

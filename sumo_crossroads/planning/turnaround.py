@@ -33,9 +33,21 @@ class Turnaround:
     ahead: float
 
 
-def _band(network, a, b, road_a: str, road_b: str) -> tuple[float, float]:
+def median_gap(network, road_a: str, road_b: str) -> float:
+    """The lateral gap (m) between the leftmost lanes of road_a (at its end) and road_b (at its
+    start), across a's last segment: about 0 for a painted centre line, more for a median."""
+    la, lb = network.edge(road_a).getLanes()[-1], network.edge(road_b).getLanes()[-1]
+    a = np.asarray(la.getShape(), float)[-2:, :2]
+    d = a[1] - a[0]
+    n = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-12)
+    off = abs(float((np.asarray(lb.getShape()[0][:2], float) - a[1]) @ n))
+    return off - 0.5 * (la.getWidth() + lb.getWidth())
+
+
+def band(network, a, b, road_a: str, road_b: str) -> tuple[float, float] | None:
     """Lateral extent (m, left of a's line, positive) of the contiguous lanes of both roads around
-    the end of a, holding a's line (0) and b's line."""
+    the end of a, holding a's line (0) and b's line; None when a gap wider than MEDIAN_GAP_M (a
+    median) separates them."""
     spans = []
     A = a.point(a.raw_end, -1)
     for road, end in ((road_a, -1), (road_b, 0)):
@@ -55,6 +67,8 @@ def _band(network, a, b, road_a: str, road_b: str) -> tuple[float, float]:
             lo, hi = s0, s1
         else:
             hi = max(hi, s1)
+    if not (lo <= lo_need and hi >= hi_need):
+        return None
     return lo + _BAND_MARGIN_M, hi - _BAND_MARGIN_M
 
 
@@ -96,11 +110,14 @@ def plan_turnaround(network, a, b, junction: str, road_a: str, road_b: str, para
     A = a.point(a.raw_end, -1)
     B0 = b.point(b.raw_start, 0)
     w0 = float((B0 - A) @ a.n)
-    band = _band(network, a, b, road_a, road_b)
+    lanes_band = band(network, a, b, road_a, road_b)
+    if lanes_band is None:
+        raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b}: a median separates "
+                         "the roads' lanes and the junction has no internal lane for it", None, junction)
     reasons = []
     for kind in ("u_turn", "multi_point_turn"):
         try:
-            return _fit(kind, a, b, A, B0, w0, eps, band, params)
+            return _fit(kind, a, b, A, B0, w0, eps, lanes_band, params)
         except GeometryError as exc:
             reasons.append(str(exc))
     raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b} does not fit: "
@@ -136,4 +153,4 @@ def _fit(kind, a, b, A, B0, w0, eps, band, params) -> Turnaround:
     return Turnaround(kind, _prefix(shape, behind), back + behind, ahead)
 
 
-__all__ = ["Turnaround", "plan_turnaround"]
+__all__ = ["Turnaround", "band", "median_gap", "plan_turnaround"]
