@@ -360,8 +360,9 @@ class _ShortLeg(Exception):
 
 def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
     """fit_turns, dropping interior legs too short for their corners' turns (a short piece of a
-    lane shape, or a very short road): the neighbouring legs then meet at one corner. Edits the
-    lists in place. Raises PlanningError when a leg cannot be dropped."""
+    lane shape, or a very short road): the neighbouring legs then meet at one corner; a departure
+    lane's first segment too short for the bend after it is dropped (the path starts at the bend).
+    Edits the lists in place. Raises PlanningError when a leg cannot be dropped."""
     t_pref = params.turn_xc / math.cos(math.pi / 4)
     while True:
         try:
@@ -372,6 +373,9 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
                 raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
             if legs[i].num_lane_changes:
                 raise LaneChangeRoomError(str(short), legs[i].road) from None
+            if i == 0 and len(legs) > 1 and joints[0].kind == "smoothing":
+                del legs[0], joints[0]  # a stub before the departure lane's first bend: start at the bend
+                continue
             if not (0 < i < len(legs) - 1):
                 raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
             a, b = legs[i - 1], legs[i + 1]
