@@ -122,7 +122,9 @@ def check_integrals(s, x, y, theta, kappa, max_sharpness: float, gear=None) -> N
     g = np.ones(len(ds)) if gear is None else np.asarray(gear, float)[1:]
     mid = np.unwrap(theta)[:-1] + 0.5 * dtheta
     gap = np.hypot(np.diff(x) - g * ds * np.cos(mid), np.diff(y) - g * ds * np.sin(mid))
-    assert np.all(gap <= ds**3 * 0.05 + 1e-7), f"position disagrees with heading at s = {s[np.argmax(gap)]:.2f} m"
+    # the chord of a step differs from ds e^(i theta_mid) by about ds^3 (kappa^2 + sigma) / 24
+    tol = ds**3 * (np.max(np.abs(kappa)) ** 2 + max_sharpness) / 12 + 1e-7
+    assert np.all(gap <= tol), f"position disagrees with heading at s = {s[np.argmax(gap - tol)]:.2f} m"
 
 
 def heading_error(points, theta, poly, radius) -> np.ndarray:
