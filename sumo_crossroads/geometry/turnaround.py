@@ -132,18 +132,24 @@ SETTLE_M = (1.5, 0.75, 0.0)  # straight line before each cusp, longest that fits
 
 
 def three_point_turn(pose: Pose, lateral: float, eps: float, band: tuple[float, float], kappa_max: float,
-                     max_sharpness: float, settle_m: tuple[float, ...] = SETTLE_M) -> GearedPath:
+                     max_sharpness: float, settle_m: tuple[float, ...] = SETTLE_M,
+                     like: GearedPath | None = None) -> GearedPath:
     """A three-point turn from `pose` onto the antiparallel line `lateral` m to the left (negative:
     right) with lateral positions within band = (lo, hi) m of the start line (lo < 0 < hi, lateral
     within): forward turn, line, cusp, reverse turn, line, cusp, forward turn, ending heading
     pose.theta + pi + eps; the lines before the cusps the first of `settle_m` that fits.
+    `like` (a three-point turn built for a slightly different lateral): keep its deflection,
+    first xc and lines, re-solve only the reverse turn's xc (fast; for fitting the end).
     GeometryError with the widths when none fits."""
     sign = 1.0 if lateral >= 0 else -1.0
     w, e = abs(lateral), sign * eps
     lo, hi = (band[0], band[1]) if sign > 0 else (-band[1], -band[0])
     if not lo < 0.0 < hi or not lo < w < hi:
         raise GeometryError(f"three-point turn: the band {band} m must hold both lane lines (0 and {lateral:.2f} m)")
-    for settle in settle_m:
+    prm = None
+    if like is not None:
+        prm, settle = _like(like, w, e)
+    for settle in (() if prm is not None else settle_m):
         prm = _three_point_params(w, e, lo, hi, kappa_max, max_sharpness, settle)
         if prm is not None:
             break
@@ -163,6 +169,19 @@ def three_point_turn(pose: Pose, lateral: float, eps: float, band: tuple[float, 
         local = _mirror(p) if sign < 0 else p
         out.append((Path(_local(local.start_pose, pose, False), local.primitives), g))
     return GearedPath(out)
+
+
+def _like(turn3: GearedPath, w: float, e: float) -> tuple[_ThreePoint, float]:
+    """The parameters of three-point turn `turn3` with the reverse turn's xc solved for `w`."""
+    first = turn3.pieces[0][0].primitives
+    last = first[-1]
+    settle = last.length if isinstance(last, Line) else 0.0
+    turn_prims = first[:-1] if settle else first
+    d = abs(sum(q.length * 0.5 * (q.kappa_start + q.kappa_end) for q in turn_prims))
+    p1 = Path(Pose(0.0, 0.0, 0.0), turn_prims).end_pose
+    xc1 = math.hypot(p1.x, p1.y) / 2.0  # the chord of a symmetric turn is 2 xc
+    a, b = 2.0 * math.sin(d / 2), 2.0 * math.sin((d - e) / 2)
+    return _ThreePoint(d, xc1, 0.5 * (xc1 * (a + b) - w), 0.0), settle
 
 
 def _with_line(path: Path, line: float) -> Path:

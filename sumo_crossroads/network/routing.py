@@ -35,7 +35,7 @@ class Route:
 def _sparse_graph(network: RoadNetwork, weight: str) -> tuple[list[str], dict[str, int], csr_matrix]:
     """The road digraph as a CSR matrix of arc costs (built once per network and weight)."""
     graph = network.graph
-    key = (weight, graph.number_of_nodes(), graph.number_of_edges())
+    key = (weight, graph.number_of_nodes())  # O(1); number_of_edges() walks the whole graph
     cached = network._routing_cache.get(weight)
     if cached is not None and cached[0] == key:
         return cached[1]

@@ -40,20 +40,28 @@ def corridor(network, roads, junctions) -> tuple[list, list]:
 
 
 def inside(corr: tuple[list, list], pts: np.ndarray) -> np.ndarray:
-    """For each point (n, 2): inside a junction polygon of the corridor or within a lane's strip."""
+    """For each point (n, 2): inside a junction polygon of the corridor or within a lane's strip.
+    The points are sorted by x once, so each shape tests only those within its bounding box."""
     polygons, strips = corr
     x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    order = np.argsort(x, kind="stable")
+    xs = x[order]
     ok = np.zeros(len(pts), bool)
+
+    def candidates(x0, y0, x1, y1) -> np.ndarray:
+        idx = order[np.searchsorted(xs, x0, "left"):np.searchsorted(xs, x1, "right")]
+        return idx[~ok[idx] & (y[idx] >= y0) & (y[idx] <= y1)]
+
     for shape in polygons:
         (x0, y0), (x1, y1) = shape.min(axis=0) - _MARGIN_M, shape.max(axis=0) + _MARGIN_M
-        idx = np.flatnonzero(~ok & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
+        idx = candidates(x0, y0, x1, y1)
         if len(idx):
             poly = _Polygon(shape)
             q = pts[idx]
             ok[idx] = poly.contains_points(q, radius=_MARGIN_M) | poly.contains_points(q, radius=-_MARGIN_M)
     for shape, r in strips:
         (x0, y0), (x1, y1) = shape.min(axis=0) - r, shape.max(axis=0) + r
-        idx = np.flatnonzero(~ok & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
+        idx = candidates(x0, y0, x1, y1)
         if len(idx):
             ok[idx] = _near_polyline(pts[idx], shape, r)
     return ok

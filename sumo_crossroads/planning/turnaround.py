@@ -72,10 +72,10 @@ def band(network, a, b, road_a: str, road_b: str) -> tuple[float, float] | None:
     return lo + _BAND_MARGIN_M, hi - _BAND_MARGIN_M
 
 
-def _shape_at(kind: str, start: Pose, w: float, eps: float, band, params) -> object:
+def _shape_at(kind: str, start: Pose, w: float, eps: float, band, params, like=None) -> object:
     if kind == "u_turn":
         return u_turn(start, w, eps, params.kappa_max, params.max_sharpness, params.turn_xc)
-    return three_point_turn(start, w, eps, band, params.kappa_max, params.max_sharpness)
+    return three_point_turn(start, w, eps, band, params.kappa_max, params.max_sharpness, like=like)
 
 
 def _extent(shape, frame: Pose) -> tuple[float, float]:
@@ -134,7 +134,7 @@ def _fit(kind, a, b, A, B0, w0, eps, band, params) -> Turnaround:
     start = Pose(float(q[0]), float(q[1]), a.angle)
 
     def miss(w: float):
-        shape = _shape_at(kind, start, w, eps, band, params)
+        shape = _shape_at(kind, start, w, eps, band, params, probe if kind != "u_turn" else None)
         e = shape.end_pose
         return shape, float((np.array([e.x, e.y]) - B0) @ b.n)
 
