@@ -6,7 +6,10 @@ lane's polyline, or at a junction the intersection of the incoming lane's last s
 the outgoing lane's first segment line. Where those lines are (nearly) parallel, or cross far from
 the junction, a straight connector through the junction joins them (an S curve). Every corner
 gets the symmetric turn (paper Fig. 4) for its deflection; its distance T = xc / cos(delta) from
-the corner is shrunk (down to what kappa_max allows) where neighbouring corners are too close.
+the corner is shrunk (down to what kappa_max and max_sharpness allow) where neighbouring corners
+are too close. At junctions named for it the legs follow the connection's internal lane instead
+(via_shape); a turnaround joint (SUMO direction 't') holds a U-turn or three-point turn
+(planning.turnaround) taking fixed lengths of the legs on both sides.
 """
 
 from __future__ import annotations
@@ -502,9 +505,10 @@ def _peak(primitives) -> float:
 
 
 def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: LanePlan,
-            spans: list | None = None) -> tuple[Path, list[Maneuver]]:
-    """The Path through the fitted legs and joints, and its maneuvers; `spans` (if given) gets
-    (s_start, s_end, joint index) of each joint's turn."""
+            spans: list | None = None) -> tuple[Path | GearedPath, list[Maneuver]]:
+    """The Path through the fitted legs and joints (a GearedPath when a turnaround has reverse
+    pieces), and its maneuvers; `spans` (if given) gets (s_start, s_end, joint index) of each
+    joint's turn."""
     kappa_max = params.kappa_max
     prims: list = []
     segments: list = []  # (start pose of travel, primitives, gear) of each piece between cusps
@@ -577,7 +581,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
         pose = Pose(float(q[0]), float(q[1]), heading)
         if jout.turnaround is not None:
             s_start = s
-            pose = _turn_around(jout, pose, segments, out)
+            pose = _turn_around(jout, pose, segments)
             prims = segments[-1][1]
             s = s_start + jout.turnaround.shape.length
             heading += jout.deflection + carry
@@ -609,7 +613,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
     return GearedPath([(Path(st, pr), g) for st, pr, g in segments]), out
 
 
-def _turn_around(joint: Joint, pose: Pose, segments: list, out: list) -> Pose:
+def _turn_around(joint: Joint, pose: Pose, segments: list) -> Pose:
     """Append the turnaround's pieces to `segments` from `pose` (its start, checked); the pose
     after it."""
     shape = joint.turnaround.shape
