@@ -8,6 +8,7 @@ import numpy as np
 from matplotlib.path import Path as MplPath
 
 KAPPA_TOL = 1e-9
+LANE_TOL_M = 0.06  # beyond half a lane's width: a painted median of 0.1 m (+ SUMO's 0.01 m rounding) is crossed
 
 
 def _polyline(lane) -> np.ndarray:
@@ -80,12 +81,13 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     for name in roads:
         for lane in network.edge(name).getLanes():
             d, _ = distance_to_polyline(pts, _polyline(lane))
-            inside |= d <= 0.5 * lane.getWidth() + 0.05
+            inside |= d <= 0.5 * lane.getWidth() + LANE_TOL_M
     for j in plan.lane_plan.junctions:
         node = net.getNode(j.junction)
         shape = np.asarray(node.getShape(), float)[:, :2]
         if len(shape) >= 3:
-            inside |= MplPath(shape).contains_points(pts, radius=0.05) | MplPath(shape[::-1]).contains_points(pts, radius=0.05)
+            ring = np.vstack([shape, shape[:1]])  # inside (even-odd), or within 5 cm of the boundary
+            inside |= MplPath(shape).contains_points(pts) | (distance_to_polyline(pts, ring)[0] <= 0.05)
         for conn in network.edge(j.from_road).getOutgoing().get(
                 network.edge(j.to_road), []):
             via = conn.getViaLaneID()
@@ -120,7 +122,9 @@ def check_integrals(s, x, y, theta, kappa, max_sharpness: float, gear=None) -> N
     g = np.ones(len(ds)) if gear is None else np.asarray(gear, float)[1:]
     mid = np.unwrap(theta)[:-1] + 0.5 * dtheta
     gap = np.hypot(np.diff(x) - g * ds * np.cos(mid), np.diff(y) - g * ds * np.sin(mid))
-    assert np.all(gap <= ds**3 * 0.05 + 1e-7), f"position disagrees with heading at s = {s[np.argmax(gap)]:.2f} m"
+    # the chord of a step differs from ds e^(i theta_mid) by about ds^3 (kappa^2 + sigma) / 24
+    tol = ds**3 * (np.max(np.abs(kappa)) ** 2 + max_sharpness) / 12 + 1e-7
+    assert np.all(gap <= tol), f"position disagrees with heading at s = {s[np.argmax(gap - tol)]:.2f} m"
 
 
 def heading_error(points, theta, poly, radius) -> np.ndarray:
