@@ -35,6 +35,7 @@ import bench_geometry  # noqa: E402
 import bench_planning  # noqa: E402
 import bench_routing  # noqa: E402
 import bench_sim  # noqa: E402
+import bench_sweep  # noqa: E402
 from sumo_crossroads.control import r11_r15_like_path, track  # noqa: E402
 from sumo_crossroads.network import build_network, grid_spec, load_network, shortest_route  # noqa: E402
 from sumo_crossroads.network.build import netconvert_version, plain_xml  # noqa: E402
@@ -67,6 +68,15 @@ ROWS = {
                                    "run_scenario loop wall time, SUMO start-up excluded"),
     "scenario_sumo_start_s": ("SUMO start-up", "s", None, "excluded from the line above"),
     "scenario_steps": ("r11 -> r15 steps", "", None, "simulation steps of 0.05 s"),
+    "sweep_runs_per_min_1w": ("sweep throughput, 1 worker", "runs/min", None,
+                              "tools/bench_sweep.py: Fig. 1 runs at 3 m/s among 0-50 background vehicles"),
+    "sweep_runs_per_min_2w": ("sweep throughput, 2 workers", "runs/min", None, "the same sweep"),
+    "sweep_speedup_2w": ("sweep speed-up, 2 workers vs 1", "x", (">=", 1.7),
+                         "runs/min ratio; needs 2 free cores (see the load average)"),
+    "sweep_overhead_fraction": ("sweep overhead per run", "", ("<=", 0.05),
+                                "(sweep wall - time in run_scenario) / runs, over the mean time in run_scenario"),
+    "sweep_dask_vs_pool": ("sweep on Dask (127.0.0.1) vs pool", "x", ("<=", 1.1),
+                           "wall time ratio, 2 workers each (not measured with --quick)"),
 }
 
 
@@ -193,6 +203,8 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
     ctl = timed("control", bench_controller, quick, repeats, log)
     log("co-simulation (SUMO)")
     sim = timed("cosim", bench_sim.run, quick)
+    log("sweep (process pool, Dask)")
+    swp = timed("sweep", bench_sweep.run, quick, log, not quick)
 
     figures = {
         "route_query_ms": [r["median_query_ms"] for r in grid["routing"]],
@@ -209,6 +221,11 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
         "scenario_no_traffic_wall_s": sim["cosim"]["0"]["ego_loop_s"],
         "scenario_sumo_start_s": sim["cosim"]["0"]["sumo_start_s"],
         "scenario_steps": sim["cosim"]["0"]["steps"],
+        "sweep_runs_per_min_1w": [swp["runs_per_min_1_worker"]],
+        "sweep_runs_per_min_2w": [swp["runs_per_min_2_workers"]],
+        "sweep_speedup_2w": [swp["speedup_2_workers"]],
+        "sweep_overhead_fraction": [swp["overhead_fraction"]],
+        "sweep_dask_vs_pool": None if swp["dask_vs_pool_wall"] is None else [swp["dask_vs_pool_wall"]],
     }
     for key, values in figures.items():
         if values is None:
@@ -217,6 +234,8 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
         spread[key] = _stat(values)
         out[key] = spread[key]["median"]
     out["scenario_steps"] = int(out["scenario_steps"])
+    out["sweep"] = swp
+    out["notes"] += [f"sweep: {n}" for n in swp.get("notes", [])]
     if not ctl["has_cvxpy"]:
         out["notes"].append("cvxpy is not importable: cvxpy_step_us and controller_speedup_vs_cvxpy are null "
                             "(install the bench extra: pip install -e \".[bench]\")")

@@ -5,8 +5,9 @@ sumo_crossroads.sweep.worker`. A child that dies (SUMO segfault, killed) is an e
 never an exception of the caller.
 
 An outcome is plain JSON data: {"outcome": "finished" | "error" | "interrupted", "metrics":
-metrics.json's dict or None, "error": message or None, "wall_time_s": the run's wall time seen
-from the caller, process start included, "process": "fork" | "subprocess"}."""
+metrics.json's dict or None, "error": message or None, "run_scenario_s": the time spent in
+run_scenario, "wall_time_s": the run's wall time seen from the caller, process start included,
+"process": "fork" | "subprocess"}."""
 
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ from ..sim.scenario import run_scenario
 from .spec import RunTask, run_config
 
 _CONTEXT = multiprocessing.get_context("forkserver")
-_CONTEXT.set_forkserver_preload([__name__])
+# libsumo too: start_sumo imports it lazily, 0.1 s that every run would pay again
+_CONTEXT.set_forkserver_preload([__name__, "libsumo"])
 _LIVE: set = set()  # running children (Process or Popen), to stop them on Ctrl-C
 _LIVE_LOCK = threading.Lock()
 _STOPPING = threading.Event()  # set by stop_all: no new child starts
@@ -36,13 +38,16 @@ _STOPPING = threading.Event()  # set by stop_all: no new child starts
 def run_task(task: dict, run_dir: str) -> dict:
     """Run the task in this process; the outcome without wall_time_s."""
     config = run_config(RunTask(**task), run_dir)
+    t0 = time.perf_counter()
     try:
         result = run_scenario(config, progress=False)
     except KeyboardInterrupt:
         return {"outcome": "interrupted", "metrics": None, "error": "interrupted"}
     except (CrossroadsError, ValueError, OSError) as exc:
-        return {"outcome": "error", "metrics": _read_metrics(run_dir), "error": str(exc)}
-    return {"outcome": "finished", "metrics": json.loads(json.dumps(result.metrics)), "error": None}
+        return {"outcome": "error", "metrics": _read_metrics(run_dir), "error": str(exc),
+                "run_scenario_s": time.perf_counter() - t0}
+    return {"outcome": "finished", "metrics": json.loads(json.dumps(result.metrics)), "error": None,
+            "run_scenario_s": time.perf_counter() - t0}
 
 
 def _read_metrics(run_dir: str) -> dict | None:
@@ -74,6 +79,9 @@ def _child(conn, task: dict, run_dir: str) -> None:
         outcome = {"outcome": "error", "metrics": None, "error": f"{type(exc).__name__}: {exc}"}
     conn.send(outcome)
     conn.close()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)  # the outcome is sent: skip the interpreter's teardown (10-20 ms a run)
 
 
 def _run_in_fork(task: dict, run_dir: str) -> dict:
