@@ -139,7 +139,7 @@ def test_grid_routes_are_seeded_routable_pairs(spec_dir):
         assert a != b and plan(net, a, b).path.length > 0
     assert len({random_routes(net, 4, s) for s in range(1, 6)}) > 1
     with pytest.raises(SpecError, match="routable pairs"):
-        random_routes(net, 10_000, 7)
+        random_routes(net, len(net.roads) ** 2, 7)  # more than the network's pairs
     spec = spec_dir / "random.toml"
     spec.write_text('[[scenario]]\nname = "g"\nnet = "grid/grid2x2.net.xml"\nroutes = { random = 4, seed = 7 }\n')
     assert [(t.origin, t.destination) for t in load_spec(spec).tasks()] == list(pairs)

@@ -20,6 +20,8 @@ import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+import networkx as nx
+
 from ..errors import CrossroadsError
 from ..network import RoadNetwork, fig1_net_path, load_network
 from ..planning import plan
@@ -338,12 +340,15 @@ def random_routes(network: RoadNetwork, n: int, seed: int, where: str = "random 
     road graph, each with a route and a plannable path; the same for the same network and seed."""
     rng = random.Random(seed)
     roads = sorted(network.graph.nodes)
+    n_pairs = len(roads) * (len(roads) - 1)
     found: list[tuple[str, str]] = []
-    for _ in range(_MAX_RANDOM_TRIES * n):
-        if len(found) == n:
-            break
+    tried: set[tuple[str, str]] = set()
+    while len(found) < n and len(tried) < min(n_pairs, _MAX_RANDOM_TRIES * n):
         a, b = rng.sample(roads, 2)
-        if (a, b) in found:
+        if (a, b) in tried:
+            continue
+        tried.add((a, b))
+        if not nx.has_path(network.graph, a, b):
             continue
         try:
             plan(network, a, b)
