@@ -28,8 +28,10 @@ from ..sim.scenario import run_scenario
 from .spec import RunTask, run_config
 
 _CONTEXT = multiprocessing.get_context("forkserver")
-# libsumo too: start_sumo imports it lazily, 0.1 s that every run would pay again
-_CONTEXT.set_forkserver_preload([__name__, "libsumo"])
+# libsumo too: start_sumo imports it lazily, 0.1 s that every run would pay again. "__main__":
+# the forkserver imports the main script once, so that children do not run it again each (the
+# `dask worker` script imports the Dask CLI: about a second a run)
+_CONTEXT.set_forkserver_preload(["__main__", __name__, "libsumo"])
 _LIVE: set = set()  # running children (Process or Popen), to stop them on Ctrl-C
 _LIVE_LOCK = threading.Lock()
 _STOPPING = threading.Event()  # set by stop_all: no new child starts
