@@ -384,3 +384,35 @@ def test_bad_options_are_one_error_line(tmp_path, capsys, option):
     assert code == 2
     _one_error_line(capsys)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("tty", [True, False], ids=["terminal", "pipe"])
+def test_progress_bar_only_on_a_terminal(tmp_path, tty):
+    import pty
+
+    spec, out = tmp_path / "s.toml", tmp_path / "out"
+    spec.write_text('[defaults]\nspeed = 8.0\nfigures = false\nfcd = "none"\n' + BASE)
+    if tty:
+        master, slave = pty.openpty()
+        proc = subprocess.Popen([sys.executable, "-m", "sumo_crossroads.cli", "sweep", str(spec), "--out", str(out),
+                                 "--workers", "1", "--no-plots"], stdout=subprocess.DEVNULL, stderr=slave)
+        os.close(slave)
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:  # the child closed the terminal
+                break
+            if not data:
+                break
+            chunks.append(data)
+        os.close(master)
+        err = b"".join(chunks).decode()
+        proc.wait(timeout=60)
+    else:
+        proc = subprocess.run([sys.executable, "-m", "sumo_crossroads.cli", "sweep", str(spec), "--out", str(out),
+                               "--workers", "1", "--no-plots"], capture_output=True, timeout=60)
+        err = proc.stderr.decode()
+    assert proc.returncode == 0, err
+    assert ("1/1 runs, 0 failed, 0 errors" in err) is tty
+    assert ("0/1 runs" in err) is tty
