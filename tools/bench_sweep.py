@@ -63,6 +63,7 @@ def _timed_sweep(spec, out: Path, **kwargs) -> dict:
     result = sweep(spec, out, plots=False, progress=False, resume=False, **kwargs)
     wall = time.perf_counter() - t0
     records = [json.loads((out / "runs" / r["id"] / "record.json").read_text()) for r in result.rows]
+    records = [r for r in records if "run_scenario_s" in r]  # a crashed run has no time inside run_scenario
     return {"wall_s": wall, "runs": len(result.rows), "passed": result.counts["passed"],
             "runs_per_min": 60.0 * len(result.rows) / wall, "run_wall_s": [r["run_scenario_s"] for r in records],
             "process_overhead_s": [r["wall_time_s"] - r["run_scenario_s"] for r in records]}
