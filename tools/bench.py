@@ -73,6 +73,8 @@ ROWS = {
     "sweep_runs_per_min_2w": ("sweep throughput, 2 workers", "runs/min", None, "the same sweep"),
     "sweep_speedup_2w": ("sweep speed-up, 2 workers vs 1", "x", (">=", 1.7),
                          "runs/min ratio; needs 2 free cores (see the load average)"),
+    "sweep_concurrency_2w": ("sweep runs in flight, 2 workers", "", None,
+                             "sum of run wall times / sweep wall time: 2 = the pool never idles"),
     "sweep_overhead_fraction": ("sweep overhead per run", "", ("<=", 0.05),
                                 "(sweep wall - time in run_scenario) / runs, over the mean time in run_scenario"),
     "sweep_dask_vs_pool": ("sweep on Dask (127.0.0.1) vs pool", "x", ("<=", 1.1),
@@ -224,6 +226,7 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
         "sweep_runs_per_min_1w": [swp["runs_per_min_1_worker"]],
         "sweep_runs_per_min_2w": [swp["runs_per_min_2_workers"]],
         "sweep_speedup_2w": [swp["speedup_2_workers"]],
+        "sweep_concurrency_2w": [swp["concurrency_2_workers"]],
         "sweep_overhead_fraction": [swp["overhead_fraction"]],
         "sweep_dask_vs_pool": None if swp["dask_vs_pool_wall"] is None else [swp["dask_vs_pool_wall"]],
     }

@@ -2,7 +2,8 @@
 figures, ego fcd) swept
 
 - with 1 and with 2 local workers: throughput in runs per minute (target: 2 workers >= 1.7x one,
-  on 2 free cores);
+  on 2 free cores), and the runs in flight on average with 2 workers (the pool's concurrency,
+  which does not depend on other load on the machine);
 - the sweep machinery's overhead per run with 1 worker: (sweep wall time - the sum of the time
   spent inside run_scenario) / runs, against the mean time inside run_scenario (target <= 5 %):
   spec loading, a process per run, records and results files (the forkserver's start, once
@@ -66,7 +67,8 @@ def _timed_sweep(spec, out: Path, **kwargs) -> dict:
     records = [r for r in records if "run_scenario_s" in r]  # a crashed run has no time inside run_scenario
     return {"wall_s": wall, "runs": len(result.rows), "passed": result.counts["passed"],
             "runs_per_min": 60.0 * len(result.rows) / wall, "run_wall_s": [r["run_scenario_s"] for r in records],
-            "process_overhead_s": [r["wall_time_s"] - r["run_scenario_s"] for r in records]}
+            "process_overhead_s": [r["wall_time_s"] - r["run_scenario_s"] for r in records],
+            "concurrency": sum(r["wall_time_s"] for r in records) / wall}
 
 
 def _free_port() -> int:
@@ -127,6 +129,9 @@ def run(quick: bool = False, log=lambda msg: None, dask: bool = True) -> dict:
             "forkserver_start_s": forkserver_s,
             "runs_per_min_1_worker": one["runs_per_min"], "runs_per_min_2_workers": two["runs_per_min"],
             "speedup_2_workers": two["runs_per_min"] / one["runs_per_min"],
+            # runs in flight on average (sum of the runs' wall times / sweep wall time): what the
+            # pool reaches whatever the load; the speed-up needs free cores besides
+            "concurrency_2_workers": two["concurrency"],
             "mean_run_wall_s": statistics.mean(one["run_wall_s"]),
             "overhead_per_run_s": (one["wall_s"] - sum(one["run_wall_s"])) / n,
             "process_overhead_per_run_s": statistics.median(one["process_overhead_s"]),
