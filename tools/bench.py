@@ -69,7 +69,7 @@ ROWS = {
     "scenario_sumo_start_s": ("SUMO start-up", "s", None, "excluded from the line above"),
     "scenario_steps": ("r11 -> r15 steps", "", None, "simulation steps of 0.05 s"),
     "sweep_runs_per_min_1w": ("sweep throughput, 1 worker", "runs/min", None,
-                              "tools/bench_sweep.py: Fig. 1 runs at 3 m/s among 0-50 background vehicles"),
+                              "tools/bench_sweep.py: 12 Fig. 1 runs at 3 m/s, 0-50 background vehicles (--quick: 4, 0-20)"),
     "sweep_runs_per_min_2w": ("sweep throughput, 2 workers", "runs/min", None, "the same sweep"),
     "sweep_speedup_2w": ("sweep speed-up, 2 workers vs 1", "x", (">=", 1.7),
                          "runs/min ratio; needs 2 free cores (see the load average)"),
