@@ -7,6 +7,7 @@ import argparse
 import sys
 
 from .errors import CrossroadsError
+from .signals import exit_status, received, signals_as_interrupts
 
 # Each module provides `register(subparsers)`, adding its subcommand(s) with `set_defaults(func=...)`;
 # `func(args)` returns an exit status (0 on success).
@@ -47,6 +48,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Exit status 0 on success, 1 when a run failed its goal, 2 on bad input or an error, 130 on
+    SIGINT (Ctrl-C) and 143 on SIGTERM."""
+    with signals_as_interrupts():
+        try:
+            return _main(argv)
+        except KeyboardInterrupt as exc:
+            print("interrupted", file=sys.stderr)
+            return exit_status(exc)
+        except Exception:
+            if received() is None:
+                raise
+            print("interrupted", file=sys.stderr)  # the signal surfaced as another exception
+            return exit_status(received())
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -55,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.close()
         return 0
     except (CrossroadsError, ValueError, OSError) as exc:
+        if received() is not None:  # the signal, surfaced as another exception
+            raise
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
+from ..fileio import check_output_target, write_atomic
 from .params import PlannerParams
 
 _DEFAULTS = PlannerParams()
@@ -26,7 +25,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("origin", metavar="FROM", help="departure road (edge id), e.g. r11")
     p.add_argument("destination", metavar="TO", help="destination road (edge id), e.g. r15")
-    p.add_argument("--net", metavar="NET", help="SUMO .net.xml (default: the bundled Fig. 1 map)")
+    p.add_argument("--net", metavar="NET", help="SUMO .net.xml or .net.xml.gz (default: the bundled Fig. 1 map)")
     p.add_argument("--out", metavar="JSON", help="write route, maneuvers, params and samples every --ds m to this file")
     p.add_argument("--plot", metavar="PNG", help="draw the path on the map and its curvature into this PNG")
     p.add_argument("--depart-pos", type=float, default=None, metavar="M",
@@ -42,31 +41,13 @@ def register(subparsers) -> None:
                         f"(default {_DEFAULTS.lane_change_gap:g})")
     p.add_argument("--kappa-max", type=float, default=_DEFAULTS.kappa_max, metavar="1/M",
                    help=f"curvature bound |kappa| <= kappa_max, 1/m (default {_DEFAULTS.kappa_max:g})")
+    p.add_argument("--max-sharpness", type=float, default=_DEFAULTS.max_sharpness, metavar="1/M2",
+                   help=f"bound on every clothoid's |d kappa / d s|, 1/m^2 (default {_DEFAULTS.max_sharpness:g})")
     p.add_argument("--reroutes", type=int, default=_DEFAULTS.reroutes, metavar="N",
                    help="other routes to try when the shortest one's path does not fit at a junction or on a road "
                         f"(default {_DEFAULTS.reroutes}; 0: only the shortest route)")
     p.add_argument("--ds", type=float, default=0.1, metavar="M", help="sample spacing in --out, m (default 0.1)")
     p.set_defaults(func=_cmd_plan)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _write_atomic(path: str, write) -> None:
-    """Write through a temporary file beside `path`, renamed into place only when complete."""
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent or ".")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the file the usual mode
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -77,28 +58,27 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         raise ValueError(f"--ds must be at least 0.001 m, got {args.ds}")
     for name in ("out", "plot"):
         value = getattr(args, name)
-        if value is not None and not Path(value).resolve().parent.is_dir():
-            raise OSError(f"--{name}: directory of {value} does not exist")
+        if value is not None:
+            if not Path(value).resolve().parent.is_dir():
+                raise OSError(f"--{name}: directory of {value} does not exist")
+            check_output_target(value)  # before planning: a device or symlink is refused at once
     params = PlannerParams(
         turn_xc=args.turn_xc,
         lane_change_length=args.lane_change_length,
         lane_change_gap=args.lane_change_gap,
         kappa_max=args.kappa_max,
+        max_sharpness=args.max_sharpness,
         reroutes=args.reroutes,
     )
     network = load_network(args.net)
     result = plan(network, args.origin, args.destination, params, args.depart_pos, args.depart_lane)
     data = result.to_json_dict(network, ds=args.ds) if args.out else None
     if args.out:
-        def dump(tmp: str) -> None:
-            with open(tmp, "w", encoding="utf-8") as f:
-                json.dump(data, f)
-
-        _write_atomic(args.out, dump)
+        write_atomic(args.out, json.dumps(data))
     if args.plot:
         from .plot import plot_plans
 
-        _write_atomic(args.plot, lambda tmp: plot_plans(network, [result], tmp))
+        write_atomic(args.plot, lambda tmp: plot_plans(network, [result], tmp))
     print(f"route {result.route}")
     print(f"path {result.path.length:.2f} m, {len(result.path.primitives)} primitives")
     for m in result.maneuvers:

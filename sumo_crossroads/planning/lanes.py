@@ -2,7 +2,7 @@
 
 Right turns from the rightmost lane that has one, left turns from the leftmost, straight on from
 the current lane where it continues, else from the nearest lane that does (the paper's Section 2
-rule). SUMO lane indices throughout (0 = rightmost).
+rule); turnarounds from the rightmost lane onto the rightmost lane (the widest turn). SUMO lane indices throughout (0 = rightmost).
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def _drivable(lane, vclass: str) -> bool:
 
 def drivable_lanes(network: RoadNetwork, road: str, vclass: str = "passenger") -> tuple[int, ...]:
     """SUMO indices of the lanes of `road` that `vclass` may use."""
-    edge = network.net.getEdge(network.road(road).edge_id)
+    edge = network.edge(road)
     return tuple(lane.getIndex() for lane in edge.getLanes() if _drivable(lane, vclass))
 
 
@@ -90,8 +90,8 @@ def choose_connection(connections, direction: str, current_lane: int | None):
 
 
 def _connections(network: RoadNetwork, a: str, b: str, vclass: str) -> list:
-    edge_a = network.net.getEdge(network.road(a).edge_id)
-    edge_b = network.net.getEdge(network.road(b).edge_id)
+    edge_a = network.edge(a)
+    edge_b = network.edge(b)
     conns = edge_a.getOutgoing().get(edge_b, [])
     usable = [c for c in conns if _drivable(c.getFromLane(), vclass) and _drivable(c.getToLane(), vclass)]
     if not usable:
@@ -104,8 +104,6 @@ def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None)
     entry = depart_lane
     for k, (a, b) in enumerate(zip(route.roads, route.roads[1:])):
         direction = route.turns[k]
-        if direction == "t":
-            raise PlanningError(f"route turns around from road {a} to road {b}: turnarounds are not planned")
         conns = conns_per_junction[k]
         if into and k in into:
             conns = [c for c in conns if c.getToLane().getIndex() == into[k]]
@@ -113,10 +111,14 @@ def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None)
                 raise PlanningError(f"road {b}: no lane of road {a} continues into its lane {into[k]}")
         c = choose_connection(conns, direction, entry)
         from_lane, to_lane = c.getFromLane().getIndex(), c.getToLane().getIndex()
+        if direction == "t":  # turn around from and onto the rightmost lanes: the most room
+            from_lane, to_lane = min(drivable_lanes(network, a, vclass)), min(drivable_lanes(network, b, vclass))
+            if into and k in into:
+                to_lane = into[k]
         if entry is None:
             entry = from_lane
         roads.append(RoadLanes(a, entry, from_lane))
-        junction = network.net.getEdge(network.road(a).edge_id).getToNode().getID()
+        junction = network.edge(a).getToNode().getID()
         junctions.append(JunctionLanes(junction, a, b, from_lane, to_lane, c.getDirection()))
         entry = to_lane
     last = route.roads[-1]
@@ -156,7 +158,7 @@ def lane_plan(network: RoadNetwork, route: Route, depart_lane: int | None = None
         if depart_lane not in lanes0:
             raise PlanningError(f"departure lane {depart_lane} of road {first} is closed to vehicle class {vclass!r}")
     conns = [_connections(network, a, b, vclass) for a, b in zip(route.roads, route.roads[1:])]
-    if depart_lane is not None or not conns or route.turns[0] in _RIGHT + _LEFT:
+    if depart_lane is not None or not conns or route.turns[0] in _RIGHT + _LEFT + ("t",):
         return _forward(network, route, depart_lane, vclass, conns, into)
     candidates = sorted({c.getFromLane().getIndex() for c in conns[0]})
     best = None

@@ -19,6 +19,8 @@ from .sumo import FCD_DEVICE_PARAM, traci_errors
 
 KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the exact position (2)
 TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
+STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reason)
+PROGRESS_M = 0.5  # progress along the path that counts as moving on (stuck detection)
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,7 +73,19 @@ class EgoVehicle:
     Connection). Construct it between simulation steps; then call `step()` once after every
     `sim.simulationStep()` of the user's loop. It adds the vType `type_id` (once per simulation)
     and the vehicle `veh_id` with the full route `route_edges`, and places it at the driver's
-    start. `step()` returns False once the ego has arrived (s >= driver.length) and left SUMO."""
+    start. `step()` returns False once the ego has arrived (s >= driver.length) and left SUMO.
+
+    Insertion is SUMO's own: the ego is added at its departure lane and position (the driver's
+    start, or `depart_lane` / `depart_pos`) with its departure speed, and SUMO inserts it only
+    when that lane has the gap its insertion check requires (leader and follower). Until then
+    `step()` waits (`departed` False); `insertion_delay_s` is the wait. `lane_track` (a
+    sim.lanes_along.LaneTrack of the path) names the SUMO lane of every point of the path: the
+    lane-change gap check then also sees the target lane of a change on a road not reached yet.
+
+    `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap),
+    `stop_foes` the vehicles behind each. When the ego makes no progress for `stuck_after_s`
+    (None: never), `step()` ends it: it is removed from SUMO and `stuck` says why ("deadlock"
+    when the vehicle it waits for stands as well)."""
 
     def __init__(
         self,
@@ -85,6 +99,10 @@ class EgoVehicle:
         depart_speed: float | None = None,
         type_id: str = "ego",
         color: tuple[int, int, int, int] = (220, 30, 30, 255),
+        lane_track=None,
+        depart_lane: int | None = None,
+        depart_pos: float | None = None,
+        stuck_after_s: float | None = 120.0,
     ):
         self.sim = sim
         self.veh_id = veh_id
@@ -102,17 +120,51 @@ class EgoVehicle:
         if not self.route_edges:
             raise ValueError("the ego needs a route of at least one edge")
         self.arrived = False
+        self.departed = False
         self._log: list[tuple[float, ...]] = []
         self.state = driver.start()
         self._lane_changes = tuple(getattr(driver, "lane_changes", ()))
         self._t_placed = math.nan
+        self.lane_track = lane_track
+        self.safety.lane_track = lane_track
+        self.stopped_s: dict[str, float] = {}
+        self.stop_foes: dict[str, set[str]] = {}
+        if stuck_after_s is not None and not (math.isfinite(stuck_after_s) and stuck_after_s > 0):
+            raise ValueError(f"stuck_after_s must be a positive number of seconds or None, got {stuck_after_s!r}")
+        self.stuck_after_s = stuck_after_s
+        self.stuck: dict | None = None
+        self._progress = (math.nan, -math.inf)  # (time, s) of the last progress
+        self._lane_index = 0
         try:
-            self._add(type_id, color)
-            self._place(self.state, sim.simulation.getTime())
+            self.t_requested = float(sim.simulation.getTime())
+            self._add(type_id, color, depart_lane, depart_pos)
         except self._errors as exc:
             raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
+        self.t_departed = math.nan
+        self._t_placed = self.t_requested  # a step() before the first simulation step does nothing
 
-    def _add(self, type_id: str, color) -> None:
+    @property
+    def insertion_delay_s(self) -> float:
+        """How long SUMO's insertion check kept the ego waiting (so far, while not departed)."""
+        if self.departed:
+            return self.t_departed - self.t_requested
+        return float(self.sim.simulation.getTime()) - self.t_requested
+
+    def _depart_lane_pos(self, depart_lane: int | None, depart_pos: float | None) -> tuple[int, float]:
+        """The departure lane index and front-bumper lane position: given, or where the driver's
+        start puts the front bumper on the first route edge."""
+        if depart_lane is not None and depart_pos is not None:
+            return int(depart_lane), float(depart_pos)
+        xf, yf, _angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
+        edge, pos, lane = self.sim.simulation.convertRoad(xf, yf, False, "passenger")
+        if edge != self.route_edges[0]:
+            lane, pos = 0, 0.0
+        lane = int(lane) if depart_lane is None else int(depart_lane)
+        length = self.sim.lane.getLength(f"{self.route_edges[0]}_{lane}")
+        pos = float(pos) if depart_pos is None else float(depart_pos)
+        return lane, min(max(pos, 0.0), max(length - 0.1, 0.0))
+
+    def _add(self, type_id: str, color, depart_lane: int | None, depart_pos: float | None) -> None:
         sim, body, p = self.sim, self.body, self.params
         if type_id not in sim.vehicletype.getIDList():
             sim.vehicletype.copy("DEFAULT_VEHTYPE", type_id)
@@ -122,12 +174,15 @@ class EgoVehicle:
             sim.vehicletype.setAccel(type_id, p.accel_mps2)
             sim.vehicletype.setDecel(type_id, p.decel_mps2)
             sim.vehicletype.setEmergencyDecel(type_id, p.emergency_decel_mps2)
-            sim.vehicletype.setMaxSpeed(type_id, max(2.0 * p.set_speed_mps, 5.0))  # front bumper is faster in curves
+            # (the vType's max speed stays the default car's: the set speed is a driving choice, and
+            # SUMO measures moveToXY steps along its lanes, which is longer where a path cuts a corner)
             sim.vehicletype.setColor(type_id, color)
             sim.vehicletype.setParameter(type_id, FCD_DEVICE_PARAM, "true")
         route_id = f"{self.veh_id}__route"
         sim.route.add(route_id, list(self.route_edges))
-        sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departSpeed="0")
+        lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
+        sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departLane=str(lane),
+                        departPos=repr(pos), departSpeed=repr(float(self.v)))
         sim.vehicle.setSpeedMode(self.veh_id, 0)
 
     def _place(self, state: EgoState, t: float) -> None:
@@ -139,6 +194,26 @@ class EgoVehicle:
         self._log.append((t, s.x, s.y, s.theta, s.s, self.v, s.phi))
         self._t_placed = t
 
+    def _count_stop(self, reason: str, foe: str, dt: float) -> None:
+        self.stopped_s[reason] = self.stopped_s.get(reason, 0.0) + dt
+        if foe:
+            self.stop_foes.setdefault(reason, set()).add(foe)
+
+    def _is_stuck(self, t: float) -> bool:
+        """No progress (PROGRESS_M) for stuck_after_s: record why in `stuck`."""
+        t_last, s_last = self._progress
+        if self.state.s > s_last + PROGRESS_M:
+            self._progress = (t, self.state.s)
+            return False
+        if self.stuck_after_s is None or t - t_last < self.stuck_after_s:
+            return False
+        reason, foe = self.safety.reason, self.safety.foe
+        vehicle = self.sim.vehicle
+        if foe and foe in vehicle.getIDList() and vehicle.getSpeed(foe) < STANDING_MPS:
+            reason = "deadlock"
+        self.stuck = {"reason": reason, "foe": foe, "t_s": t, "s_m": self.state.s, "since_s": t - t_last}
+        return True
+
     def step(self) -> bool:
         """Advance the ego by one simulation period; False once it has arrived and left. A second
         call within the same simulation step does nothing."""
@@ -149,11 +224,25 @@ class EgoVehicle:
             t = self.sim.simulation.getTime()
             if t == self._t_placed:
                 return True
+            if not self.departed:
+                if self.veh_id not in self.sim.simulation.getDepartedIDList():
+                    self._count_stop("insertion", "", self.dt)  # SUMO's insertion check has not found the gap yet
+                    return True
+                self.departed = True
+                self.t_departed = t
+                self._progress = (t, self.state.s)
+                self._place(self.state, t)
+                return True
             if self.state.s >= self.driver.length - 1e-9:
                 self.sim.vehicle.remove(self.veh_id, tc.REMOVE_ARRIVED)
                 self.arrived = True
                 return False
             self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
+            if self.v < STANDING_MPS:
+                self._count_stop(self.safety.reason, self.safety.foe, self.dt)
+            if self._is_stuck(t):
+                self.sim.vehicle.remove(self.veh_id)
+                return False
             self.state = self.driver.step(self.state, self.v, self.dt)
             self._place(self.state, t)
         except self._errors as exc:
