@@ -288,7 +288,8 @@ def test_a_crashed_run_is_an_error_and_the_sweep_goes_on(tmp_path):
 
 
 @pytest.mark.skipif(not Path("/proc/self/fd").exists(), reason="finds the run's process through /proc")
-def test_ctrl_c_stops_the_workers_keeps_finished_results_and_exits_130(tmp_path):
+@pytest.mark.parametrize("signum, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+def test_ctrl_c_stops_the_workers_keeps_finished_results_and_exits_130(tmp_path, signum, status):
     spec, out = tmp_path / "interrupt.toml", tmp_path / "out"
     slow_part, fast_part = CRASH_SPEC.split("[criteria]")[0].split("[[scenario]]")[1:]
     spec.write_text(CRASH_SPEC.split("[[scenario]]")[0] + "[[scenario]]" + fast_part + "[[scenario]]" + slow_part
@@ -299,12 +300,12 @@ def test_ctrl_c_stops_the_workers_keeps_finished_results_and_exits_130(tmp_path)
     try:
         pid = _wait_for_run_process(proc, out / "runs" / slow)
         assert (out / "runs" / fast / "record.json").exists()
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         _stdout, stderr = _finish(proc)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130, stderr.decode()
+    assert proc.returncode == status, stderr.decode()
     assert b"Traceback" not in stderr and b"interrupted" in stderr
     assert [r["id"] for r in _records(out)] == [fast]  # the finished run kept, the interrupted one not recorded
     assert not (out / "runs" / slow / "record.json").exists()
@@ -331,6 +332,7 @@ routes = [["r11", "r15"]]
     ("[defaults]\nmodel = \"tricycle\"\n" + BASE, ["model"]),
     (BASE + "[criteria]\nno_such_metric = { max = 1 }\n", ["no_such_metric"]),
     (BASE + "[criteria]\nsteps = { below = 1 }\n", ["steps"]),
+    (BASE + "[criteria]\nroute = { max = 1 }\n", ["route", "not a number"]),
     (BASE + "[matrix]\n", ["matrix", "empty"]),
     (BASE + "[matrix]\nseed = []\n", ["seed"]),
     (BASE + "[matrix]\nseed = [1, 2]\n[defaults]\nseed = 3\n", ["seed"]),
@@ -342,7 +344,7 @@ routes = [["r11", "r15"]]
     (BASE + BASE, ["twice"]),
     ("[defaults\n", ["TOML"]),
     ("[defaults]\n", ["scenario"]),
-], ids=["table", "option", "type", "value", "model", "metric", "rule", "empty-matrix", "empty-values",
+], ids=["table", "option", "type", "value", "model", "metric", "rule", "not-a-number", "empty-matrix", "empty-values",
         "matrix-and-defaults", "missing-net", "sumocfg", "road", "random", "name", "duplicate", "toml", "no-scenario"])
 def test_a_bad_spec_is_one_error_line_before_any_run(tmp_path, capsys, text, words):
     spec, out = tmp_path / "bad.toml", tmp_path / "out"

@@ -5,9 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..signals import exit_status
 from .runner import SweepInterrupted, merge_shards, sweep
-
-_EXIT_INTERRUPTED = 130
 
 
 def _workers(text: str) -> int:
@@ -31,7 +30,7 @@ def _cmd_sweep(args) -> int:
     except SweepInterrupted as exc:
         c = exc.result.counts
         print(f"interrupted: workers stopped; {c['runs']} finished run(s) kept in {args.out}", file=sys.stderr)
-        return _EXIT_INTERRUPTED
+        return exit_status(exc)
     c = result.counts
     rate = "n/a" if c["pass_rate"] is None else f"{100 * c['pass_rate']:.0f}%"
     print(f"{c['runs']} runs: {c['passed']} passed, {c['failed']} failed, {c['errors']} errors ({rate} passed)")
@@ -53,7 +52,7 @@ def register(subparsers) -> None:
             "(a local pool, or a Dask cluster with --scheduler), judge each run by the spec's [criteria] and "
             "write DIR/results.jsonl, summary.csv, summary.json, junit.xml, figures/ and runs/<run id>/. "
             "Finished runs are not run again (unless --no-resume). Exit status: 0 when every run passed, 1 "
-            "when any failed or ended in an error, 2 on a bad spec or option, 130 on Ctrl-C. See docs/ci.md."))
+            "when any failed or ended in an error, 2 on a bad spec or option, 130 on Ctrl-C (SIGINT), 143 on SIGTERM. See docs/ci.md."))
     p.add_argument("spec", metavar="SPEC", help="the sweep spec (TOML)")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
     p.add_argument("--workers", type=_workers, default=None, metavar="N",

@@ -9,13 +9,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..fileio import write_atomic
 from .spec import METRICS, Criterion, SweepSpec
 
 RESULT_FILES = ("results.jsonl", "summary.csv", "summary.json", "junit.xml")
@@ -102,25 +102,18 @@ def _label(value) -> str:
 def write_results(result: SweepResult, out_dir: Path, plots: bool = True) -> list[Path]:
     """Write every results file into out_dir (each atomically); returns their paths."""
     files = [
-        _write(out_dir / "results.jsonl", "".join(json.dumps(r) + "\n" for r in result.rows)),
-        _write(out_dir / "summary.csv", _csv(result)),
-        _write(out_dir / "summary.json", json.dumps(summary(result), indent=1) + "\n"),
-        _write(out_dir / "junit.xml", junit_xml(result)),
+        write_atomic(out_dir / "results.jsonl", "".join(json.dumps(r) + "\n" for r in result.rows)),
+        write_atomic(out_dir / "summary.csv", _csv(result)),
+        write_atomic(out_dir / "summary.json", json.dumps(summary(result), indent=1) + "\n"),
+        write_atomic(out_dir / "junit.xml", junit_xml(result)),
     ]
     if plots:
         (out_dir / "figures").mkdir(exist_ok=True)
         for name, fig in (("pass_rate.png", pass_rate_figure(result)), ("distributions.png", distributions_figure(result))):
             buf = io.BytesIO()
             fig.savefig(buf, format="png", dpi=100)
-            files.append(_write(out_dir / "figures" / name, buf.getvalue()))
+            files.append(write_atomic(out_dir / "figures" / name, buf.getvalue()))
     return files
-
-
-def _write(file: Path, data: str | bytes) -> Path:
-    tmp = file.with_name(file.name + ".tmp")
-    tmp.write_bytes(data.encode() if isinstance(data, str) else data)
-    os.replace(tmp, file)
-    return file
 
 
 def _csv(result: SweepResult) -> str:
@@ -135,8 +128,15 @@ def _csv(result: SweepResult) -> str:
         w.writerow([r["id"], r["scenario"], r["origin"], r["destination"], *(_label(r["matrix"][k]) for k in keys),
                     r["status"], ";".join(f["criterion"] for f in r["failures"]), r["error"] or "",
                     "" if r["wall_time_s"] is None else f"{r['wall_time_s']:.3f}",
-                    *("" if m.get(c) is None else _label(m[c]) for c in metrics)])
+                    *(_cell(m.get(c)) for c in metrics)])
     return buf.getvalue()
+
+
+def _cell(value) -> str:
+    """A CSV cell: empty for a metric not measured, JSON for a dict or list metric."""
+    if value is None:
+        return ""
+    return json.dumps(value, separators=(",", ":")) if isinstance(value, (dict, list)) else _label(value)
 
 
 def junit_xml(result: SweepResult) -> str:

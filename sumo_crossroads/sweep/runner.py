@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import sys
 import threading
 import time
@@ -14,6 +15,7 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ..fileio import write_atomic
 from .results import SweepResult, evaluate, write_results
 from .spec import RunTask, SpecError, SweepSpec, load_spec
 from .worker import allow_runs, run_isolated, start_workers, stop_all
@@ -24,9 +26,10 @@ RECORD = "record.json"
 class SweepInterrupted(KeyboardInterrupt):
     """Ctrl-C: workers stopped; `result` holds the runs finished so far (written to disk)."""
 
-    def __init__(self, result: SweepResult):
+    def __init__(self, result: SweepResult, cause: BaseException | None = None):
         super().__init__("sweep interrupted")
         self.result = result
+        self.signum = getattr(cause, "signum", signal.SIGINT)  # Interrupted's: SIGINT or SIGTERM
 
 
 @dataclass(frozen=True)
@@ -68,9 +71,7 @@ def _write_record(out_dir: Path, task: RunTask, outcome: dict) -> dict:
     record = {"id": task.run_id, "params_hash": task.params_hash, "task": asdict(task), **outcome}
     folder = run_dir_of(out_dir, task)
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / (RECORD + ".tmp")
-    tmp.write_text(json.dumps(record, indent=1) + "\n")
-    os.replace(tmp, folder / RECORD)
+    write_atomic(folder / RECORD, json.dumps(record, indent=1) + "\n")
     return record
 
 
@@ -125,11 +126,11 @@ def sweep(spec: SweepSpec | str | Path, out_dir: str | Path, workers: int | None
             if todo:
                 start_workers()
             _run_local(todo, out_dir, workers or os.cpu_count() or 1, done)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         bar.close()
         result = evaluate(spec, [records[t.run_id] for t in tasks if t.run_id in records], shard)
         write_results(result, out_dir, plots=plots)
-        raise SweepInterrupted(result) from None
+        raise SweepInterrupted(result, exc) from None
     bar.close()
     result = evaluate(spec, [records[t.run_id] for t in tasks], shard)
     write_results(result, out_dir, plots=plots)

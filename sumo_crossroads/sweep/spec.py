@@ -101,6 +101,9 @@ def run_config(task: RunTask, out_dir: str | Path) -> RunConfig:
 # ---- criteria ----
 
 METRICS = tuple(f.name for f in fields(RunMetrics))
+# metrics that max/min apply to: those the dataclass declares as numbers (bool excluded)
+NUMERIC_METRICS = tuple(f.name for f in fields(RunMetrics)
+                        if re.search(r"\b(int|float)\b", str(f.type)) and "bool" not in str(f.type))
 
 
 @dataclass(frozen=True)
@@ -116,11 +119,14 @@ class Criterion:
         """None when the criterion holds for these metrics.json values, else {criterion, actual,
         expected}. A metric the run did not measure fails."""
         actual = metrics.get(self.metric)
-        holds = actual is not None and {
-            "max": lambda: actual <= self.expected,
-            "min": lambda: actual >= self.expected,
-            "eq": lambda: actual == self.expected,
-        }[self.op]()
+        try:
+            holds = actual is not None and {
+                "max": lambda: actual <= self.expected,
+                "min": lambda: actual >= self.expected,
+                "eq": lambda: actual == self.expected,
+            }[self.op]()
+        except TypeError:  # not comparable with the expected value
+            holds = False
         if holds:
             return None
         return {"criterion": self.metric, "actual": actual, "expected": self.describe()}
@@ -137,6 +143,8 @@ def _criteria(table: dict) -> tuple[Criterion, ...]:
         if isinstance(rule, dict):
             if not rule or set(rule) - {"max", "min"}:
                 raise SpecError(f"[criteria]: {metric} = {_toml(rule)}: give max, min or both")
+            if metric not in NUMERIC_METRICS:
+                raise SpecError(f"[criteria]: {metric} is not a number: max and min do not apply (use equality)")
             for op, value in rule.items():
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise SpecError(f"[criteria]: {metric}.{op} = {_toml(value)}: expected a number")
