@@ -20,6 +20,8 @@ import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+import networkx as nx
+
 from ..errors import CrossroadsError
 from ..network import RoadNetwork, fig1_net_path, load_network
 from ..planning import plan
@@ -99,6 +101,9 @@ def run_config(task: RunTask, out_dir: str | Path) -> RunConfig:
 # ---- criteria ----
 
 METRICS = tuple(f.name for f in fields(RunMetrics))
+# metrics that max/min apply to: those the dataclass declares as numbers (bool excluded)
+NUMERIC_METRICS = tuple(f.name for f in fields(RunMetrics)
+                        if re.search(r"\b(int|float)\b", str(f.type)) and "bool" not in str(f.type))
 
 
 @dataclass(frozen=True)
@@ -114,11 +119,14 @@ class Criterion:
         """None when the criterion holds for these metrics.json values, else {criterion, actual,
         expected}. A metric the run did not measure fails."""
         actual = metrics.get(self.metric)
-        holds = actual is not None and {
-            "max": lambda: actual <= self.expected,
-            "min": lambda: actual >= self.expected,
-            "eq": lambda: actual == self.expected,
-        }[self.op]()
+        try:
+            holds = actual is not None and {
+                "max": lambda: actual <= self.expected,
+                "min": lambda: actual >= self.expected,
+                "eq": lambda: actual == self.expected,
+            }[self.op]()
+        except TypeError:  # not comparable with the expected value
+            holds = False
         if holds:
             return None
         return {"criterion": self.metric, "actual": actual, "expected": self.describe()}
@@ -135,6 +143,8 @@ def _criteria(table: dict) -> tuple[Criterion, ...]:
         if isinstance(rule, dict):
             if not rule or set(rule) - {"max", "min"}:
                 raise SpecError(f"[criteria]: {metric} = {_toml(rule)}: give max, min or both")
+            if metric not in NUMERIC_METRICS:
+                raise SpecError(f"[criteria]: {metric} is not a number: max and min do not apply (use equality)")
             for op, value in rule.items():
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise SpecError(f"[criteria]: {metric}.{op} = {_toml(value)}: expected a number")
@@ -338,12 +348,15 @@ def random_routes(network: RoadNetwork, n: int, seed: int, where: str = "random 
     road graph, each with a route and a plannable path; the same for the same network and seed."""
     rng = random.Random(seed)
     roads = sorted(network.graph.nodes)
+    n_pairs = len(roads) * (len(roads) - 1)
     found: list[tuple[str, str]] = []
-    for _ in range(_MAX_RANDOM_TRIES * n):
-        if len(found) == n:
-            break
+    tried: set[tuple[str, str]] = set()
+    while len(found) < n and len(tried) < min(n_pairs, _MAX_RANDOM_TRIES * n):
         a, b = rng.sample(roads, 2)
-        if (a, b) in found:
+        if (a, b) in tried:
+            continue
+        tried.add((a, b))
+        if not nx.has_path(network.graph, a, b):
             continue
         try:
             plan(network, a, b)
