@@ -21,6 +21,15 @@ def received() -> Interrupted | None:
     return _received[0] if _received else None
 
 
+def interrupt(signum: int = signal.SIGINT) -> Interrupted:
+    """The exception to raise for a signal that someone else caught (OSQP's solver catches a
+    SIGINT arriving during a solve and only reports it as its status): recorded as if our handler
+    had seen it, so that later signals are ignored during the cleanup."""
+    if not _received:
+        _received.append(Interrupted(signum))
+    return _received[0]
+
+
 @contextmanager
 def signals_as_interrupts():
     if threading.current_thread() is not threading.main_thread():

@@ -20,13 +20,14 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
+import osqp
 
 from ..control import MODELS, ActuatorParams, MpcParams, VehicleParams, vehicle_model
 from ..errors import CrossroadsError, OutputError, SimulationError
 from ..fileio import TEMP_PREFIX, DirLock, check_output_target, write_atomic
 from ..network import RoadNetwork, fig1_net_path, load_network
 from ..planning import Plan, PlannerParams, plan
-from ..signals import received
+from ..signals import interrupt, received
 from .driver import MpcDriver
 from .ego import EgoVehicle
 from .lanes_along import plan_lane_track
@@ -36,6 +37,7 @@ from .sumo import (COLLISION_FILE, FCD_FILE, SUMO_LOG_FILE, close_sumo, resync, 
 from .traffic import BACKGROUND_FILE, background_traffic
 
 EGO_ID = "ego"
+_OSQP_SIGINT = int(osqp.SolverStatus.OSQP_SIGINT)
 OPTIONAL = {"optional": True}  # RunMetrics field metadata: None means "not measured in this run"
 TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "phi", "v", "s", "x_ref", "y_ref", "theta_ref",
                       "kappa_ref", "lateral_error")
@@ -483,11 +485,14 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
                                  speed=SpeedParams(set_speed_mps=config.speed_mps),
                                  lane_track=plan_lane_track(run.plan, run.network, config.vehicle))
             t = sim.simulation.getTime()
+            controller = run.driver.controller
             while t < run.max_time_s:
                 sim.simulationStep()
                 out.steps += 1
                 if not out.ego.step():
                     break
+                if controller.last_status == _OSQP_SIGINT:  # OSQP caught a Ctrl-C during its solve
+                    raise interrupt()
                 t = sim.simulation.getTime()
                 bar.update(t, out.ego.state.s, out.ego.v)
         except errors as exc:
