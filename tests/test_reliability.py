@@ -248,6 +248,17 @@ def test_plan_out_refuses_a_device_a_symlink_and_a_directory(tmp_path, capsys):
     assert sorted(f.name for f in tmp_path.iterdir()) == ["folder", "full", "link.json", "target.json"]
 
 
+def test_network_build_refuses_a_symlink_target_before_building(tmp_path, capsys):
+    elsewhere = tmp_path / "elsewhere.xml"
+    elsewhere.write_text("keep")
+    out = tmp_path / "net"
+    out.mkdir()
+    (out / "fig1.net.xml").symlink_to(elsewhere)
+    assert main(["network", "fig1", "--out", str(out)]) == 2
+    assert "fig1.net.xml is a symlink" in _one_error_line(capsys.readouterr().err)
+    assert elsewhere.read_text() == "keep" and [f.name for f in out.iterdir()] == ["fig1.net.xml"]
+
+
 def test_run_refuses_a_symlink_or_device_among_its_outputs_before_touching_anything(tmp_path, capsys):
     out = tmp_path / "run"
     earlier = _earlier_run(out)
