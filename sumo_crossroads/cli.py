@@ -15,6 +15,7 @@ _COMMAND_MODULES = [
     ".network.cli",
     ".planning.cli",
     ".sim.cli",
+    ".sweep.cli",
 ]
 
 

@@ -318,19 +318,44 @@ def build_network(spec: NetworkSpec, out_dir: str | os.PathLike) -> Path:
 
 
 def build_spider(out_dir: str | os.PathLike, arms: int, circles: int, radius_m: float = 80.0,
-                 lanes: int = 2) -> Path:
-    """A `netgenerate --spider` network (junction angles of 360/arms degrees, two-way roads, no
-    turnarounds) as out_dir/spider<arms>x<circles>.net.xml; returns its path. Raises NetworkError."""
-    import sumolib
-
+                 lanes: int = 2, turnarounds: bool = False) -> Path:
+    """A `netgenerate --spider` network (junction angles of 360/arms degrees, two-way roads;
+    turnarounds only if `turnarounds`) as out_dir/spider<arms>x<circles>[t].net.xml; returns its
+    path. Raises NetworkError."""
     if not (arms >= 3 and circles >= 1 and radius_m > 0 and lanes >= 1):
         raise ValueError(f"spider needs arms >= 3, circles >= 1, radius > 0, lanes >= 1; got "
                          f"{arms}, {circles}, {radius_m}, {lanes}")
-    out = Path(out_dir) / f"spider{arms}x{circles}.net.xml"
+    out = Path(out_dir) / f"spider{arms}x{circles}{'t' if turnarounds else ''}.net.xml"
+    return _netgenerate(out, ["--spider", f"--spider.arm-number={arms}", f"--spider.circle-number={circles}",
+                              f"--spider.space-radius={radius_m}", f"--default.lanenumber={lanes}"]
+                        + ([] if turnarounds else ["--no-turnarounds"]))
+
+
+def build_random(out_dir: str | os.PathLike, seed: int, iterations: int = 60, lanes: int = 1) -> Path:
+    """A seeded `netgenerate --rand` network (random junction angles and road lengths, two-way
+    roads, SUMO's turnarounds) as out_dir/rand<seed>.net.xml; returns its path."""
+    if not (isinstance(seed, int) and iterations >= 1 and lanes >= 1):
+        raise ValueError(f"random network needs an integer seed, iterations >= 1, lanes >= 1; got {seed!r}, "
+                         f"{iterations}, {lanes}")
+    return _netgenerate(Path(out_dir) / f"rand{seed}.net.xml",
+                        ["--rand", f"--seed={seed}", f"--rand.iterations={iterations}", f"--default.lanenumber={lanes}"])
+
+
+def build_netgenerate_grid(out_dir: str | os.PathLike, number: int = 4, length_m: float = 100.0,
+                           lanes: int = 3) -> Path:
+    """A `netgenerate --grid` network of two-way roads with `lanes` lanes (SUMO's turnarounds) as
+    out_dir/ngrid<number>x<lanes>.net.xml; returns its path."""
+    if not (number >= 2 and length_m > 0 and lanes >= 1):
+        raise ValueError(f"grid needs number >= 2, length > 0, lanes >= 1; got {number}, {length_m}, {lanes}")
+    return _netgenerate(Path(out_dir) / f"ngrid{number}x{lanes}.net.xml",
+                        ["--grid", f"--grid.number={number}", f"--grid.length={length_m}", f"--default.lanenumber={lanes}"])
+
+
+def _netgenerate(out: Path, args: list[str]) -> Path:
+    import sumolib
+
     out.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [sumolib.checkBinary("netgenerate"), "--spider", f"--spider.arm-number={arms}",
-           f"--spider.circle-number={circles}", f"--spider.space-radius={radius_m}",
-           f"--default.lanenumber={lanes}", "--no-turnarounds", "-o", str(out)]
+    cmd = [sumolib.checkBinary("netgenerate"), *args, "-o", str(out)]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as exc:
@@ -345,3 +370,30 @@ def sumo_example_networks() -> Path:
     import sumo
 
     return Path(os.path.dirname(sumo.__file__)) / "tools" / "game"
+
+
+def build_dead_end(out_dir: str | os.PathLike, lanes: int = 1, length_m: float = 100.0,
+                   lane_width_m: float = 3.2) -> Path:
+    """A two-way street from a junction J0 (where a side road `side` leaves) to a dead end J1:
+    roads `in` (J0 -> J1) and `out` (J1 -> J0) with `lanes` lanes each; netconvert's turnaround at
+    the dead end is the only way from `in` to `out`. Written as out_dir/dead_end<lanes>.net.xml;
+    returns its path. Raises NetworkError."""
+    if not (isinstance(lanes, int) and lanes >= 1 and length_m > 0 and lane_width_m > 0):
+        raise ValueError(f"dead end needs lanes >= 1, length > 0, lane width > 0; got {lanes}, {length_m}, {lane_width_m}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    name = f"dead_end{lanes}"
+    nodes = (f'<nodes>\n  <node id="S" x="{_fmt(-length_m)}" y="0"/>\n  <node id="J0" x="0" y="0" type="priority"/>\n'
+             f'  <node id="J1" x="{_fmt(length_m)}" y="0" type="dead_end"/>\n</nodes>\n')
+    edges = ("<edges>\n"
+             f'  <edge id="side" from="S" to="J0" numLanes="{lanes}" speed="13.89" width="{_fmt(lane_width_m)}"/>\n'
+             f'  <edge id="in" from="J0" to="J1" numLanes="{lanes}" speed="13.89" width="{_fmt(lane_width_m)}"/>\n'
+             f'  <edge id="out" from="J1" to="J0" numLanes="{lanes}" speed="13.89" width="{_fmt(lane_width_m)}"/>\n'
+             "</edges>\n")
+    with tempfile.TemporaryDirectory(dir=out) as tmp:
+        (Path(tmp) / f"{name}.nod.xml").write_text(nodes, encoding="utf-8")
+        (Path(tmp) / f"{name}.edg.xml").write_text(edges, encoding="utf-8")
+        _run_netconvert([f"--node-files={name}.nod.xml", f"--edge-files={name}.edg.xml",
+                         "--offset.disable-normalization", "-o", f"{name}.net.xml"], cwd=Path(tmp))
+        os.replace(Path(tmp) / f"{name}.net.xml", out / f"{name}.net.xml")
+    return out / f"{name}.net.xml"

@@ -285,9 +285,18 @@ def close_sumo(sim) -> None:
     """Close the simulation started by `start_sumo`: SUMO writes and closes its fcd and collision
     outputs and exits. Safe to call twice and after SUMO has already stopped.
 
+    libsumo keeps the moveToXY requests of the last step in a process-wide table that close()
+    does not clear: a later simulation in the same process whose vehicle has the same id (an ego
+    still waiting for its insertion) would then be moved through a dangling pointer (a
+    segfault). One more step applies and clears them first.
+
     traci: a call cut short by a signal leaves the socket mid-message, so the rest of SUMO's
     answer is read and dropped first; SUMO is given CLOSE_TIMEOUT_S to finish, then killed."""
     if getattr(sim, "__name__", "") == "libsumo":
+        try:
+            sim.simulationStep()
+        except Exception:  # noqa: BLE001 - SUMO may already be gone (or was never started)
+            pass
         _close_quietly_libsumo()
         return
     proc = getattr(sim, "_process", None)

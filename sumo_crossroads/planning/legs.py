@@ -16,10 +16,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..errors import GeometryError, PlanningError
-from ..geometry import Line, Path, Pose, lane_change, turn
+from ..errors import GeometryError, LaneChangeRoomError, PlanningAt, PlanningError
+from ..geometry import Line, Path, Pose, lane_change, min_lane_change_length, min_xc, turn
+from ..geometry.gears import GearedPath
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
+from .turnaround import Turnaround, plan_turnaround
 
 _DEDUP_M = 0.05  # points of a lane shape closer than this are one point
 _SIMPLIFY_M = 0.02  # Douglas-Peucker tolerance (SUMO writes coordinates to 0.01 m)
@@ -106,7 +108,9 @@ class Leg:
 @dataclass
 class Joint:
     """The corner between legs[i] and legs[i + 1]: kind 'turn' (junction), 'smoothing' (lane shape
-    vertex) or 's_curve' (connector through a junction); deflection rad, T m from the corner."""
+    vertex), 's_curve' (connector through a junction), or a turnaround ('u_turn',
+    'multi_point_turn': `turnaround` holds its shape, T is its length on legs[i] and T_after on
+    legs[i + 1], both fixed); deflection rad, T m from the corner."""
 
     kind: str
     deflection: float
@@ -114,6 +118,13 @@ class Joint:
     junction: str | None
     T: float = 0.0
     T_min: float = 0.0
+    T_after: float | None = None
+    turnaround: Turnaround | None = None
+
+    @property
+    def T_next(self) -> float:
+        """The length the joint takes on the leg after it."""
+        return self.T if self.T_after is None else self.T_after
 
 
 def _unit(v) -> tuple[np.ndarray, float]:
@@ -128,7 +139,7 @@ def _wrap(a: float) -> float:
 def _lane_shape(network, road: str, index: int, cache: dict) -> np.ndarray:
     key = (road, index)
     if key not in cache:
-        lane = network.net.getEdge(network.road(road).edge_id).getLane(index)
+        lane = network.edge(road).getLane(index)
         cache[key] = simplify(lane.getShape())
     return cache[key]
 
@@ -139,12 +150,6 @@ def _segment_legs(road: str, lane: int, p: np.ndarray, first: int, last: int) ->
         u, length = _unit(p[i + 1] - p[i])
         legs.append(Leg(p[i].copy(), u, road, (lane,), (0.0,), 0.0, length))
     return legs
-
-
-def min_lane_change_length(offset: float, kappa_max: float) -> float:
-    """The shortest lane change of lateral `offset` m within kappa_max (geometry.lane_change's bound)."""
-    w = abs(offset)
-    return max(math.sqrt(max(4.0 * w / kappa_max - w * w, 0.0)) * _XC_MARGIN, 0.1)
 
 
 def _parallel_segment(q: np.ndarray, origin: np.ndarray, u: np.ndarray, lo: float, hi: float):
@@ -199,7 +204,8 @@ def _road_legs(network, rl: RoadLanes, params: PlannerParams, cache: dict) -> li
     i, u, length, offsets, lo, hi, j_entry, t_entry = best
     widths = [b - a for a, b in zip(offsets, offsets[1:] + (0.0,))]
     leg = Leg(px[i].copy(), u, rl.road, rl.lanes, offsets + (0.0,), t_entry, length, par=(lo, hi))
-    leg.lane_change_min = max(min_lane_change_length(w, params.kappa_max) for w in widths)
+    leg.lane_change_min = max(max(min_lane_change_length(w, params.kappa_max, params.max_sharpness), 0.1)
+                              for w in widths)
     return _segment_legs(rl.road, rl.entry_lane, pe, 0, j_entry) + [leg] + _segment_legs(rl.road, rl.exit_lane, px, i + 1, len(px) - 1)
 
 
@@ -265,12 +271,21 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams) -> tuple[list[Le
         legs.append(c)
         add_joint(c, b, c.point(c.raw_end, 0), "s_curve", None, junction)
 
+    def turn_around(a: Leg, b: Leg, junction: str) -> None:
+        shape = plan_turnaround(network, a, b, junction, a.road, b.road, params)
+        a.t1, b.t0 = a.raw_end, b.raw_start
+        joints.append(Joint(shape.kind, _wrap(b.angle - a.angle), None, junction, shape.back, shape.back,
+                            shape.ahead, shape))
+
     for k, road_legs in enumerate(per_road):
         for i, leg in enumerate(road_legs):
             if legs:
                 if i == 0:
                     jl = lanes.junctions[k - 1]
-                    join(legs[-1], leg, "turn", None, jl.junction)
+                    if jl.direction == "t":
+                        turn_around(legs[-1], leg, jl.junction)
+                    else:
+                        join(legs[-1], leg, "turn", None, jl.junction)
                 else:
                     join(legs[-1], leg, "smoothing", leg.road, None)
             legs.append(leg)
@@ -279,22 +294,6 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams) -> tuple[list[Le
 
 def _leg_name(leg: Leg) -> str:
     return f"road {leg.road}" if leg.road is not None else f"the connector through junction {leg.junction}"
-
-
-class PlanningAt(PlanningError):
-    """A PlanningError located on a road or in a junction of the route (`road`, `junction`: names
-    or None), so that the planner can look for a route avoiding it."""
-
-    def __init__(self, message: str, road: str | None = None, junction: str | None = None):
-        super().__init__(message)
-        self.road, self.junction = road, junction
-
-
-class LaneChangeRoomError(PlanningAt):
-    """The lane changes planned on `road` do not fit on it."""
-
-    def __init__(self, message: str, road: str):
-        super().__init__(message, road=road)
 
 
 class _ShortLeg(Exception):
@@ -313,6 +312,8 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
             return fit_turns(legs, joints, params)
         except _ShortLeg as short:
             i = short.index
+            if any(j.turnaround is not None for j in joints[max(i - 1, 0):i + 1]):
+                raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
             if legs[i].num_lane_changes:
                 raise LaneChangeRoomError(str(short), legs[i].road) from None
             if not (0 < i < len(legs) - 1):
@@ -330,12 +331,21 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
             del legs[i]
 
 
+def min_turn_xc(delta: float, params: PlannerParams) -> float:
+    """The smallest xc of a turn with half deflection delta within kappa_max and max_sharpness
+    (slightly above the bounds, so that the turn is feasible)."""
+    return max(_XC_MARGIN * math.sin(delta) / params.kappa_max,
+               (1.0 + 1e-6) * min_xc(delta, params.kappa_max, params.max_sharpness))
+
+
 def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
     """Set each joint's T: xc = turn_xc where the neighbouring corners leave room, else shrunk
-    (never below sin(delta) / kappa_max); each leg keeps room for its lane changes at their
+    (never below min_turn_xc: kappa_max and max_sharpness); each leg keeps room for its lane changes at their
     shortest. Raises PlanningError naming the road and the lengths."""
     kappa_max = params.kappa_max
     for j in joints:
+        if j.turnaround is not None:
+            continue
         delta = _half(j.deflection)
         if delta == 0.0:
             j.T = j.T_min = 0.0
@@ -346,26 +356,27 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
                              j.road, j.junction)
         c = math.cos(delta)
         j.T = params.turn_xc / c
-        j.T_min = _XC_MARGIN * math.sin(delta) / kappa_max / c
+        j.T_min = min_turn_xc(delta, params) / c
     n = len(legs)
     for _ in range(4 * n + 10):
         changed = False
         for i, leg in enumerate(legs):
             jin = joints[i - 1] if i > 0 else None
             jout = joints[i] if i < n - 1 else None
-            t_in, t_out = (jin.T if jin else 0.0), (jout.T if jout else 0.0)
+            t_in, t_out = (jin.T_next if jin else 0.0), (jout.T if jout else 0.0)
             reserve = leg.num_lane_changes * leg.lane_change_min
             room = leg.t1 - leg.t0 - reserve
             if t_in + t_out <= room + _EPS:
                 continue
-            min_in, min_out = (jin.T_min if jin else 0.0), (jout.T_min if jout else 0.0)
+            min_in = (jin.T_min if jin.turnaround is None else jin.T_next) if jin else 0.0
+            min_out = jout.T_min if jout else 0.0
             if min_in + min_out > room + _EPS:
                 need = f"turns needing at least {min_in:.2f} m + {min_out:.2f} m"
                 if reserve:
                     need += f" and {leg.num_lane_changes} lane change(s) of at least {leg.lane_change_min:.2f} m each"
                 raise _ShortLeg(i, (
                     f"{_leg_name(leg)}: {leg.t1 - leg.t0:.2f} m between corners is too short for {need} "
-                    f"(kappa_max = {kappa_max} 1/m)"
+                    f"(kappa_max = {kappa_max} 1/m, max_sharpness = {params.max_sharpness} 1/m^2)"
                 ))
             f = room / (t_in + t_out)
             new_in, new_out = max(min_in, t_in * f), max(min_out, t_out * f)
@@ -374,9 +385,9 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
                     new_out = room - min_in
                 else:
                     new_in = room - min_out
-            if jin:
+            if jin and jin.turnaround is None:
                 jin.T = new_in
-            if jout:
+            if jout and jout.turnaround is None:
                 jout.T = new_out
             changed = True
         if not changed:
@@ -400,7 +411,8 @@ def place_lane_changes(leg: Leg, lo: float, hi: float, params: PlannerParams) ->
             if length < leg.lane_change_min - _EPS:
                 raise LaneChangeRoomError(
                     f"road {leg.road}: {max(room, 0.0):.2f} m of straight lane for {m} lane change(s), each needing "
-                    f"at least {leg.lane_change_min:.2f} m (kappa_max = {params.kappa_max} 1/m)", leg.road
+                    f"at least {leg.lane_change_min:.2f} m (kappa_max = {params.kappa_max} 1/m, "
+                    f"max_sharpness = {params.max_sharpness} 1/m^2)", leg.road
                 )
     start = hi - m * (length + gap)
     return [(start + k * (length + gap), length) for k in range(m)]
@@ -435,6 +447,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
     (s_start, s_end, joint index) of each joint's turn."""
     kappa_max = params.kappa_max
     prims: list = []
+    segments: list = []  # (start pose of travel, primitives, gear) of each piece between cusps
     out: list[Maneuver] = []
     s = 0.0
     ends: list = []  # ((road, lane) at the leg's start, (road, lane) at its end); connectors None
@@ -461,13 +474,14 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
     first = legs[0]
     p0 = first.point(first.t0, 0)
     start = Pose(float(p0[0]), float(p0[1]), first.angle)
+    segments.append((start, prims, 1))
     pose = start
     heading = first.angle
     carry = 0.0  # deflections too small to turn, added to the next turn
     for i, leg in enumerate(legs):
         jin = joints[i - 1] if i > 0 else None
         jout = joints[i] if i < len(legs) - 1 else None
-        t = leg.t0 + (jin.T if jin else 0.0)
+        t = leg.t0 + (jin.T_next if jin else 0.0)
         t_end = leg.t1 - (jout.T if jout else 0.0)
         frm = ends[i][0]
         kind = "straight" if leg.road is not None else "s_curve"
@@ -488,7 +502,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
             straight(t, t_lc, here)
             w = leg.offsets[lane_k + 1] - leg.offsets[lane_k]
             try:
-                p = lane_change(pose, w, length, kappa_max)
+                p = lane_change(pose, w, length, kappa_max, params.max_sharpness)
             except GeometryError as exc:
                 raise PlanningAt(f"road {leg.road}: lane change: {exc}", leg.road) from None
             emit("lane_change", leg.road, None, here, (leg.road, leg.lanes[lane_k + 1]), p.primitives)
@@ -501,6 +515,16 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
         # the pose at the turn's start, from the geometry (not the accumulated primitives)
         q = leg.point(t_end, -1)
         pose = Pose(float(q[0]), float(q[1]), heading)
+        if jout.turnaround is not None:
+            s_start = s
+            pose = _turn_around(jout, pose, segments, out)
+            prims = segments[-1][1]
+            s = s_start + jout.turnaround.shape.length
+            heading += jout.deflection + carry
+            carry = 0.0
+            out.append(Maneuver(jout.kind, None, jout.junction, ends[i][1][0], ends[i + 1][0][0], ends[i][1][1],
+                                ends[i + 1][0][1], s_start, s, _peak(jout.turnaround.shape.primitives)))
+            continue
         d = jout.deflection + carry
         if jout.T == 0.0 or abs(d) < _COLLINEAR_RAD:
             carry = d
@@ -511,7 +535,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
         carry = 0.0
         xc = jout.T * math.cos(_half(jout.deflection))
         try:
-            p = turn(pose, d, xc, kappa_max)
+            p = turn(pose, d, xc, kappa_max, params.max_sharpness)
         except GeometryError as exc:
             where = f"junction {jout.junction}" if jout.junction else f"road {jout.road}"
             raise PlanningAt(f"{where}: turn: {exc}", jout.road, jout.junction) from None
@@ -520,11 +544,31 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
             spans.append((s, s + p.length, i))
         emit(jout.kind, jout.road, jout.junction, ends[i][1], ends[i + 1][0], p.primitives)
         pose = p.end_pose
-    return Path(start, prims), out
+    if len(segments) == 1:
+        return Path(start, prims), out
+    return GearedPath([(Path(st, pr), g) for st, pr, g in segments]), out
+
+
+def _turn_around(joint: Joint, pose: Pose, segments: list, out: list) -> Pose:
+    """Append the turnaround's pieces to `segments` from `pose` (its start, checked); the pose
+    after it."""
+    shape = joint.turnaround.shape
+    st = shape.start_pose
+    if math.hypot(st.x - pose.x, st.y - pose.y) > 1e-6 or abs(math.remainder(st.theta - pose.theta, 2 * math.pi)) > 1e-6:
+        raise PlanningError(f"junction {joint.junction}: turnaround does not start where the lane leaves it "
+                            "(internal error)")
+    pieces = shape.pieces if isinstance(shape, GearedPath) else ((shape, 1),)
+    segments[-1][1].extend(pieces[0][0].primitives)
+    for piece, gear in pieces[1:]:
+        segments.append((piece.start_pose, list(piece.primitives), gear))
+    if pieces[-1][1] < 0:
+        raise PlanningError(f"junction {joint.junction}: turnaround ends in reverse (internal error)")
+    return shape.end_pose
 
 
 
-def joint_turn(legs: list[Leg], joints: list[Joint], i: int, T: float, kappa_max: float) -> Path:
+def joint_turn(legs: list[Leg], joints: list[Joint], i: int, T: float, kappa_max: float,
+               max_sharpness: float | None = None) -> Path:
     """The turn of joints[i] alone, T m from its corner (as realize places it), with the straight
     pieces between it and the ends of the lanes it joins (the parts of the path its T moves)."""
     a, b, joint = legs[i], legs[i + 1], joints[i]
@@ -533,7 +577,8 @@ def joint_turn(legs: list[Leg], joints: list[Joint], i: int, T: float, kappa_max
     start = Pose(float(q[0]), float(q[1]), a.angle)
     pieces = [Line(a.t1 - T - t_a)] if a.t1 - T - t_a > _EPS else []
     pose = Path(start, pieces).end_pose if pieces else start
-    pieces += list(turn(pose, joint.deflection, T * math.cos(_half(joint.deflection)), kappa_max).primitives)
+    xc = T * math.cos(_half(joint.deflection))
+    pieces += list(turn(pose, joint.deflection, xc, kappa_max, max_sharpness).primitives)
     if t_b - (b.t0 + T) > _EPS:
         pieces.append(Line(t_b - b.t0 - T))
     return Path(start, pieces)
@@ -541,7 +586,7 @@ def joint_turn(legs: list[Leg], joints: list[Joint], i: int, T: float, kappa_max
 
 def shrink_turn(legs: list[Leg], joints: list[Joint], i: int, kappa_max: float, leaves,
                 scan: int = 8, steps: int = 8) -> bool:
-    """Shrink joints[i].T (so its xc) towards the floor sin(delta) / kappa_max (exclusive) to the
+    """Shrink joints[i].T (so its xc) towards its floor T_min (kappa_max and max_sharpness) to the
     largest T whose turn does not leave the corridor (`leaves(path)`, see joint_turn): a scan of
     `scan` values from T down to the floor, then bisection between the first clean one and the
     one above it. False (T unchanged) when no scanned value is clean."""
