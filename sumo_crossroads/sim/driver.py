@@ -5,6 +5,7 @@ driven piece by piece: reverse pieces at negative speed, braking to a standstill
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -25,7 +26,14 @@ class MpcDriver:
     safety layer allows; the driver applies the gear, slows to a creep before each cusp and
     stands still for the step in which it reaches it (then drives the next piece).
     `speed_mps` is the signed speed of the last step (0 at a cusp). `lane_changes`
-    ((s_start, s_end, side) each) are handed to the ego's gap acceptance."""
+    ((s_start, s_end, side) each) are handed to the ego's gap acceptance.
+
+    Any SUMO step length dt: the controller and the plant keep their own period T
+    (`mpc.sampling_period_s`) and run k = dt / T periods per `step`; when dt is not a
+    multiple of T they run at the period nearest T that divides it, T' = dt / k (the controllers are
+    rebuilt with T' at the first step of that length). `periods_per_step` and
+    `sampling_period_s` say which; `max_steering_rate_rad_s` is the largest change of the
+    steering per period driven so far, divided by the period."""
 
     def __init__(self, path, model: str = "paper", vehicle: VehicleParams = VehicleParams(),
                  mpc: MpcParams = MpcParams(), actuator: ActuatorParams | None = None,
@@ -35,15 +43,41 @@ class MpcDriver:
         self.lane_changes = tuple(lane_changes)
         self.pieces = tuple(path.pieces) if hasattr(path, "pieces") else ((path, 1),)
         self.offsets = np.r_[0.0, np.cumsum([p.length for p, _ in self.pieces])]
-        m = vehicle_model(model, vehicle)
-        self.controllers = tuple(
-            MpcController(piece if gear > 0 else Reference.from_path(piece, m, mpc.reference_ds_m, gear),
-                          vehicle, mpc if gear > 0 else reverse_mpc(mpc), model, strict)
-            for piece, gear in self.pieces)
+        self._build = (model, vehicle, strict)
+        self._period0 = mpc.sampling_period_s  # the controller's own period T
+        self.controllers = self._controllers(mpc)
         self.actuator = actuator
         self.phi_actual: float | None = None
         self.piece = 0
         self.speed_mps = 0.0
+        self.periods_per_step = 1
+        self._step_length = math.nan  # the SUMO step length the periods are set up for
+        self._phi_last = 0.0
+        self.max_steering_rate_rad_s = 0.0
+
+    def _controllers(self, mpc: MpcParams) -> tuple[MpcController, ...]:
+        model, vehicle, strict = self._build
+        m = vehicle_model(model, vehicle)
+        return tuple(
+            MpcController(piece if gear > 0 else Reference.from_path(piece, m, mpc.reference_ds_m, gear),
+                          vehicle, mpc if gear > 0 else reverse_mpc(mpc), model, strict)
+            for piece, gear in self.pieces)
+
+    def set_step_length(self, dt: float) -> int:
+        """Run k controller periods per step of dt seconds (k >= 1, dt / k the period nearest T
+        that divides dt; k = dt / T when dt is a multiple of T), at T' = dt / k (the controllers rebuilt with it when it differs from T; the
+        controllers' state restarts, so call it before driving). Returns k."""
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"step length must be a positive number of seconds, got {dt!r}")
+        T = self._period0
+        k = min({max(1, math.floor(dt / T)), max(1, math.ceil(dt / T))}, key=lambda n: (abs(dt / n - T), -n))
+        period = dt / k
+        if not math.isclose(period, self.sampling_period_s, rel_tol=1e-9):
+            mpc = self.controllers[0].mpc
+            self.controllers = self._controllers(replace(mpc, sampling_period_s=period))
+            self.piece = 0
+        self.periods_per_step, self._step_length = k, dt
+        return k
 
     @property
     def controller(self) -> MpcController:
@@ -80,6 +114,7 @@ class MpcDriver:
         self.piece, self.speed_mps = 0, 0.0
         x, y, theta, phi, _kappa, _psi = (float(a) for a in self.controller.reference.at(0.0))
         self.phi_actual = phi if self.actuator is not None else None
+        self._phi_last = phi
         return EgoState(x, y, theta, 0.0, phi)
 
     def _speed(self, v: float, s_local: float) -> float:
@@ -91,9 +126,23 @@ class MpcDriver:
         return min(v, max(math.sqrt(max(2.0 * CUSP_DECEL_MPS2 * left, 0.0)), CUSP_CREEP_MPS))
 
     def step(self, state: EgoState, v: float, dt: float) -> EgoState:
-        if not math.isclose(dt, self.sampling_period_s, rel_tol=1e-9):
-            raise ValueError(f"SUMO's step length {dt} s differs from the MPC's sampling period "
-                             f"{self.sampling_period_s} s: start SUMO with --step-length {self.sampling_period_s}")
+        """The state after dt seconds at speed magnitude v: `periods_per_step` controller periods
+        (stopping at the end of the path)."""
+        if dt != self._step_length:
+            self.set_step_length(dt)
+        T = self.controllers[0].mpc.sampling_period_s
+        for _ in range(self.periods_per_step):
+            state = self._period(state, v)
+            rate = abs(state.phi - self._phi_last) / T
+            if rate > self.max_steering_rate_rad_s:
+                self.max_steering_rate_rad_s = rate
+            self._phi_last = state.phi
+            if state.s >= self.length - 1e-9:
+                break
+        return state
+
+    def _period(self, state: EgoState, v: float) -> EgoState:
+        """One controller period."""
         k = self.piece
         piece, gear = self.pieces[k]
         s_local = state.s - self.offsets[k]

@@ -62,6 +62,7 @@ class RunConfig:
     lateral_resolution_m: float | None = 0.8
     sumo_args: tuple[str, ...] = ()
     figures: bool = True
+    step_length_s: float | None = None
     planner: PlannerParams = field(default_factory=PlannerParams)
     mpc: MpcParams = field(default_factory=MpcParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
@@ -80,6 +81,9 @@ class RunConfig:
             raise ValueError("sumo-gui runs over a traci socket: use backend='traci' with gui=True")
         if self.max_time_s is not None and not (math.isfinite(self.max_time_s) and self.max_time_s > 0):
             raise ValueError(f"max time must be a positive number of seconds, got {self.max_time_s!r}")
+        if self.step_length_s is not None and not (isinstance(self.step_length_s, (int, float))
+                                                   and math.isfinite(self.step_length_s) and 0 < self.step_length_s <= 10):
+            raise ValueError(f"step length must be a number of seconds in (0, 10], got {self.step_length_s!r}")
         if not (math.isfinite(self.traffic_duration_s) and self.traffic_duration_s > 0):
             raise ValueError(f"traffic duration must be positive, got {self.traffic_duration_s!r}")
         if self.planner.kappa_max != self.vehicle.kappa_max:
@@ -121,6 +125,10 @@ class RunMetrics:
     ego_collisions: list[dict]
     failed_solves: int
     parameters: dict
+    # SUMO's step length and the controller's period within it (k periods of T' per step)
+    step_length_s: float | None = field(default=None, metadata=OPTIONAL)
+    controller_period_s: float | None = field(default=None, metadata=OPTIONAL)
+    controller_periods_per_step: int | None = field(default=None, metadata=OPTIONAL)
     # the ego's tracking, when it drove at least one step
     max_abs_lateral_error_m: float | None = field(default=None, metadata=OPTIONAL)
     rms_lateral_error_m: float | None = field(default=None, metadata=OPTIONAL)
@@ -443,7 +451,8 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
         if config.traffic > 0:
             routes.append(background_traffic(net_path, stage, config.traffic, seed=config.seed,
                                              duration_s=config.traffic_duration_s, sumo_net=network.net))
-        cmd = sumo_command(net_path, stage, step_length=config.mpc.sampling_period_s, seed=config.seed,
+        step_length = config.step_length_s if config.step_length_s is not None else config.mpc.sampling_period_s
+        cmd = sumo_command(net_path, stage, step_length=step_length, seed=config.seed,
                            routes=routes, gui=config.gui, fcd=config.fcd,
                            lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args)
         wall_start = time.perf_counter()
@@ -530,10 +539,13 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
             ego_time_s=float(cols["t"][-1] - cols["t"][0]),
             ego_distance_m=float(np.sum(np.hypot(np.diff(cols["x"]), np.diff(cols["y"])))),
             ego_progress_m=float(cols["s"][-1]),
-            ego_stopped_time_s=float(np.count_nonzero(cols["v"] < 0.05) * config.mpc.sampling_period_s),
+            ego_stopped_time_s=float(np.count_nonzero(cols["v"] < 0.05) * ego.dt),
         )
     if ego is not None:
         tracking.update(
+            step_length_s=ego.dt,
+            controller_period_s=run.driver.sampling_period_s,
+            controller_periods_per_step=run.driver.periods_per_step,
             insertion_delay_s=float(ego.insertion_delay_s) if ego.departed else None,
             stopped_time_by_reason_s={k: round(v, 3) for k, v in sorted(ego.stopped_s.items())},
             stop_foes={k: sorted(v) for k, v in sorted(ego.stop_foes.items())},
