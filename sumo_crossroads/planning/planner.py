@@ -33,6 +33,13 @@ class Plan:
     edges: tuple[str, ...]
     depart_pos: float
 
+    @property
+    def lane_changes(self) -> tuple[tuple[float, float, int], ...]:
+        """(s_start, s_end, side) of each lane change, side +1 left, -1 right (SUMO lane indices
+        grow to the left): what the ego's gap acceptance waits for."""
+        return tuple((m.s_start, m.s_end, 1 if m.to_lane > m.from_lane else -1)
+                     for m in self.maneuvers if m.kind == "lane_change")
+
     def to_json_dict(self, network: RoadNetwork | None = None, ds: float = 0.1) -> dict:
         """route, maneuvers, params and samples every `ds` m ({"s", "x", "y", "theta", "kappa"}, and
         "gear" (+1 forward, -1 reverse) when the path has reverse pieces: s is then the driven arc

@@ -39,7 +39,12 @@ def _add_run_options(p: argparse.ArgumentParser, traffic: int, seed: int) -> Non
     p.add_argument("--seed", type=int, default=seed,
                    help="seed of SUMO and of the background traffic (default %(default)s)")
     p.add_argument("--speed", type=_positive_float, default=3.0, metavar="V",
-                   help="the ego's set speed, m/s (paper: 3, constant; default 3)")
+                   help="the ego's set speed, m/s, at most 70: the most its speed profile allows "
+                        "(paper: 3, constant; default 3)")
+    p.add_argument("--lateral-accel", type=_positive_float, default=2.0, metavar="A",
+                   help="the speed profile keeps the lateral acceleration within A m/s^2 (default 2); "
+                        "it also keeps the steering rate within the vehicle's limit and the speed within "
+                        "SUMO's lane speed limits, braking and accelerating ahead")
     p.add_argument("--model", choices=MODELS, default="paper",
                    help="vehicle model of the plant and the MPC: paper (Eq. 8 as printed) or bicycle "
                         "(rear-axle kinematic bicycle); default paper")
@@ -67,7 +72,7 @@ def _config(args, **overrides) -> RunConfig:
         raise ValueError("--actuator-mpc models the steering actuator of --actuator: give both")
     values = dict(
         net=args.net, traffic=args.traffic, traffic_duration_s=args.traffic_duration, seed=args.seed,
-        speed_mps=args.speed, model=args.model, backend="traci" if (args.traci or args.gui) else "libsumo",
+        speed_mps=args.speed, lateral_accel_mps2=args.lateral_accel, model=args.model, backend="traci" if (args.traci or args.gui) else "libsumo",
         gui=args.gui, max_time_s=args.max_time, fcd=args.fcd, figures=not args.no_figures,
         lateral_resolution_m=None if args.no_sublane else args.lateral_resolution,
         actuator=ActuatorParams() if args.actuator else None,

@@ -85,7 +85,11 @@ class EgoVehicle:
     `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap),
     `stop_foes` the vehicles behind each. When the ego makes no progress for `stuck_after_s`
     (None: never), `step()` ends it: it is removed from SUMO and `stuck` says why ("deadlock"
-    when the vehicle it waits for stands as well)."""
+    when the vehicle it waits for stands as well).
+
+    `speed_profile` (a sim.speed_profile.SpeedProfile of the driver's path), when given, caps the
+    speed along the path (the safety layer lowers it further for traffic); the ego departs at its
+    speed at s = 0 unless `depart_speed` says otherwise."""
 
     def __init__(
         self,
@@ -103,6 +107,7 @@ class EgoVehicle:
         depart_lane: int | None = None,
         depart_pos: float | None = None,
         stuck_after_s: float | None = 120.0,
+        speed_profile=None,
     ):
         self.sim = sim
         self.veh_id = veh_id
@@ -114,7 +119,10 @@ class EgoVehicle:
         self.dt = float(sim.simulation.getDeltaT())
         self._errors = traci_errors(sim)
         self.safety = LongitudinalSafety(sim, veh_id, speed, body.length_m)
-        self.v = speed.set_speed_mps if depart_speed is None else float(depart_speed)
+        self.safety.profile = speed_profile
+        if depart_speed is None:
+            depart_speed = speed.set_speed_mps if speed_profile is None else min(speed.set_speed_mps, speed_profile.at(0.0))
+        self.v = float(depart_speed)
         if not (math.isfinite(self.v) and self.v >= 0):
             raise ValueError(f"depart speed must be a finite number >= 0 m/s, got {depart_speed!r}")
         if not self.route_edges:
@@ -137,6 +145,7 @@ class EgoVehicle:
         self._lane_index = 0
         try:
             self.t_requested = float(sim.simulation.getTime())
+            self._check_route()
             self._add(type_id, color, depart_lane, depart_pos)
         except self._errors as exc:
             raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
@@ -149,6 +158,42 @@ class EgoVehicle:
         if self.departed:
             return self.t_departed - self.t_requested
         return float(self.sim.simulation.getTime()) - self.t_requested
+
+    def _check_route(self) -> None:
+        """SimulationError unless the route fits the driver's path: its edges exist and follow one
+        another (a connection from each to the next), and the path starts on the first edge and
+        ends on the last (by the lane track when there is one, else by SUMO's map matching of
+        the path's ends). moveToXY along a route the path leaves misplaces or loses the ego."""
+        sim, edges = self.sim, self.route_edges
+        known = set(sim.edge.getIDList())
+        missing = [e for e in edges if e not in known]
+        if missing:
+            raise SimulationError(f"ego {self.veh_id!r}: route edge(s) {', '.join(missing)} are not in the network")
+        for a, b in zip(edges, edges[1:]):
+            if not any(link[0].rsplit("_", 1)[0] == b for i in range(sim.edge.getLaneNumber(a))
+                       for link in sim.lane.getLinks(f"{a}_{i}")):
+                raise SimulationError(f"ego {self.veh_id!r}: its route has no connection from {a} to {b}")
+        track = self.lane_track
+        if track is not None:
+            normal = [e for i, e in enumerate(track.edge_ids) if not e.startswith(":")
+                      and (i == 0 or e != track.edge_ids[i - 1])]
+            rest = iter(edges)
+            if not normal or normal[0] != edges[0] or normal[-1] != edges[-1] or not all(e in rest for e in normal):
+                raise SimulationError(f"ego {self.veh_id!r}: its route {' '.join(edges)} does not match its path "
+                                      f"(the path's lane track runs over {' '.join(normal)})")
+            return
+        path = getattr(self.driver, "path", None)
+        if path is None:
+            return
+        length = float(path.length)
+        for s, expected, where in ((min(1.0, 0.25 * length), edges[0], "start"),
+                                   (length - min(5.0, 0.25 * length), edges[-1], "end")):
+            x, y, theta, _kappa = (float(a[0]) for a in path.evaluate(np.array([s])))
+            xf, yf, _angle = front_bumper_scalar(x, y, theta, self.front_offset_m)
+            edge = sim.simulation.convertRoad(xf, yf, False, "passenger")[0]
+            if edge != expected:
+                raise SimulationError(f"ego {self.veh_id!r}: its path does not {where} on route edge {expected} "
+                                      f"(SUMO maps it onto {edge or 'no edge'}): the route does not match the path")
 
     def _depart_lane_pos(self, depart_lane: int | None, depart_pos: float | None) -> tuple[int, float]:
         """The departure lane index and front-bumper lane position: given, or where the driver's

@@ -74,6 +74,7 @@ class LongitudinalSafety:
         self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
         self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
+        self.profile = None  # sim.speed_profile.SpeedProfile: the target speed v_target(s) along the path
         self._s = 0.0  # the ego's progress at the last speed() call
 
     def _lane_len(self, lane: str) -> float:
@@ -83,7 +84,8 @@ class LongitudinalSafety:
         return length
 
     def speed(self, v: float, dt: float, s: float = 0.0, lane_changes=()) -> float:
-        """The speed for the next step from speed v; `s` is the ego's progress along its path and
+        """The speed for the next step from speed v, never above the speed profile (`profile`,
+        when set) over the stretch the step covers; `s` is the ego's progress along its path and
         `lane_changes` the path's lane changes as (s_start, s_end, side), side +1 left, -1 right:
         the ego waits before one until the target lane has a gap."""
         p = self.params
@@ -91,6 +93,8 @@ class LongitudinalSafety:
         ego = self.veh_id
         self._s = s
         v_next = min(p.set_speed_mps, v + p.accel_mps2 * dt)
+        if self.profile is not None:  # no faster than the target speed over the stretch this step covers
+            v_next = min(v_next, self.profile.cap(s, v_next * dt))
         reason, foe = "cruise", ""
         leader = vehicle.getLeader(ego, p.lookahead_m)
         if leader and leader[0]:

@@ -29,8 +29,9 @@ from ..planning import Plan, PlannerParams, plan
 from ..signals import received
 from .driver import MpcDriver
 from .ego import EgoVehicle
-from .lanes_along import plan_lane_track
+from .lanes_along import LaneTrack, plan_lane_track
 from .safety import SpeedParams
+from .speed_profile import DEFAULT_LATERAL_ACCEL_MPS2, SpeedProfile, check_set_speed, plan_speed_profile
 from .sumo import (COLLISION_FILE, FCD_FILE, SUMO_LOG_FILE, close_sumo, resync, start_sumo, sumo_command,
                    traci_errors)
 from .traffic import BACKGROUND_FILE, background_traffic
@@ -44,7 +45,9 @@ TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "phi", "v", "s", "x_ref", "y_ref",
 @dataclass(frozen=True)
 class RunConfig:
     """Everything a run depends on. `net` None is the bundled Fig. 1 network; `max_time_s` None
-    allows 3x the time the path takes at the set speed plus 120 s."""
+    allows 3x the time the path takes at its speed profile plus 120 s. `speed_mps` is the set
+    speed (0 < v <= 70 m/s), the most the speed profile allows anywhere; the profile keeps the
+    lateral acceleration within `lateral_accel_mps2`."""
 
     origin: str = "r11"
     destination: str = "r15"
@@ -54,6 +57,7 @@ class RunConfig:
     traffic_duration_s: float = 100.0
     seed: int = 42
     speed_mps: float = 3.0
+    lateral_accel_mps2: float = DEFAULT_LATERAL_ACCEL_MPS2
     model: str = "paper"
     backend: str = "libsumo"
     gui: bool = False
@@ -71,8 +75,10 @@ class RunConfig:
     def __post_init__(self) -> None:
         if isinstance(self.traffic, bool) or not isinstance(self.traffic, int) or self.traffic < 0:
             raise ValueError(f"traffic must be a whole number of vehicles >= 0, got {self.traffic!r}")
-        if not (isinstance(self.speed_mps, (int, float)) and math.isfinite(self.speed_mps) and self.speed_mps > 0):
-            raise ValueError(f"speed must be a positive number of m/s, got {self.speed_mps!r}")
+        check_set_speed(self.speed_mps)
+        if not (isinstance(self.lateral_accel_mps2, (int, float)) and math.isfinite(self.lateral_accel_mps2)
+                and self.lateral_accel_mps2 > 0):
+            raise ValueError(f"lateral acceleration must be a positive number of m/s^2, got {self.lateral_accel_mps2!r}")
         if self.model not in MODELS:
             raise ValueError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
         if self.backend not in ("libsumo", "traci"):
@@ -133,6 +139,8 @@ class RunMetrics:
     max_abs_lateral_error_m: float | None = field(default=None, metadata=OPTIONAL)
     rms_lateral_error_m: float | None = field(default=None, metadata=OPTIONAL)
     max_abs_kappa_driven: float | None = field(default=None, metadata=OPTIONAL)
+    max_lateral_accel_mps2: float | None = field(default=None, metadata=OPTIONAL)  # v times yaw rate
+    max_steering_rate_rad_s: float | None = field(default=None, metadata=OPTIONAL)  # per controller period
     ego_time_s: float | None = field(default=None, metadata=OPTIONAL)
     ego_distance_m: float | None = field(default=None, metadata=OPTIONAL)
     ego_progress_m: float | None = field(default=None, metadata=OPTIONAL)
@@ -174,10 +182,8 @@ class RunResult:
 
 
 def lane_changes_of(p: Plan) -> tuple[tuple[float, float, int], ...]:
-    """(s_start, s_end, side) of each lane change of the plan, side +1 left, -1 right (SUMO lane
-    indices grow to the left)."""
-    return tuple((m.s_start, m.s_end, 1 if m.to_lane > m.from_lane else -1)
-                 for m in p.maneuvers if m.kind == "lane_change")
+    """`p.lane_changes` (kept for callers of the earlier function)."""
+    return p.lane_changes
 
 
 def _prepare_out_dir(out_dir: Path) -> list[Path]:
@@ -274,6 +280,16 @@ def _trajectory_columns(ego: EgoVehicle, driver: MpcDriver, p: Plan, model) -> d
             "kappa_ref": kappa_ref, "lateral_error": np.asarray(offset, dtype=float)}
     cols["kappa"] = np.asarray(model.curvature(tr["phi"]), dtype=float)
     return cols
+
+
+def lateral_accel(cols: dict) -> float:
+    """The largest |v * yaw rate| between successive placements (v the speed that drove each
+    step: trajectory.csv's v of the later row), 0 for fewer than two."""
+    t, theta, v = cols["t"], cols["theta"], cols["v"]
+    if t.size < 2:
+        return 0.0
+    dtheta = np.remainder(np.diff(theta) + np.pi, 2.0 * np.pi) - np.pi
+    return float(np.max(np.abs(v[1:] * dtheta / np.diff(t))))
 
 
 def _write_trajectory(file: Path, cols: dict) -> None:
@@ -384,6 +400,8 @@ class StartedRun:
     network: RoadNetwork
     plan: Plan
     driver: MpcDriver
+    lane_track: LaneTrack
+    profile: SpeedProfile
     out_dir: Path
     sim: object
     max_time_s: float
@@ -413,6 +431,14 @@ class DriveOutcome:
     interrupt: KeyboardInterrupt | None = None  # re-raised by run_scenario (its signal sets the exit status)
 
 
+def run_speed_profile(config: RunConfig, p: Plan, network: RoadNetwork, track: LaneTrack) -> SpeedProfile:
+    """The ego's speed profile along the plan's path for a run's config (its set speed, lateral
+    acceleration, model, steering rate limit and SUMO's lane speed limits)."""
+    return plan_speed_profile(p, network, track, SpeedParams(set_speed_mps=config.speed_mps), model=config.model,
+                              vehicle=config.vehicle, lateral_accel_mps2=config.lateral_accel_mps2,
+                              actuator=config.actuator)
+
+
 def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedRun:
     """Plan the route and path, lock the run directory, write the background traffic and start
     SUMO (both into a staging folder), then replace the outputs of an earlier run with the staged
@@ -424,7 +450,9 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     if network is None:
         network = load_network(net_path)
     p = plan(network, config.origin, config.destination, config.planner)
-    driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, lane_changes_of(p))
+    driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, p.lane_changes)
+    track = plan_lane_track(p, network, config.vehicle)
+    profile = run_speed_profile(config, p, network, track)
     if config.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise SimulationError("--gui needs a display (DISPLAY is not set); run headless without --gui")
     if config.figures:  # imported now, not while writing (where a signal would cut the import short)
@@ -433,7 +461,7 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
         from ..control import plot as _control_plot  # noqa: F401
         from . import plot as _sim_plot  # noqa: F401
     out_dir = Path(config.out_dir)
-    max_time = config.max_time_s if config.max_time_s is not None else 3.0 * p.path.length / config.speed_mps + 120.0
+    max_time = config.max_time_s if config.max_time_s is not None else 3.0 * profile.driving_time_s + 120.0
     created = _prepare_out_dir(out_dir)
     lock = DirLock(out_dir)
     stage: str | None = None
@@ -464,7 +492,7 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
         _remove_folders(created)
         raise
     wall_started = time.perf_counter()
-    run = StartedRun(config, network, p, driver, out_dir, sim, max_time, wall0,
+    run = StartedRun(config, network, p, driver, track, profile, out_dir, sim, max_time, wall0,
                      wall_started - wall_start, wall_started, lock)
     try:  # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
         _remove_outputs_of_earlier_runs(out_dir)
@@ -496,7 +524,7 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
         try:
             out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,
                                  speed=SpeedParams(set_speed_mps=config.speed_mps),
-                                 lane_track=plan_lane_track(run.plan, run.network, config.vehicle))
+                                 lane_track=run.lane_track, speed_profile=run.profile)
             t = sim.simulation.getTime()
             while t < run.max_time_s:
                 sim.simulationStep()
@@ -536,6 +564,7 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
             max_abs_lateral_error_m=float(err.max()),
             rms_lateral_error_m=float(np.sqrt(np.mean(err ** 2))),
             max_abs_kappa_driven=float(np.max(np.abs(cols["kappa"]))),
+            max_lateral_accel_mps2=lateral_accel(cols),
             ego_time_s=float(cols["t"][-1] - cols["t"][0]),
             ego_distance_m=float(np.sum(np.hypot(np.diff(cols["x"]), np.diff(cols["y"])))),
             ego_progress_m=float(cols["s"][-1]),
@@ -546,6 +575,7 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
             step_length_s=ego.dt,
             controller_period_s=run.driver.sampling_period_s,
             controller_periods_per_step=run.driver.periods_per_step,
+            max_steering_rate_rad_s=run.driver.max_steering_rate_rad_s,
             insertion_delay_s=float(ego.insertion_delay_s) if ego.departed else None,
             stopped_time_by_reason_s={k: round(v, 3) for k, v in sorted(ego.stopped_s.items())},
             stop_foes={k: sorted(v) for k, v in sorted(ego.stop_foes.items())},

@@ -1,0 +1,96 @@
+"""The speed profile along the planned path: curvature, sharpness (steering rate), SUMO's lane
+speed limits, braking and accelerating ahead, capped by the set speed; and `run --speed 14`
+on the bundled Fig. 1 network keeping the lateral acceleration within --lateral-accel."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from sumo_crossroads.cli import main
+from sumo_crossroads.control import ActuatorParams, VehicleParams, vehicle_model
+from sumo_crossroads.network import fig1_net_path, load_network
+from sumo_crossroads.planning import plan
+from sumo_crossroads.sim.lanes_along import plan_lane_track
+from sumo_crossroads.sim.speed_profile import MAX_SPEED_MPS, lane_speeds_of, speed_profile
+
+from test_cli_run import _exit_code, _one_error_line
+from test_sim_scenario import PAPER_MAX_ERROR_M, distance_to_polyline, path_samples, read_trajectory
+
+A_LAT = 2.0
+
+
+@pytest.fixture(scope="module")
+def fig1_plan():
+    net = load_network(fig1_net_path())
+    p = plan(net, "r11", "r15")
+    return net, p
+
+
+@pytest.mark.parametrize("model", ["paper", "bicycle"])
+def test_profile_keeps_curvature_sharpness_and_braking_limits(fig1_plan, model):
+    _net, p = fig1_plan
+    accel, decel, set_speed = 1.5, 3.0, 20.0
+    prof = speed_profile(p.path, set_speed, model=model, lateral_accel_mps2=A_LAT, accel_mps2=accel,
+                         decel_mps2=decel)
+    s, v = prof.s, prof.v
+    assert v.max() <= set_speed + 1e-9 and v.min() > 0
+    _s, _x, _y, _th, kappa = p.path.sample(np.diff(s).mean())
+    kappa = np.interp(s, _s, kappa)
+    assert np.all(v ** 2 * np.abs(kappa) <= A_LAT * (1 + 1e-6))
+    phi = vehicle_model(model, VehicleParams()).steering(np.abs(kappa))
+    rate = np.abs(np.diff(phi)) / np.diff(s) * np.minimum(v[1:], v[:-1])  # rad/s driving each interval
+    assert rate.max() <= ActuatorParams().rate_limit_rad_s * 1.01
+    ds = np.diff(s)
+    assert np.all(v[:-1] ** 2 <= v[1:] ** 2 + 2 * decel * ds + 1e-9)  # it can brake into every cap
+    assert np.all(v[1:] ** 2 <= v[:-1] ** 2 + 2 * accel * ds + 1e-9)
+    assert v.max() >= 0.99 * set_speed  # the straights are fast
+    assert prof.driving_time_s < p.path.length / 3.0  # faster than the paper's constant 3 m/s
+
+
+def test_profile_keeps_lane_speed_limits_and_grows_with_the_lateral_budget(fig1_plan):
+    net, p = fig1_plan
+    track = plan_lane_track(p, net, VehicleParams())
+    limits = lane_speeds_of(net.net, track)
+    assert limits and set(limits) <= set(track.lane_ids)
+    prof = speed_profile(p.path, 60.0, lane_track=track, lane_speeds=limits)
+    runs = np.searchsorted(track.s_start, prof.s, side="right") - 1
+    lane_limit = np.array([limits[track.lane_ids[i]] for i in runs])
+    assert np.all(prof.v <= lane_limit + 1e-9)
+    soft = speed_profile(p.path, 60.0, lateral_accel_mps2=1.0)
+    hard = speed_profile(p.path, 60.0, lateral_accel_mps2=4.0)
+    assert np.all(soft.v <= hard.v + 1e-9) and np.any(soft.v < hard.v - 0.1)
+    assert prof.cap(0.0, p.path.length) == pytest.approx(prof.v.min())
+
+
+@pytest.mark.parametrize("speed", [0.0, -1.0, MAX_SPEED_MPS * 1.01, float("nan"), float("inf")])
+def test_profile_refuses_a_set_speed_out_of_range(fig1_plan, speed):
+    with pytest.raises(ValueError, match="speed"):
+        speed_profile(fig1_plan[1].path, speed)
+
+
+def test_run_at_14_mps_keeps_the_lateral_acceleration_and_tracks(tmp_path, capsys):
+    out = tmp_path / "fast"
+    assert main(["run", "r11", "r15", "--speed", "14", "--out", str(out), "--quiet", "--no-figures"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    tr = read_trajectory(out / "trajectory.csv")
+    dtheta = np.remainder(np.diff(tr["theta"]) + np.pi, 2 * np.pi) - np.pi
+    lateral = np.abs(tr["v"][1:] * dtheta / np.diff(tr["t"]))  # v of the step times its yaw rate
+    assert lateral.max() <= A_LAT * 1.05
+    assert m["max_lateral_accel_mps2"] == pytest.approx(lateral.max(), rel=1e-3, abs=1e-3)
+    assert tr["v"].max() > 10.0  # it did drive fast somewhere
+    assert m["reached_destination"] and m["collisions_ego"] == 0
+    p = plan(load_network(fig1_net_path()), "r11", "r15")
+    dist = distance_to_polyline(*path_samples(p), np.column_stack([tr["x"], tr["y"]]))
+    assert dist.max() <= PAPER_MAX_ERROR_M
+    assert 0 < m["max_steering_rate_rad_s"] <= ActuatorParams().rate_limit_rad_s
+
+
+@pytest.mark.parametrize("speed", ["1e9", "0", "-3", "70.5", "nan"])
+def test_run_refuses_a_speed_out_of_range_with_one_error_line(tmp_path, capsys, speed):
+    out = tmp_path / "never"
+    assert _exit_code(["run", "r11", "r15", f"--speed={speed}", "--out", str(out), "--quiet"]) == 2
+    assert "speed" in _one_error_line(capsys)
+    assert not out.exists()
