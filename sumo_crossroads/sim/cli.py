@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 
 from ..control import MODELS, ActuatorParams, MpcParams
@@ -30,10 +31,28 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _add_run_options(p: argparse.ArgumentParser, traffic: int, seed: int) -> None:
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
+    return value
+
+
+def _sumo_args(text: str) -> tuple[str, ...]:
+    try:
+        return tuple(shlex.split(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"cannot split {text!r} into SUMO options: {exc}") from None
+
+
+def _add_run_options(p: argparse.ArgumentParser, traffic: int | None, seed: int) -> None:
     p.add_argument("--traffic", type=_non_negative_int, default=traffic, metavar="N",
                    help="number of background vehicles (randomTrips.py + duarouter, fringe to fringe, "
-                        "departing evenly over --traffic-duration; default %(default)s)")
+                        "departing evenly over --traffic-duration; default 0 with a config or route "
+                        "files, which then come on top of their demand; else %(default)s)")
     p.add_argument("--traffic-duration", type=_positive_float, default=100.0, metavar="S",
                    help="background vehicles depart over the first S seconds (default 100)")
     p.add_argument("--seed", type=int, default=seed,
@@ -65,13 +84,25 @@ def _add_run_options(p: argparse.ArgumentParser, traffic: int, seed: int) -> Non
     p.add_argument("--gui", action="store_true", help="run sumo-gui (over traci) instead of headless libsumo")
     p.add_argument("--traci", action="store_true", help="headless SUMO over a traci socket instead of libsumo")
     p.add_argument("--quiet", action="store_true", help="no progress bar (it is shown only on a terminal anyway)")
+    p.add_argument("--step-length", type=_positive_float, default=None, metavar="S",
+                   help="SUMO's step length, s (default: the MPC's 0.05 s, or the config's); the controller "
+                        "runs its own period within each step")
+    p.add_argument("--depart", type=_non_negative_float, default=None, metavar="T",
+                   help="the ego enters at SUMO time T s (default: at once)")
+    p.add_argument("--depart-pos", type=_non_negative_float, default=None, metavar="M",
+                   help="the ego starts M m along its departure road (default 0)")
+    p.add_argument("--sumo-args", type=_sumo_args, default=(), metavar='"..."',
+                   help='further SUMO options, passed through, e.g. --sumo-args "--begin 10 --end 500"')
 
 
 def _config(args, **overrides) -> RunConfig:
     if args.actuator_mpc and not args.actuator:
         raise ValueError("--actuator-mpc models the steering actuator of --actuator: give both")
+    scenario = getattr(args, "sumocfg", None) or getattr(args, "route_files", None)
+    traffic = args.traffic if args.traffic is not None else (0 if scenario else _DEFAULT_TRAFFIC)
     values = dict(
-        net=args.net, traffic=args.traffic, traffic_duration_s=args.traffic_duration, seed=args.seed,
+        net=args.net, traffic=traffic, step_length_s=args.step_length, depart_s=args.depart,
+        depart_pos_m=args.depart_pos, sumo_args=args.sumo_args, traffic_duration_s=args.traffic_duration, seed=args.seed,
         speed_mps=args.speed, lateral_accel_mps2=args.lateral_accel, model=args.model, backend="traci" if (args.traci or args.gui) else "libsumo",
         gui=args.gui, max_time_s=args.max_time, fcd=args.fcd, figures=not args.no_figures,
         lateral_resolution_m=None if args.no_sublane else args.lateral_resolution,
@@ -81,6 +112,9 @@ def _config(args, **overrides) -> RunConfig:
         values["mpc"] = MpcParams(actuator=ActuatorParams())
     values.update(overrides)
     return RunConfig(**values)
+
+
+_DEFAULT_TRAFFIC = 0  # `run`'s random trips without a scenario of the user's
 
 
 def _summary_row(name: str, r: RunResult) -> str:
@@ -97,15 +131,25 @@ _HEADER = (f"{'run':<16} {'traffic':>7} {'arrived':>8} {'max|e| m':>9} {'rms e m
 
 
 def _cmd_run(args) -> int:
-    cfg = _config(args, origin=args.origin, destination=args.destination,
-                  out_dir=args.out or f"runs/{args.origin}-{args.destination}")
+    if args.take_over is None and (args.origin is None or args.destination is None):
+        raise ValueError("give FROM and TO, or --take-over VEH_ID")
+    if args.take_over is not None and args.origin is not None:
+        raise ValueError("with --take-over the ego drives the vehicle's route: leave out FROM and TO")
+    if args.take_over is not None and args.depart is not None:
+        raise ValueError("with --take-over the ego departs at the vehicle's time: leave out --depart")
+    name = f"{args.origin}-{args.destination}" if args.take_over is None else f"take-over-{args.take_over}"
+    ends = {} if args.take_over is not None else dict(origin=args.origin, destination=args.destination)
+    cfg = _config(args, **ends, out_dir=args.out or f"runs/{name}", sumocfg=args.sumocfg,
+                  route_files=tuple(args.route_files or ()), additional_files=tuple(args.additional_files or ()),
+                  take_over=args.take_over)
     try:
         result = run_scenario(cfg, progress=False if args.quiet else None)
     except KeyboardInterrupt as exc:
         print(f"interrupted: SUMO closed, outputs so far in {cfg.out_dir}", file=sys.stderr)
         return exit_status(exc)
     print(_HEADER)
-    print(_summary_row(f"{args.origin}->{args.destination}", result))
+    m = result.metrics
+    print(_summary_row(f"{m['origin']}->{m['destination']}", result))
     print(f"outputs: {result.out_dir}")
     m = result.metrics
     if not m["reached_destination"] and m.get("stuck"):
@@ -115,7 +159,7 @@ def _cmd_run(args) -> int:
               file=sys.stderr)
         return 1
     if not m["reached_destination"]:
-        print(f"error: the ego did not reach {args.destination} within {cfg.max_time_s or 'the'} "
+        print(f"error: the ego did not reach {m['destination']} within {cfg.max_time_s or 'the'} "
               f"simulated time (progress {m.get('ego_progress_m', 0.0):.1f} of {m['path_length_m']:.1f} m)",
               file=sys.stderr)
         return 1
@@ -153,14 +197,26 @@ def register(subparsers) -> None:
             "Plan the route (Dijkstra) and the continuous-curvature path from road FROM to road TO, "
             "start SUMO (headless libsumo by default), add seeded background traffic, and drive the "
             "ego with the MPC, placing it every step with moveToXY. Writes metrics.json, "
-            "trajectory.csv, plan.json, fcd.xml, collisions.xml, background.rou.xml, sumo.log and "
-            "PNG figures into --out. Exit status: 0 when the ego arrived without a collision, 1 when "
+            "trajectory.csv, plan.json, fcd.xml, collisions.xml, tripinfo.xml, statistics.xml, ssm.xml "
+            "(SUMO's SSM device on the ego), background.rou.xml, sumo.log and PNG figures into --out. Exit status: 0 when the ego arrived without a collision, 1 when "
             "it did not arrive in time or collided, 2 on bad input or a SUMO error, 130 on Ctrl-C (SIGINT), 143 on SIGTERM."))
-    run.add_argument("origin", metavar="FROM", help="departure road (edge id, e.g. r11)")
-    run.add_argument("destination", metavar="TO", help="destination road (edge id, e.g. r15)")
-    run.add_argument("--net", default=None, metavar="NET", help="SUMO .net.xml (default: the bundled Fig. 1 network)")
+    run.add_argument("origin", metavar="FROM", nargs="?", help="departure road (edge id, e.g. r11)")
+    run.add_argument("destination", metavar="TO", nargs="?", help="destination road (edge id, e.g. r15)")
+    run.add_argument("-n", "--net", default=None, metavar="NET",
+                     help="SUMO .net.xml (default: the config's, else the bundled Fig. 1 network)")
+    run.add_argument("-c", "--sumocfg", default=None, metavar="FILE",
+                     help="a SUMO configuration: its net, routes, additional files, begin, end, step length and "
+                          "other options (paths relative to the file)")
+    run.add_argument("-r", "--route-files", action="append", metavar="FILE",
+                     help="your own demand: a SUMO route file, added to the config's (may be repeated)")
+    run.add_argument("-a", "--additional-files", action="append", metavar="FILE",
+                     help="a SUMO additional file (detectors, lights, vTypes...), added to the config's "
+                          "(may be repeated)")
+    run.add_argument("--take-over", default=None, metavar="VEH_ID",
+                     help="the ego replaces vehicle VEH_ID of the route files: its route and depart time "
+                          "(the vehicle is not inserted); FROM and TO are then not given")
     run.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/FROM-TO)")
-    _add_run_options(run, traffic=0, seed=42)
+    _add_run_options(run, traffic=None, seed=42)
     run.set_defaults(func=_cmd_run)
 
     demo = subparsers.add_parser(

@@ -89,7 +89,8 @@ class EgoVehicle:
 
     `speed_profile` (a sim.speed_profile.SpeedProfile of the driver's path), when given, caps the
     speed along the path (the safety layer lowers it further for traffic); the ego departs at its
-    speed at s = 0 unless `depart_speed` says otherwise."""
+    speed at s = 0 unless `depart_speed` says otherwise. `ssm` gives the ego SUMO's SSM device
+    (start SUMO with --device.ssm.file to say where it writes)."""
 
     def __init__(
         self,
@@ -108,6 +109,7 @@ class EgoVehicle:
         depart_pos: float | None = None,
         stuck_after_s: float | None = 120.0,
         speed_profile=None,
+        ssm: bool = False,
     ):
         self.sim = sim
         self.veh_id = veh_id
@@ -146,7 +148,7 @@ class EgoVehicle:
         try:
             self.t_requested = float(sim.simulation.getTime())
             self._check_route()
-            self._add(type_id, color, depart_lane, depart_pos)
+            self._add(type_id, color, depart_lane, depart_pos, ssm)
         except self._errors as exc:
             raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
         self.t_departed = math.nan
@@ -209,7 +211,7 @@ class EgoVehicle:
         pos = float(pos) if depart_pos is None else float(depart_pos)
         return lane, min(max(pos, 0.0), max(length - 0.1, 0.0))
 
-    def _add(self, type_id: str, color, depart_lane: int | None, depart_pos: float | None) -> None:
+    def _add(self, type_id: str, color, depart_lane: int | None, depart_pos: float | None, ssm: bool = False) -> None:
         sim, body, p = self.sim, self.body, self.params
         if type_id not in sim.vehicletype.getIDList():
             sim.vehicletype.copy("DEFAULT_VEHTYPE", type_id)
@@ -223,6 +225,8 @@ class EgoVehicle:
             # SUMO measures moveToXY steps along its lanes, which is longer where a path cuts a corner)
             sim.vehicletype.setColor(type_id, color)
             sim.vehicletype.setParameter(type_id, FCD_DEVICE_PARAM, "true")
+        if ssm:  # SUMO's SSM device (TTC, DRAC, PET) for the vehicles of this type
+            sim.vehicletype.setParameter(type_id, "has.ssm.device", "true")
         route_id = f"{self.veh_id}__route"
         sim.route.add(route_id, list(self.route_edges))
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)

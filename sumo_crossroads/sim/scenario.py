@@ -25,18 +25,21 @@ from ..control import MODELS, ActuatorParams, MpcParams, VehicleParams, vehicle_
 from ..errors import CrossroadsError, OutputError, SimulationError
 from ..fileio import TEMP_PREFIX, DirLock, check_output_target, write_atomic
 from ..network import RoadNetwork, fig1_net_path, load_network
-from ..planning import Plan, PlannerParams, plan
+from ..network.routing import Route
+from ..planning import Plan, PlannerParams, plan, plan_route
 from ..signals import received
 from .driver import MpcDriver
 from .ego import EgoVehicle
 from .lanes_along import LaneTrack, plan_lane_track
 from .safety import SpeedParams
 from .speed_profile import DEFAULT_LATERAL_ACCEL_MPS2, SpeedProfile, check_set_speed, plan_speed_profile
-from .sumo import (COLLISION_FILE, FCD_FILE, SUMO_LOG_FILE, close_sumo, resync, start_sumo, sumo_command,
-                   traci_errors)
+from .demand import DemandVehicle, find_vehicle, write_without
+from .sumo import (COLLISION_FILE, FCD_FILE, SSM_FILE, STATISTICS_FILE, SUMO_LOG_FILE, TRIPINFO_FILE, SumoConfig,
+                   close_sumo, read_sumocfg, resync, start_sumo, sumo_command, traci_errors)
 from .traffic import BACKGROUND_FILE, background_traffic
 
 EGO_ID = "ego"
+DEMAND_FILE = "demand.rou.xml"  # the route file of a taken-over vehicle, without it
 OPTIONAL = {"optional": True}  # RunMetrics field metadata: None means "not measured in this run"
 TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "phi", "v", "s", "x_ref", "y_ref", "theta_ref",
                       "kappa_ref", "lateral_error")
@@ -44,8 +47,15 @@ TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "phi", "v", "s", "x_ref", "y_ref",
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything a run depends on. `net` None is the bundled Fig. 1 network; `max_time_s` None
-    allows 3x the time the path takes at its speed profile plus 120 s. `speed_mps` is the set
+    """Everything a run depends on. `net` None is the bundled Fig. 1 network (or the net of
+    `sumocfg`, a SUMO configuration whose options SUMO reads: routes, additional files, begin,
+    end, step length...); `route_files` and `additional_files` are added to the config's.
+    `depart_s`: the ego enters at this SUMO time (None: at once); `depart_pos_m`: where on the
+    origin road it starts. `take_over`: the ego replaces that vehicle of the route files (its
+    route and depart time; the vehicle is not inserted; origin and destination are then its
+    route's). `step_length_s` None: the MPC's period, or the config's step length (SUMO's
+    default 1 s) with a config. `max_time_s` None allows 3x the time the path takes at its speed
+    profile plus 120 s, from the ego's departure. `speed_mps` is the set
     speed (0 < v <= 70 m/s), the most the speed profile allows anywhere; the profile keeps the
     lateral acceleration within `lateral_accel_mps2`."""
 
@@ -67,6 +77,12 @@ class RunConfig:
     sumo_args: tuple[str, ...] = ()
     figures: bool = True
     step_length_s: float | None = None
+    sumocfg: str | None = None
+    route_files: tuple[str, ...] = ()
+    additional_files: tuple[str, ...] = ()
+    depart_s: float | None = None
+    depart_pos_m: float | None = None
+    take_over: str | None = None
     planner: PlannerParams = field(default_factory=PlannerParams)
     mpc: MpcParams = field(default_factory=MpcParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
@@ -90,6 +106,15 @@ class RunConfig:
         if self.step_length_s is not None and not (isinstance(self.step_length_s, (int, float))
                                                    and math.isfinite(self.step_length_s) and 0 < self.step_length_s <= 10):
             raise ValueError(f"step length must be a number of seconds in (0, 10], got {self.step_length_s!r}")
+        for name in ("route_files", "additional_files", "sumo_args"):
+            object.__setattr__(self, name, tuple(str(f) for f in getattr(self, name)))
+        for name in ("depart_s", "depart_pos_m"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name.removesuffix('_s').removesuffix('_m').replace('_', ' ')} must be a number "
+                                 f">= 0, got {value!r}")
+        if self.take_over is not None and self.depart_s is not None:
+            raise ValueError("take_over departs at the vehicle's own time: give take_over or depart, not both")
         if not (math.isfinite(self.traffic_duration_s) and self.traffic_duration_s > 0):
             raise ValueError(f"traffic duration must be positive, got {self.traffic_duration_s!r}")
         if self.planner.kappa_max != self.vehicle.kappa_max:
@@ -102,8 +127,20 @@ class RunConfig:
         return d
 
     @property
+    def sumo_config(self) -> SumoConfig | None:
+        """The SumoConfig of `sumocfg` (None without one); SimulationError when it cannot be read."""
+        return read_sumocfg(self.sumocfg) if self.sumocfg is not None else None
+
+    @property
     def net_path(self) -> Path:
-        return Path(self.net) if self.net is not None else Path(fig1_net_path())
+        if self.net is not None:
+            return Path(self.net)
+        if self.sumocfg is not None:
+            net = self.sumo_config.net
+            if net is None:
+                raise SimulationError(f"SUMO configuration {self.sumocfg} names no net-file: give the net too")
+            return net
+        return Path(fig1_net_path())
 
 
 @dataclass(frozen=True)
@@ -131,6 +168,11 @@ class RunMetrics:
     ego_collisions: list[dict]
     failed_solves: int
     parameters: dict
+    # SUMO's SSM device on the ego (ssm.xml): the extremes over its conflicts, null without any
+    ssm_conflicts: int = 0
+    min_ttc_s: float | None = None
+    max_drac_mps2: float | None = None
+    min_pet_s: float | None = None
     # SUMO's step length and the controller's period within it (k periods of T' per step)
     step_length_s: float | None = field(default=None, metadata=OPTIONAL)
     controller_period_s: float | None = field(default=None, metadata=OPTIONAL)
@@ -221,10 +263,14 @@ def _write_json(file: Path, data) -> None:
 # What a run writes into its directory: removed once the new run has started, so that no file of
 # an earlier run in the same directory passes for this run's.
 RUN_OUTPUTS = ("metrics.json", "trajectory.csv", "plan.json", "fcd.xml", "collisions.xml", "sumo.log",
-               "background.rou.xml", "fig11_paths.png", "fig12_lateral_error.png", "fig13_heading.png",
+               "background.rou.xml", TRIPINFO_FILE, STATISTICS_FILE, SSM_FILE, DEMAND_FILE, "fig11_paths.png", "fig12_lateral_error.png", "fig13_heading.png",
                "fig14_curvature.png", "map_driven.png")
 # What SUMO and the traffic generator write into the staging folder before the run has started.
-STAGED_OUTPUTS = (FCD_FILE, COLLISION_FILE, SUMO_LOG_FILE, BACKGROUND_FILE)
+STAGED_OUTPUTS = (FCD_FILE, COLLISION_FILE, SUMO_LOG_FILE, BACKGROUND_FILE, TRIPINFO_FILE, STATISTICS_FILE,
+                  DEMAND_FILE)
+# What SUMO creates only later (the SSM device's file, when the ego gets its device): moved from the
+# staging folder once SUMO is closed.
+LATE_OUTPUTS = (SSM_FILE,)
 
 
 def _check_output_targets(out_dir: Path) -> None:
@@ -266,6 +312,33 @@ def read_collisions(file: Path, ego_id: str = EGO_ID) -> tuple[int, int, list[di
     rows = [c.attrib for c in root.iter("collision")]
     ego_rows = [r for r in rows if ego_id in (r.get("collider"), r.get("victim"))]
     return len(rows), len(ego_rows), ego_rows
+
+
+def read_ssm(file: Path) -> dict:
+    """From the SSM device's output: the number of conflicts and the least TTC, greatest DRAC and
+    least PET over them (None where SUMO recorded none; a measure SUMO could not compute is NA)."""
+    out = {"ssm_conflicts": 0, "min_ttc_s": None, "max_drac_mps2": None, "min_pet_s": None}
+    if not file.exists() or file.stat().st_size == 0:
+        return out
+    try:
+        root = ET.parse(file).getroot()
+    except ET.ParseError as exc:
+        raise OutputError(f"SUMO's SSM output {file} cannot be read: {exc}") from None
+    values: dict[str, list[float]] = {"minTTC": [], "maxDRAC": [], "PET": []}
+    for conflict in root.iter("conflict"):
+        out["ssm_conflicts"] += 1
+        for tag, found in values.items():
+            for el in conflict.iter(tag):
+                try:
+                    value = float(el.get("value", "NA"))
+                except ValueError:
+                    continue
+                if math.isfinite(value):
+                    found.append(value)
+    out["min_ttc_s"] = min(values["minTTC"], default=None)
+    out["max_drac_mps2"] = max(values["maxDRAC"], default=None)
+    out["min_pet_s"] = min(values["PET"], default=None)
+    return out
 
 
 def _trajectory_columns(ego: EgoVehicle, driver: MpcDriver, p: Plan, model) -> dict:
@@ -409,9 +482,32 @@ class StartedRun:
     wall_sumo_start_s: float
     wall_started: float  # perf_counter once SUMO is up
     lock: DirLock | None = None  # held until `release`
+    depart_s: float | None = None  # SUMO time the ego is added at (None: at once)
+    taken_over: DemandVehicle | None = None
+    stage: str | None = None  # the staging folder, kept until SUMO is closed (LATE_OUTPUTS)
+
+    def collect_late_outputs(self) -> None:
+        """Move SUMO's late outputs from the staging folder into the run directory and remove the
+        folder (once SUMO is closed)."""
+        if self.stage is None:
+            return
+        try:
+            for name in LATE_OUTPUTS:
+                staged = os.path.join(self.stage, name)
+                if os.path.exists(staged):
+                    try:
+                        os.replace(staged, check_output_target(self.out_dir / name))
+                    except OSError as exc:
+                        raise OutputError(f"cannot write {self.out_dir / name}: {exc.strerror or exc}") from None
+        finally:
+            shutil.rmtree(self.stage, ignore_errors=True)
+            self.stage = None
 
     def release(self) -> None:
         """End the run's hold on its directory (after drive_run closed SUMO)."""
+        if self.stage is not None:
+            shutil.rmtree(self.stage, ignore_errors=True)
+            self.stage = None
         if self.lock is not None:
             self.lock.release()
             self.lock = None
@@ -446,10 +542,14 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     refusal, a KeyboardInterrupt) leaves the directory as it was. Release the lock with
     `StartedRun.release` once the run is over."""
     wall0 = time.perf_counter()
+    sumo_config = config.sumo_config
     net_path = config.net_path
     if network is None:
         network = load_network(net_path)
-    p = plan(network, config.origin, config.destination, config.planner)
+    user_routes = [*(sumo_config.route_files if sumo_config else ()), *(Path(f) for f in config.route_files)]
+    additional = [*(sumo_config.additional_files if sumo_config else ()), *(Path(f) for f in config.additional_files)]
+    taken = find_vehicle(user_routes, config.take_over) if config.take_over is not None else None
+    p = _plan_ego(config, network, taken)
     driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, p.lane_changes)
     track = plan_lane_track(p, network, config.vehicle)
     profile = run_speed_profile(config, p, network, track)
@@ -475,14 +575,20 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
             stage = tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}run-", dir=out_dir)
         except OSError as exc:
             raise SimulationError(f"cannot write into {out_dir}: {exc.strerror or exc}") from None
-        routes = []
+        routes = list(user_routes)
+        if taken is not None:  # its route file without it
+            write_without(taken.file, taken.veh_id, os.path.join(stage, DEMAND_FILE))
+            routes[routes.index(taken.file)] = Path(stage) / DEMAND_FILE
         if config.traffic > 0:
             routes.append(background_traffic(net_path, stage, config.traffic, seed=config.seed,
                                              duration_s=config.traffic_duration_s, sumo_net=network.net))
-        step_length = config.step_length_s if config.step_length_s is not None else config.mpc.sampling_period_s
+        step_length = config.step_length_s
+        if step_length is None and sumo_config is None:
+            step_length = config.mpc.sampling_period_s
         cmd = sumo_command(net_path, stage, step_length=step_length, seed=config.seed,
                            routes=routes, gui=config.gui, fcd=config.fcd,
-                           lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args)
+                           lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args,
+                           config=sumo_config.file if sumo_config else None, additional=additional, trips=True)
         wall_start = time.perf_counter()
         sim = start_sumo(cmd, backend=config.backend)
     except BaseException:
@@ -493,7 +599,8 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
         raise
     wall_started = time.perf_counter()
     run = StartedRun(config, network, p, driver, track, profile, out_dir, sim, max_time, wall0,
-                     wall_started - wall_start, wall_started, lock)
+                     wall_started - wall_start, wall_started, lock,
+                     taken.depart_s if taken is not None else config.depart_s, taken, stage)
     try:  # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
         _remove_outputs_of_earlier_runs(out_dir)
         for name in STAGED_OUTPUTS:
@@ -503,14 +610,35 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
                     os.replace(staged, out_dir / name)
                 except OSError as exc:
                     raise OutputError(f"cannot write {out_dir / name}: {exc.strerror or exc}") from None
-        shutil.rmtree(stage, ignore_errors=True)
         _write_json(out_dir / "plan.json", p.to_json_dict(network))
     except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
         close_sumo(sim)
         run.release()
         raise
     return run
+
+
+def _plan_ego(config: RunConfig, network: RoadNetwork, taken: DemandVehicle | None) -> Plan:
+    """The ego's plan: from origin to destination, or along the route of the vehicle it takes
+    over (the shortest route between its ends when that route is a trip or cannot be planned)."""
+    if taken is None:
+        return plan(network, config.origin, config.destination, config.planner, depart_pos=config.depart_pos_m)
+    roads = {network.road(r).edge_id: r for r in network.graph.nodes}
+    unknown = [e for e in (taken.edges[0], taken.edges[-1]) if e not in roads]
+    if unknown:
+        raise SimulationError(f"vehicle {taken.veh_id} to take over starts or ends on {unknown[0]}, "
+                              "which is not a road the ego can drive")
+    if taken.full and all(e in roads for e in taken.edges):
+        names = [roads[e] for e in taken.edges]
+        graph = network.graph
+        if all(graph.has_edge(a, b) for a, b in zip(names, names[1:])):
+            arcs = [graph[a][b] for a, b in zip(names, names[1:])]
+            route = Route(tuple(names), tuple(a["direction"] for a in arcs), float(sum(a["weight"] for a in arcs)))
+            try:
+                return plan_route(network, route, config.planner, depart_pos=config.depart_pos_m)
+            except CrossroadsError:
+                pass  # its route has a turn the ego cannot plan: the planner's own choice below
+    return plan(network, roads[taken.edges[0]], roads[taken.edges[-1]], config.planner, depart_pos=config.depart_pos_m)
 
 
 def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
@@ -522,11 +650,17 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
     try:
         errors = traci_errors(sim)
         try:
+            t = sim.simulation.getTime()
+            if run.depart_s is not None:  # SUMO and the user's demand run on until the ego's time
+                while t < run.depart_s - 1e-6:  # added at its time, SUMO inserts it in the next step
+                    sim.simulationStep()
+                    out.steps += 1
+                    t = sim.simulation.getTime()
             out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,
                                  speed=SpeedParams(set_speed_mps=config.speed_mps),
-                                 lane_track=run.lane_track, speed_profile=run.profile)
-            t = sim.simulation.getTime()
-            while t < run.max_time_s:
+                                 lane_track=run.lane_track, speed_profile=run.profile, ssm=True)
+            t_end = t + run.max_time_s
+            while t < t_end:
                 sim.simulationStep()
                 out.steps += 1
                 if not out.ego.step():
@@ -547,6 +681,10 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
             out.interrupted, out.interrupt = True, exc
         close_sumo(sim)  # a signal during it is delivered at its end at the latest
         bar.close()
+        try:
+            run.collect_late_outputs()
+        except OutputError as exc:
+            out.error = out.error or SimulationError(str(exc))
     out.wall_loop_s = time.perf_counter() - run.wall_started
     return out
 
@@ -585,8 +723,8 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
         reached_destination=bool(ego is not None and ego.arrived),
         interrupted=drive.interrupted,
         error=None if drive.error is None else str(drive.error),
-        origin=config.origin,
-        destination=config.destination,
+        origin=p.route.roads[0],
+        destination=p.route.roads[-1],
         route=list(p.route.roads),
         path_length_m=p.path.length,
         steps=drive.steps,
@@ -600,6 +738,7 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
         ego_collisions=ego_rows,
         failed_solves=run.driver.controller.failed_solves,
         parameters=config.to_json_dict(),
+        **read_ssm(run.out_dir / SSM_FILE),
         **tracking,
     )
     return metrics, cols
@@ -614,6 +753,9 @@ def write_outputs(run: StartedRun, metrics: RunMetrics, cols: dict | None, figur
     _check_sumo_output(run.out_dir / COLLISION_FILE, "</collisions>")
     if run.config.fcd != "none":
         _check_sumo_output(run.out_dir / FCD_FILE, "</fcd-export>")
+    _check_sumo_output(run.out_dir / TRIPINFO_FILE, "</tripinfos>")
+    if (run.out_dir / SSM_FILE).exists():
+        _check_sumo_output(run.out_dir / SSM_FILE, "</SSMLog>")
     if cols is not None and cols["t"].size:
         _write_trajectory(run.out_dir / "trajectory.csv", cols)
         if run.config.figures and figures:

@@ -16,15 +16,23 @@ import time
 import xml.parsers.expat
 from collections.abc import Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
+from xml.sax import SAXException
 
 import sumolib
+import sumolib.options
 
 from ..errors import SimulationError
 
 FCD_FILE = "fcd.xml"
 COLLISION_FILE = "collisions.xml"
 SUMO_LOG_FILE = "sumo.log"
+TRIPINFO_FILE = "tripinfo.xml"
+STATISTICS_FILE = "statistics.xml"
+SSM_FILE = "ssm.xml"
+# SSM device measures and thresholds (SUMO's defaults: TTC 3 s, DRAC 3 m/s^2, PET 2 s)
+SSM_MEASURES = "TTC DRAC PET"
 FCD_MODES = ("ego", "all", "none")
 # vType parameter that gives a vehicle the fcd device when --device.fcd.probability is 0.
 FCD_DEVICE_PARAM = "has.fcd.device"
@@ -62,17 +70,65 @@ def comma_free_path(path: str | os.PathLike) -> str:
     return alias
 
 
+@dataclass(frozen=True)
+class SumoConfig:
+    """What sumo_crossroads needs of a SUMO configuration file (.sumocfg), paths made absolute
+    (relative to the file, as SUMO reads them); SUMO itself reads the file's other options."""
+
+    file: Path
+    net: Path | None
+    route_files: tuple[Path, ...]
+    additional_files: tuple[Path, ...]
+    step_length_s: float | None
+    begin_s: float
+
+
+_CONFIG_NAMES = {"n": "net-file", "r": "route-files", "a": "additional-files", "b": "begin"}
+
+
+def read_sumocfg(path: str | os.PathLike) -> SumoConfig:
+    """The SumoConfig of a .sumocfg (read with sumolib); SimulationError when it cannot be read."""
+    file = Path(path)
+    if not file.is_file():
+        raise SimulationError(f"SUMO configuration {file} does not exist")
+    try:
+        options = sumolib.options.readOptions(str(file))
+    except (SAXException, OSError, ValueError) as exc:
+        raise SimulationError(f"SUMO configuration {file} cannot be read: {exc}") from None
+    values = {_CONFIG_NAMES.get(o.name, o.name): o.value for o in options}
+    base = file.absolute().parent
+
+    def files(name: str) -> tuple[Path, ...]:
+        return tuple(base / f.strip() for f in values.get(name, "").split(",") if f.strip())
+
+    def number(name: str) -> float | None:
+        text = values.get(name)
+        if text is None:
+            return None
+        try:
+            return float(sumolib.miscutils.parseTime(text))
+        except ValueError:
+            raise SimulationError(f"SUMO configuration {file}: {name} {text!r} is not a time") from None
+
+    nets = files("net-file")
+    return SumoConfig(file.absolute(), nets[0] if nets else None, files("route-files"), files("additional-files"),
+                      number("step-length"), number("begin") or 0.0)
+
+
 def sumo_command(
     net: str | os.PathLike,
     run_dir: str | os.PathLike,
     *,
-    step_length: float = 0.05,
+    step_length: float | None = 0.05,
     seed: int = 42,
     routes: Sequence[str | os.PathLike] = (),
     gui: bool = False,
     fcd: str = "ego",
     lateral_resolution: float | None = 0.8,
     extra: Sequence[str] = (),
+    config: str | os.PathLike | None = None,
+    additional: Sequence[str | os.PathLike] = (),
+    trips: bool = False,
 ) -> list[str]:
     """SUMO's command line for a co-simulation writing its outputs into `run_dir`.
 
@@ -83,18 +139,26 @@ def sumo_command(
     their bodies cover, so background traffic sees the ego while it straddles two lanes in a
     lane change or swings its front out of a tight turn (without it, measured on Fig. 1 with 150
     vehicles, 2 of 11 seeds had a background vehicle drive into the ego; with 0.8 m, 0 of 20).
-    None keeps SUMO's plain lane model (faster)."""
-    if not step_length > 0:
+    None keeps SUMO's plain lane model (faster).
+
+    `config` (a .sumocfg) gives SUMO the rest of its options (begin, end, ...; `step_length` None
+    takes the config's or SUMO's default); `routes` and `additional` replace the config's lists,
+    so pass the config's files with them (SumoConfig) to append. `trips` writes tripinfo.xml,
+    statistics.xml and the SSM device's ssm.xml (for the vehicles that have the device)."""
+    if step_length is not None and not step_length > 0:
         raise ValueError(f"step length must be positive, got {step_length}")
     if fcd not in FCD_MODES:
         raise ValueError(f"fcd must be one of {', '.join(FCD_MODES)}, got {fcd!r}")
     if lateral_resolution is not None and not lateral_resolution > 0:
         raise ValueError(f"lateral resolution must be positive (m) or None, got {lateral_resolution!r}")
     run_dir = Path(comma_free_path(run_dir))  # SUMO splits output paths at commas too
-    cmd = [
-        sumolib.checkBinary("sumo-gui" if gui else "sumo"),
-        "--net-file", comma_free_path(net),
-        "--step-length", repr(float(step_length)),
+    cmd = [sumolib.checkBinary("sumo-gui" if gui else "sumo")]
+    if config is not None:
+        cmd += ["--configuration-file", comma_free_path(config)]
+    cmd += ["--net-file", comma_free_path(net)]
+    if step_length is not None:
+        cmd += ["--step-length", repr(float(step_length))]
+    cmd += [
         "--seed", str(int(seed)),
         "--time-to-teleport", "-1",
         "--collision.action", "warn",
@@ -109,6 +173,13 @@ def sumo_command(
         cmd += ["--lateral-resolution", repr(float(lateral_resolution))]
     if routes:
         cmd += ["--route-files", ",".join(comma_free_path(r) for r in routes)]
+    if additional:
+        cmd += ["--additional-files", ",".join(comma_free_path(a) for a in additional)]
+    if trips:
+        cmd += ["--tripinfo-output", str(run_dir / TRIPINFO_FILE),
+                "--statistic-output", str(run_dir / STATISTICS_FILE),
+                "--device.ssm.file", str(run_dir / SSM_FILE),
+                "--device.ssm.measures", SSM_MEASURES]
     if fcd != "none":
         cmd += ["--fcd-output", str(run_dir / FCD_FILE)]
     if fcd == "ego":
@@ -130,7 +201,8 @@ def _option_files(cmd: Sequence[str], *names: str, split: bool = True) -> list[s
 def _check_inputs(cmd: Sequence[str]) -> None:
     """SUMO crashes (segfault, taking libsumo's process with it) on a malformed XML input: check
     that the net and route files exist and are well-formed XML before starting it."""
-    for name in _option_files(cmd, "-n", "--net-file", "-r", "--route-files", "-a", "--additional-files"):
+    for name in _option_files(cmd, "-c", "--configuration-file", "-n", "--net-file", "-r", "--route-files", "-a",
+                              "--additional-files"):
         parser = xml.parsers.expat.ParserCreate()
         try:
             with open(name, "rb") as fh:
@@ -139,7 +211,8 @@ def _check_inputs(cmd: Sequence[str]) -> None:
             raise SimulationError(f"SUMO cannot read {name}: {exc.strerror or exc}") from None
         except xml.parsers.expat.ExpatError as exc:
             raise SimulationError(f"SUMO input {name} is not well-formed XML: {exc}") from None
-    for name in _option_files(cmd, "--fcd-output", "--collision-output", "--error-log", split=False):
+    for name in _option_files(cmd, "--fcd-output", "--collision-output", "--error-log", "--tripinfo-output",
+                              "--statistic-output", "--device.ssm.file", split=False):
         folder = os.path.dirname(os.path.abspath(name))
         if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
             raise SimulationError(f"SUMO output folder {folder} does not exist or is not writable")

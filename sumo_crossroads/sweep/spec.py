@@ -25,6 +25,7 @@ from ..network import RoadNetwork, fig1_net_path, load_network
 from ..planning import plan
 from ..sim import cli as run_cli
 from ..sim.scenario import RunConfig, RunMetrics
+from ..sim.sumo import read_sumocfg
 
 SPEC_TABLES = ("defaults", "scenario", "matrix", "criteria")
 SCENARIO_KEYS = ("name", "net", "sumocfg", "routes")
@@ -285,8 +286,6 @@ def _scenario(table, k: int, base: Path) -> Scenario:
         raise SpecError(f"{where}: name must be letters, digits, '.', '_' or '-' (got {_toml(name)})")
     options = _options({key: v for key, v in table.items() if key not in SCENARIO_KEYS}, where)
     if "sumocfg" in table:
-        if "sumocfg" not in {f.name for f in fields(RunConfig)}:
-            raise SpecError(f"{where}: sumocfg scenarios need run -c support (not in this version); use net")
         if "net" in table:
             raise SpecError(f"{where}: give net or sumocfg, not both")
     net = table.get("net", "fig1")
@@ -294,12 +293,18 @@ def _scenario(table, k: int, base: Path) -> Scenario:
         raise SpecError(f"{where}: net must be \"fig1\" or a .net.xml path")
     net_path = None if net == "fig1" else _existing(base / net, where, "net")
     sumocfg = _existing(base / table["sumocfg"], where, "sumocfg") if "sumocfg" in table else None
-    network = None
-    if sumocfg is None:
-        try:
+    try:
+        if sumocfg is None:
             network = load_network(net_path)
-        except CrossroadsError as exc:
-            raise SpecError(f"{where}: {exc}") from None
+        else:  # the config's net, its paths relative to the config file
+            cfg_net = read_sumocfg(sumocfg).net
+            if cfg_net is None:
+                raise SpecError(f"{where}: sumocfg {sumocfg} names no net-file")
+            network = load_network(cfg_net)
+    except SpecError:
+        raise
+    except CrossroadsError as exc:
+        raise SpecError(f"{where}: {exc}") from None
     routes = _routes(table.get("routes"), network, where)
     digest_file = Path(sumocfg or net_path or fig1_net_path())
     digest = hashlib.sha256(digest_file.read_bytes()).hexdigest()[:16]
