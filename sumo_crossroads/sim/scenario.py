@@ -26,18 +26,22 @@ from ..control import MODELS, ActuatorParams, MpcParams, VehicleParams, vehicle_
 from ..errors import CrossroadsError, OutputError, SimulationError
 from ..fileio import TEMP_PREFIX, DirLock, check_output_target, write_atomic
 from ..network import RoadNetwork, fig1_net_path, load_network
-from ..planning import Plan, PlannerParams, plan
+from ..network.routing import Route
+from ..planning import Plan, PlannerParams, plan, plan_route
 from ..signals import interrupt, received
 from .driver import MpcDriver
 from .ego import EgoVehicle
-from .lanes_along import plan_lane_track
+from .lanes_along import LaneTrack, plan_lane_track
 from .safety import SpeedParams
-from .sumo import (COLLISION_FILE, FCD_FILE, SUMO_LOG_FILE, close_sumo, resync, start_sumo, sumo_command,
-                   traci_errors)
+from .speed_profile import DEFAULT_LATERAL_ACCEL_MPS2, SpeedProfile, check_set_speed, plan_speed_profile
+from .demand import DemandVehicle, find_vehicle, write_without
+from .sumo import (COLLISION_FILE, FCD_FILE, SSM_FILE, STATISTICS_FILE, SUMO_LOG_FILE, TRIPINFO_FILE, SumoConfig,
+                   close_sumo, read_sumocfg, resync, start_sumo, sumo_command, traci_errors)
 from .traffic import BACKGROUND_FILE, background_traffic
 
 EGO_ID = "ego"
 _OSQP_SIGINT = int(osqp.SolverStatus.OSQP_SIGINT)
+DEMAND_FILE = "demand.rou.xml"  # the route file of a taken-over vehicle, without it
 OPTIONAL = {"optional": True}  # RunMetrics field metadata: None means "not measured in this run"
 TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "phi", "v", "s", "x_ref", "y_ref", "theta_ref",
                       "kappa_ref", "lateral_error")
@@ -45,8 +49,17 @@ TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "phi", "v", "s", "x_ref", "y_ref",
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything a run depends on. `net` None is the bundled Fig. 1 network; `max_time_s` None
-    allows 3x the time the path takes at the set speed plus 120 s."""
+    """Everything a run depends on. `net` None is the bundled Fig. 1 network (or the net of
+    `sumocfg`, a SUMO configuration whose options SUMO reads: routes, additional files, begin,
+    end, step length...); `route_files` and `additional_files` are added to the config's.
+    `depart_s`: the ego enters at this SUMO time (None: at once); `depart_pos_m`: where on the
+    origin road it starts. `take_over`: the ego replaces that vehicle of the route files (its
+    route and depart time; the vehicle is not inserted; origin and destination are then its
+    route's). `step_length_s` None: the MPC's period, or the config's step length (SUMO's
+    default 1 s) with a config. `max_time_s` None allows 3x the time the path takes at its speed
+    profile plus 120 s, from the ego's departure. `speed_mps` is the set
+    speed (0 < v <= 70 m/s), the most the speed profile allows anywhere; the profile keeps the
+    lateral acceleration within `lateral_accel_mps2`."""
 
     origin: str = "r11"
     destination: str = "r15"
@@ -56,6 +69,7 @@ class RunConfig:
     traffic_duration_s: float = 100.0
     seed: int = 42
     speed_mps: float = 3.0
+    lateral_accel_mps2: float = DEFAULT_LATERAL_ACCEL_MPS2
     model: str = "paper"
     backend: str = "libsumo"
     gui: bool = False
@@ -64,6 +78,13 @@ class RunConfig:
     lateral_resolution_m: float | None = 0.8
     sumo_args: tuple[str, ...] = ()
     figures: bool = True
+    step_length_s: float | None = None
+    sumocfg: str | None = None
+    route_files: tuple[str, ...] = ()
+    additional_files: tuple[str, ...] = ()
+    depart_s: float | None = None
+    depart_pos_m: float | None = None
+    take_over: str | None = None
     planner: PlannerParams = field(default_factory=PlannerParams)
     mpc: MpcParams = field(default_factory=MpcParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
@@ -72,8 +93,10 @@ class RunConfig:
     def __post_init__(self) -> None:
         if isinstance(self.traffic, bool) or not isinstance(self.traffic, int) or self.traffic < 0:
             raise ValueError(f"traffic must be a whole number of vehicles >= 0, got {self.traffic!r}")
-        if not (isinstance(self.speed_mps, (int, float)) and math.isfinite(self.speed_mps) and self.speed_mps > 0):
-            raise ValueError(f"speed must be a positive number of m/s, got {self.speed_mps!r}")
+        check_set_speed(self.speed_mps)
+        if not (isinstance(self.lateral_accel_mps2, (int, float)) and math.isfinite(self.lateral_accel_mps2)
+                and self.lateral_accel_mps2 > 0):
+            raise ValueError(f"lateral acceleration must be a positive number of m/s^2, got {self.lateral_accel_mps2!r}")
         if self.model not in MODELS:
             raise ValueError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
         if self.backend not in ("libsumo", "traci"):
@@ -82,6 +105,18 @@ class RunConfig:
             raise ValueError("sumo-gui runs over a traci socket: use backend='traci' with gui=True")
         if self.max_time_s is not None and not (math.isfinite(self.max_time_s) and self.max_time_s > 0):
             raise ValueError(f"max time must be a positive number of seconds, got {self.max_time_s!r}")
+        if self.step_length_s is not None and not (isinstance(self.step_length_s, (int, float))
+                                                   and math.isfinite(self.step_length_s) and 0 < self.step_length_s <= 10):
+            raise ValueError(f"step length must be a number of seconds in (0, 10], got {self.step_length_s!r}")
+        for name in ("route_files", "additional_files", "sumo_args"):
+            object.__setattr__(self, name, tuple(str(f) for f in getattr(self, name)))
+        for name in ("depart_s", "depart_pos_m"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name.removesuffix('_s').removesuffix('_m').replace('_', ' ')} must be a number "
+                                 f">= 0, got {value!r}")
+        if self.take_over is not None and self.depart_s is not None:
+            raise ValueError("take_over departs at the vehicle's own time: give take_over or depart, not both")
         if not (math.isfinite(self.traffic_duration_s) and self.traffic_duration_s > 0):
             raise ValueError(f"traffic duration must be positive, got {self.traffic_duration_s!r}")
         if self.planner.kappa_max != self.vehicle.kappa_max:
@@ -94,8 +129,20 @@ class RunConfig:
         return d
 
     @property
+    def sumo_config(self) -> SumoConfig | None:
+        """The SumoConfig of `sumocfg` (None without one); SimulationError when it cannot be read."""
+        return read_sumocfg(self.sumocfg) if self.sumocfg is not None else None
+
+    @property
     def net_path(self) -> Path:
-        return Path(self.net) if self.net is not None else Path(fig1_net_path())
+        if self.net is not None:
+            return Path(self.net)
+        if self.sumocfg is not None:
+            net = self.sumo_config.net
+            if net is None:
+                raise SimulationError(f"SUMO configuration {self.sumocfg} names no net-file: give the net too")
+            return net
+        return Path(fig1_net_path())
 
 
 @dataclass(frozen=True)
@@ -123,10 +170,21 @@ class RunMetrics:
     ego_collisions: list[dict]
     failed_solves: int
     parameters: dict
+    # SUMO's SSM device on the ego (ssm.xml): the extremes over its conflicts, null without any
+    ssm_conflicts: int = 0
+    min_ttc_s: float | None = None
+    max_drac_mps2: float | None = None
+    min_pet_s: float | None = None
+    # SUMO's step length and the controller's period within it (k periods of T' per step)
+    step_length_s: float | None = field(default=None, metadata=OPTIONAL)
+    controller_period_s: float | None = field(default=None, metadata=OPTIONAL)
+    controller_periods_per_step: int | None = field(default=None, metadata=OPTIONAL)
     # the ego's tracking, when it drove at least one step
     max_abs_lateral_error_m: float | None = field(default=None, metadata=OPTIONAL)
     rms_lateral_error_m: float | None = field(default=None, metadata=OPTIONAL)
     max_abs_kappa_driven: float | None = field(default=None, metadata=OPTIONAL)
+    max_lateral_accel_mps2: float | None = field(default=None, metadata=OPTIONAL)  # v times yaw rate
+    max_steering_rate_rad_s: float | None = field(default=None, metadata=OPTIONAL)  # per controller period
     ego_time_s: float | None = field(default=None, metadata=OPTIONAL)
     ego_distance_m: float | None = field(default=None, metadata=OPTIONAL)
     ego_progress_m: float | None = field(default=None, metadata=OPTIONAL)
@@ -168,10 +226,8 @@ class RunResult:
 
 
 def lane_changes_of(p: Plan) -> tuple[tuple[float, float, int], ...]:
-    """(s_start, s_end, side) of each lane change of the plan, side +1 left, -1 right (SUMO lane
-    indices grow to the left)."""
-    return tuple((m.s_start, m.s_end, 1 if m.to_lane > m.from_lane else -1)
-                 for m in p.maneuvers if m.kind == "lane_change")
+    """`p.lane_changes` (kept for callers of the earlier function)."""
+    return p.lane_changes
 
 
 def _prepare_out_dir(out_dir: Path) -> list[Path]:
@@ -209,10 +265,14 @@ def _write_json(file: Path, data) -> None:
 # What a run writes into its directory: removed once the new run has started, so that no file of
 # an earlier run in the same directory passes for this run's.
 RUN_OUTPUTS = ("metrics.json", "trajectory.csv", "plan.json", "fcd.xml", "collisions.xml", "sumo.log",
-               "background.rou.xml", "fig11_paths.png", "fig12_lateral_error.png", "fig13_heading.png",
+               "background.rou.xml", TRIPINFO_FILE, STATISTICS_FILE, SSM_FILE, DEMAND_FILE, "fig11_paths.png", "fig12_lateral_error.png", "fig13_heading.png",
                "fig14_curvature.png", "map_driven.png")
 # What SUMO and the traffic generator write into the staging folder before the run has started.
-STAGED_OUTPUTS = (FCD_FILE, COLLISION_FILE, SUMO_LOG_FILE, BACKGROUND_FILE)
+STAGED_OUTPUTS = (FCD_FILE, COLLISION_FILE, SUMO_LOG_FILE, BACKGROUND_FILE, TRIPINFO_FILE, STATISTICS_FILE,
+                  DEMAND_FILE)
+# What SUMO creates only later (the SSM device's file, when the ego gets its device): moved from the
+# staging folder once SUMO is closed.
+LATE_OUTPUTS = (SSM_FILE,)
 
 
 def _check_output_targets(out_dir: Path) -> None:
@@ -256,6 +316,33 @@ def read_collisions(file: Path, ego_id: str = EGO_ID) -> tuple[int, int, list[di
     return len(rows), len(ego_rows), ego_rows
 
 
+def read_ssm(file: Path) -> dict:
+    """From the SSM device's output: the number of conflicts and the least TTC, greatest DRAC and
+    least PET over them (None where SUMO recorded none; a measure SUMO could not compute is NA)."""
+    out = {"ssm_conflicts": 0, "min_ttc_s": None, "max_drac_mps2": None, "min_pet_s": None}
+    if not file.exists() or file.stat().st_size == 0:
+        return out
+    try:
+        root = ET.parse(file).getroot()
+    except ET.ParseError as exc:
+        raise OutputError(f"SUMO's SSM output {file} cannot be read: {exc}") from None
+    values: dict[str, list[float]] = {"minTTC": [], "maxDRAC": [], "PET": []}
+    for conflict in root.iter("conflict"):
+        out["ssm_conflicts"] += 1
+        for tag, found in values.items():
+            for el in conflict.iter(tag):
+                try:
+                    value = float(el.get("value", "NA"))
+                except ValueError:
+                    continue
+                if math.isfinite(value):
+                    found.append(value)
+    out["min_ttc_s"] = min(values["minTTC"], default=None)
+    out["max_drac_mps2"] = max(values["maxDRAC"], default=None)
+    out["min_pet_s"] = min(values["PET"], default=None)
+    return out
+
+
 def _trajectory_columns(ego: EgoVehicle, driver: MpcDriver, p: Plan, model) -> dict:
     tr = ego.trajectory()
     x_ref, y_ref, theta_ref, _phi_ref, kappa_ref, _psi = driver.controller.reference.at(tr["s"])
@@ -268,6 +355,16 @@ def _trajectory_columns(ego: EgoVehicle, driver: MpcDriver, p: Plan, model) -> d
             "kappa_ref": kappa_ref, "lateral_error": np.asarray(offset, dtype=float)}
     cols["kappa"] = np.asarray(model.curvature(tr["phi"]), dtype=float)
     return cols
+
+
+def lateral_accel(cols: dict) -> float:
+    """The largest |v * yaw rate| between successive placements (v the speed that drove each
+    step: trajectory.csv's v of the later row), 0 for fewer than two."""
+    t, theta, v = cols["t"], cols["theta"], cols["v"]
+    if t.size < 2:
+        return 0.0
+    dtheta = np.remainder(np.diff(theta) + np.pi, 2.0 * np.pi) - np.pi
+    return float(np.max(np.abs(v[1:] * dtheta / np.diff(t))))
 
 
 def _write_trajectory(file: Path, cols: dict) -> None:
@@ -378,6 +475,8 @@ class StartedRun:
     network: RoadNetwork
     plan: Plan
     driver: MpcDriver
+    lane_track: LaneTrack
+    profile: SpeedProfile
     out_dir: Path
     sim: object
     max_time_s: float
@@ -385,9 +484,32 @@ class StartedRun:
     wall_sumo_start_s: float
     wall_started: float  # perf_counter once SUMO is up
     lock: DirLock | None = None  # held until `release`
+    depart_s: float | None = None  # SUMO time the ego is added at (None: at once)
+    taken_over: DemandVehicle | None = None
+    stage: str | None = None  # the staging folder, kept until SUMO is closed (LATE_OUTPUTS)
+
+    def collect_late_outputs(self) -> None:
+        """Move SUMO's late outputs from the staging folder into the run directory and remove the
+        folder (once SUMO is closed)."""
+        if self.stage is None:
+            return
+        try:
+            for name in LATE_OUTPUTS:
+                staged = os.path.join(self.stage, name)
+                if os.path.exists(staged):
+                    try:
+                        os.replace(staged, check_output_target(self.out_dir / name))
+                    except OSError as exc:
+                        raise OutputError(f"cannot write {self.out_dir / name}: {exc.strerror or exc}") from None
+        finally:
+            shutil.rmtree(self.stage, ignore_errors=True)
+            self.stage = None
 
     def release(self) -> None:
         """End the run's hold on its directory (after drive_run closed SUMO)."""
+        if self.stage is not None:
+            shutil.rmtree(self.stage, ignore_errors=True)
+            self.stage = None
         if self.lock is not None:
             self.lock.release()
             self.lock = None
@@ -407,6 +529,14 @@ class DriveOutcome:
     interrupt: KeyboardInterrupt | None = None  # re-raised by run_scenario (its signal sets the exit status)
 
 
+def run_speed_profile(config: RunConfig, p: Plan, network: RoadNetwork, track: LaneTrack) -> SpeedProfile:
+    """The ego's speed profile along the plan's path for a run's config (its set speed, lateral
+    acceleration, model, steering rate limit and SUMO's lane speed limits)."""
+    return plan_speed_profile(p, network, track, SpeedParams(set_speed_mps=config.speed_mps), model=config.model,
+                              vehicle=config.vehicle, lateral_accel_mps2=config.lateral_accel_mps2,
+                              actuator=config.actuator)
+
+
 def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedRun:
     """Plan the route and path, lock the run directory, write the background traffic and start
     SUMO (both into a staging folder), then replace the outputs of an earlier run with the staged
@@ -414,11 +544,17 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     refusal, a KeyboardInterrupt) leaves the directory as it was. Release the lock with
     `StartedRun.release` once the run is over."""
     wall0 = time.perf_counter()
+    sumo_config = config.sumo_config
     net_path = config.net_path
     if network is None:
         network = load_network(net_path)
-    p = plan(network, config.origin, config.destination, config.planner)
-    driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, lane_changes_of(p))
+    user_routes = [*(sumo_config.route_files if sumo_config else ()), *(Path(f) for f in config.route_files)]
+    additional = [*(sumo_config.additional_files if sumo_config else ()), *(Path(f) for f in config.additional_files)]
+    taken = find_vehicle(user_routes, config.take_over) if config.take_over is not None else None
+    p = _plan_ego(config, network, taken)
+    driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, p.lane_changes)
+    track = plan_lane_track(p, network, config.vehicle)
+    profile = run_speed_profile(config, p, network, track)
     if config.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise SimulationError("--gui needs a display (DISPLAY is not set); run headless without --gui")
     if config.figures:  # imported now, not while writing (where a signal would cut the import short)
@@ -427,7 +563,7 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
         from ..control import plot as _control_plot  # noqa: F401
         from . import plot as _sim_plot  # noqa: F401
     out_dir = Path(config.out_dir)
-    max_time = config.max_time_s if config.max_time_s is not None else 3.0 * p.path.length / config.speed_mps + 120.0
+    max_time = config.max_time_s if config.max_time_s is not None else 3.0 * profile.driving_time_s + 120.0
     created = _prepare_out_dir(out_dir)
     lock = DirLock(out_dir)
     stage: str | None = None
@@ -441,13 +577,20 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
             stage = tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}run-", dir=out_dir)
         except OSError as exc:
             raise SimulationError(f"cannot write into {out_dir}: {exc.strerror or exc}") from None
-        routes = []
+        routes = list(user_routes)
+        if taken is not None:  # its route file without it
+            write_without(taken.file, taken.veh_id, os.path.join(stage, DEMAND_FILE))
+            routes[routes.index(taken.file)] = Path(stage) / DEMAND_FILE
         if config.traffic > 0:
             routes.append(background_traffic(net_path, stage, config.traffic, seed=config.seed,
                                              duration_s=config.traffic_duration_s, sumo_net=network.net))
-        cmd = sumo_command(net_path, stage, step_length=config.mpc.sampling_period_s, seed=config.seed,
+        step_length = config.step_length_s
+        if step_length is None and sumo_config is None:
+            step_length = config.mpc.sampling_period_s
+        cmd = sumo_command(net_path, stage, step_length=step_length, seed=config.seed,
                            routes=routes, gui=config.gui, fcd=config.fcd,
-                           lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args)
+                           lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args,
+                           config=sumo_config.file if sumo_config else None, additional=additional, trips=True)
         wall_start = time.perf_counter()
         sim = start_sumo(cmd, backend=config.backend)
     except BaseException:
@@ -457,8 +600,9 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
         _remove_folders(created)
         raise
     wall_started = time.perf_counter()
-    run = StartedRun(config, network, p, driver, out_dir, sim, max_time, wall0,
-                     wall_started - wall_start, wall_started, lock)
+    run = StartedRun(config, network, p, driver, track, profile, out_dir, sim, max_time, wall0,
+                     wall_started - wall_start, wall_started, lock,
+                     taken.depart_s if taken is not None else config.depart_s, taken, stage)
     try:  # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
         _remove_outputs_of_earlier_runs(out_dir)
         for name in STAGED_OUTPUTS:
@@ -468,14 +612,35 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
                     os.replace(staged, out_dir / name)
                 except OSError as exc:
                     raise OutputError(f"cannot write {out_dir / name}: {exc.strerror or exc}") from None
-        shutil.rmtree(stage, ignore_errors=True)
         _write_json(out_dir / "plan.json", p.to_json_dict(network))
     except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
         close_sumo(sim)
         run.release()
         raise
     return run
+
+
+def _plan_ego(config: RunConfig, network: RoadNetwork, taken: DemandVehicle | None) -> Plan:
+    """The ego's plan: from origin to destination, or along the route of the vehicle it takes
+    over (the shortest route between its ends when that route is a trip or cannot be planned)."""
+    if taken is None:
+        return plan(network, config.origin, config.destination, config.planner, depart_pos=config.depart_pos_m)
+    roads = {network.road(r).edge_id: r for r in network.graph.nodes}
+    unknown = [e for e in (taken.edges[0], taken.edges[-1]) if e not in roads]
+    if unknown:
+        raise SimulationError(f"vehicle {taken.veh_id} to take over starts or ends on {unknown[0]}, "
+                              "which is not a road the ego can drive")
+    if taken.full and all(e in roads for e in taken.edges):
+        names = [roads[e] for e in taken.edges]
+        graph = network.graph
+        if all(graph.has_edge(a, b) for a, b in zip(names, names[1:])):
+            arcs = [graph[a][b] for a, b in zip(names, names[1:])]
+            route = Route(tuple(names), tuple(a["direction"] for a in arcs), float(sum(a["weight"] for a in arcs)))
+            try:
+                return plan_route(network, route, config.planner, depart_pos=config.depart_pos_m)
+            except CrossroadsError:
+                pass  # its route has a turn the ego cannot plan: the planner's own choice below
+    return plan(network, roads[taken.edges[0]], roads[taken.edges[-1]], config.planner, depart_pos=config.depart_pos_m)
 
 
 def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
@@ -487,12 +652,18 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
     try:
         errors = traci_errors(sim)
         try:
+            t = sim.simulation.getTime()
+            if run.depart_s is not None:  # SUMO and the user's demand run on until the ego's time
+                while t < run.depart_s - 1e-6:  # added at its time, SUMO inserts it in the next step
+                    sim.simulationStep()
+                    out.steps += 1
+                    t = sim.simulation.getTime()
             out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,
                                  speed=SpeedParams(set_speed_mps=config.speed_mps),
-                                 lane_track=plan_lane_track(run.plan, run.network, config.vehicle))
-            t = sim.simulation.getTime()
+                                 lane_track=run.lane_track, speed_profile=run.profile, ssm=True)
             controller = run.driver.controller
-            while t < run.max_time_s:
+            t_end = t + run.max_time_s
+            while t < t_end:
                 sim.simulationStep()
                 out.steps += 1
                 if not out.ego.step():
@@ -515,6 +686,10 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
             out.interrupted, out.interrupt = True, exc
         close_sumo(sim)  # a signal during it is delivered at its end at the latest
         bar.close()
+        try:
+            run.collect_late_outputs()
+        except OutputError as exc:
+            out.error = out.error or SimulationError(str(exc))
     out.wall_loop_s = time.perf_counter() - run.wall_started
     return out
 
@@ -532,13 +707,18 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
             max_abs_lateral_error_m=float(err.max()),
             rms_lateral_error_m=float(np.sqrt(np.mean(err ** 2))),
             max_abs_kappa_driven=float(np.max(np.abs(cols["kappa"]))),
+            max_lateral_accel_mps2=lateral_accel(cols),
             ego_time_s=float(cols["t"][-1] - cols["t"][0]),
             ego_distance_m=float(np.sum(np.hypot(np.diff(cols["x"]), np.diff(cols["y"])))),
             ego_progress_m=float(cols["s"][-1]),
-            ego_stopped_time_s=float(np.count_nonzero(cols["v"] < 0.05) * config.mpc.sampling_period_s),
+            ego_stopped_time_s=float(np.count_nonzero(cols["v"] < 0.05) * ego.dt),
         )
     if ego is not None:
         tracking.update(
+            step_length_s=ego.dt,
+            controller_period_s=run.driver.sampling_period_s,
+            controller_periods_per_step=run.driver.periods_per_step,
+            max_steering_rate_rad_s=run.driver.max_steering_rate_rad_s,
             insertion_delay_s=float(ego.insertion_delay_s) if ego.departed else None,
             stopped_time_by_reason_s={k: round(v, 3) for k, v in sorted(ego.stopped_s.items())},
             stop_foes={k: sorted(v) for k, v in sorted(ego.stop_foes.items())},
@@ -548,8 +728,8 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
         reached_destination=bool(ego is not None and ego.arrived),
         interrupted=drive.interrupted,
         error=None if drive.error is None else str(drive.error),
-        origin=config.origin,
-        destination=config.destination,
+        origin=p.route.roads[0],
+        destination=p.route.roads[-1],
         route=list(p.route.roads),
         path_length_m=p.path.length,
         steps=drive.steps,
@@ -563,6 +743,7 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
         ego_collisions=ego_rows,
         failed_solves=run.driver.controller.failed_solves,
         parameters=config.to_json_dict(),
+        **read_ssm(run.out_dir / SSM_FILE),
         **tracking,
     )
     return metrics, cols
@@ -577,6 +758,9 @@ def write_outputs(run: StartedRun, metrics: RunMetrics, cols: dict | None, figur
     _check_sumo_output(run.out_dir / COLLISION_FILE, "</collisions>")
     if run.config.fcd != "none":
         _check_sumo_output(run.out_dir / FCD_FILE, "</fcd-export>")
+    _check_sumo_output(run.out_dir / TRIPINFO_FILE, "</tripinfos>")
+    if (run.out_dir / SSM_FILE).exists():
+        _check_sumo_output(run.out_dir / SSM_FILE, "</SSMLog>")
     if cols is not None and cols["t"].size:
         _write_trajectory(run.out_dir / "trajectory.csv", cols)
         if run.config.figures and figures:
