@@ -661,14 +661,14 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
             out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,
                                  speed=SpeedParams(set_speed_mps=config.speed_mps),
                                  lane_track=run.lane_track, speed_profile=run.profile, ssm=True)
-            controller = run.driver.controller
+            driver = run.driver
             t_end = t + run.max_time_s
             while t < t_end:
                 sim.simulationStep()
                 out.steps += 1
                 if not out.ego.step():
                     break
-                if controller.last_status == _OSQP_SIGINT:  # OSQP caught a Ctrl-C during its solve
+                if driver.controller.last_status == _OSQP_SIGINT:  # OSQP caught a Ctrl-C during its solve
                     raise interrupt()
                 t = sim.simulation.getTime()
                 bar.update(t, out.ego.state.s, out.ego.v)
