@@ -34,7 +34,7 @@ def _drive(sim, egos, max_steps):
 
 def _assert_tracked(ego):
     tr = ego.trajectory()
-    assert ego.arrived and tr["s"][-1] >= ego.plan.path.length - 1e-6
+    assert ego.arrived and tr["s"][-1] >= ego.plan.path.length - ego.front_offset_m - 1e-6  # front bumper at the end
     dist = distance_to_polyline(*path_samples(ego.plan), np.column_stack([tr["x"], tr["y"]]))
     assert dist.max() <= PAPER_MAX_ERROR_M
 

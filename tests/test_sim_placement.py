@@ -77,4 +77,5 @@ def test_fcd_reports_the_requested_front_bumper_through_a_turn(tmp_path):
     assert np.max(np.abs((fcd[:, 3] - a + 180.0) % 360.0 - 180.0)) < 0.01
     x, y, _ = from_front_bumper(fcd[:, 1], fcd[:, 2], fcd[:, 3], body.front_bumper_offset_m)
     assert np.max(np.hypot(x - tr["x"], y - tr["y"])) < 0.01
-    assert tr["s"][-1] == pytest.approx(path.length)
+    end = path.length - body.front_bumper_offset_m  # it arrives with its front bumper at the path's end
+    assert end - 1e-9 <= tr["s"][-1] < end + 0.2

@@ -221,3 +221,47 @@ def test_a_lane_change_under_way_holds_while_a_vehicle_is_beside(sims, tmp_path)
     assert ego.state.s > 35.0
     close_sumo(sim)
     assert collisions(tmp_path) == []
+
+
+def _grid_two_lanes(tmp_path):
+    net = tmp_path / "grid2.net.xml"
+    subprocess.run([sumolib.checkBinary("netgenerate"), "--grid", "--grid.number", "4", "--default.lanenumber", "2",
+                    "-o", str(net)], check=True, capture_output=True)
+    return load_network(net)
+
+
+def test_junction_turns_stay_near_their_internal_lanes(tmp_path):
+    """Wide left turns (two-lane roads, internal waiting points) follow SUMO's internal lanes."""
+    from sumo_crossroads.planning.via_check import deviation_from_internal_lane
+
+    network = _grid_two_lanes(tmp_path)
+    for a, b in (("C2C1", "D1D2"), ("B2B1", "C1C2"), ("A1B1", "B1B2")):
+        p = plan(network, a, b)
+        devs = [deviation_from_internal_lane(network, p.path, m) for m in p.maneuvers if m.junction]
+        devs = [d for d in devs if d is not None]
+        assert devs and max(devs) <= p.params.max_via_deviation_m, (a, b, devs)
+
+
+def test_a_follower_sees_the_ego_through_a_left_turn(sims, tmp_path):
+    """The ego stays on SUMO's lanes through a left turn with an internal waiting point, so the
+    vehicle following it through the junction never drives into it."""
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    network = _grid_two_lanes(tmp_path)
+    p = plan(network, "C2C1", "D1D2")
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, MpcDriver(p.path), lane_track=plan_lane_track(p, network, VehicleParams()))
+    sim.route.add("follow", list(p.edges))
+    added, off_network = False, 0
+    while True:
+        sim.simulationStep()
+        if not ego.step():
+            break
+        if ego.departed:
+            off_network += sim.vehicle.getLaneID("ego") == ""
+            if not added and sim.simulation.getTime() > ego.t_departed + 3.0:
+                sim.vehicle.add("follower", "follow", depart="now", departLane="1", departSpeed="max")
+                added = True
+    assert ego.arrived and added and off_network == 0
+    close_sumo(sim)
+    assert collisions(tmp_path) == []

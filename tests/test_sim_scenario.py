@@ -115,11 +115,12 @@ def test_alone_arrives_within_the_papers_error_from_metrics_and_trajectory(alone
     assert m["wall_time_s"] > 0 and m["failed_solves"] == 0
 
     tr = read_trajectory(out / "trajectory.csv")
-    assert np.all(np.diff(tr["t"]) > 0) and tr["s"][-1] >= m["path_length_m"] - 1e-6
+    arrival_s = m["path_length_m"] - VehicleParams().front_bumper_offset_m  # the front bumper at the path's end
+    assert np.all(np.diff(tr["t"]) > 0) and tr["s"][-1] >= arrival_s - 1e-6
     assert m["steps"] >= len(tr["t"]) - 1
     assert m["ego_time_s"] == pytest.approx(tr["t"][-1] - tr["t"][0], abs=1e-6)
     assert m["ego_distance_m"] == pytest.approx(np.sum(np.hypot(np.diff(tr["x"]), np.diff(tr["y"]))), rel=1e-4)
-    assert m["ego_distance_m"] == pytest.approx(m["path_length_m"], rel=0.01)
+    assert m["ego_distance_m"] == pytest.approx(arrival_s, rel=0.01)
     assert m["max_abs_lateral_error_m"] == pytest.approx(np.abs(tr["lateral_error"]).max(), abs=1e-5)
     assert m["rms_lateral_error_m"] == pytest.approx(np.sqrt(np.mean(tr["lateral_error"] ** 2)), abs=1e-5)
 

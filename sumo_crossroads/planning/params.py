@@ -16,7 +16,10 @@ class PlannerParams:
     vclass: the SUMO vehicle class whose lanes may be driven; reroutes: how many other routes plan()
     tries when a route's path cannot be planned at one of its junctions or roads (0: none);
     max_sharpness: bound on every clothoid's |d kappa / d s|, 1/m^2 (a turn or lane change
-    that would need sharper clothoids is made larger where there is room, else refused)."""
+    that would need sharper clothoids is made larger where there is room, else refused);
+    max_via_deviation_m: a junction crossed farther than this from the connection's internal lane
+    is planned along the internal lane instead, where that can be planned (SUMO maps a vehicle
+    onto its lanes by distance: far from them, the ego is off the network for its followers)."""
 
     turn_xc: float = 5.0
     lane_change_length: float = 15.0
@@ -25,9 +28,10 @@ class PlannerParams:
     vclass: str = "passenger"
     reroutes: int = 4
     max_sharpness: float = 0.3
+    max_via_deviation_m: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("turn_xc", "lane_change_length", "kappa_max", "max_sharpness"):
+        for name in ("turn_xc", "lane_change_length", "kappa_max", "max_sharpness", "max_via_deviation_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
                 raise ValueError(f"PlannerParams.{name} must be a finite number > 0, got {value!r}")

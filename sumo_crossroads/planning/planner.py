@@ -15,6 +15,7 @@ from ..geometry.gears import GearedPath
 from ..network import RoadNetwork, Route, shortest_route
 from .corridor import CHECK_DS_M, corridor, leaves_message, off_corridor
 from .lanes import LanePlan, lane_plan
+from .via_check import junctions_off_their_lanes
 from .params import PlannerParams
 from .legs import Leg, Maneuver, build_legs, fit, realize, shrink_turn, split_turn
 
@@ -130,14 +131,29 @@ def plan_route(
     first = None
     for _ in range(_VIA_ROUNDS + 1):
         try:
-            return _plan_route(network, route, params, depart_pos, depart_lane, check, via)
+            p = _plan_route(network, route, params, depart_pos, depart_lane, check, via)
         except PlanningAt as exc:
             first = first or exc
             more = _via_junctions(network, route, exc) - via
             if not more:
                 break
             via |= more
+        else:
+            return _along_internal_lanes(p, network, route, params, depart_pos, depart_lane, check, via)
     raise first
+
+
+def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_lane, check, via) -> Plan:
+    """`p`, or where its path crosses a junction more than params.max_via_deviation_m from the
+    connection's internal lane (a wide left turn, a skewed junction), the plan that follows the
+    internal lanes there, when that can be planned."""
+    far = junctions_off_their_lanes(network, p.path, p.maneuvers, params.max_via_deviation_m) - via
+    if not far:
+        return p
+    try:
+        return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far)
+    except PlanningAt:
+        return p
 
 
 _VIA_ROUNDS = 2

@@ -75,7 +75,8 @@ class EgoVehicle:
     Connection). Construct it between simulation steps; then call `step()` once after every
     `sim.simulationStep()` of the user's loop. It adds the vType `type_id` (once per simulation)
     and the vehicle `veh_id` with the full route `route_edges`, and places it at the driver's
-    start. `step()` returns False once the ego has arrived (s >= driver.length) and left SUMO.
+    start. `step()` returns False once the ego has arrived (its front bumper at the end of the path,
+    s >= driver.length - the front offset, as SUMO's vehicles arrive) and left SUMO.
 
     Insertion is SUMO's own: the ego is added at its departure lane and position (the driver's
     start, or `depart_lane` / `depart_pos`) with its departure speed, and SUMO inserts it only
@@ -120,6 +121,7 @@ class EgoVehicle:
         self.body = body
         self.params = speed
         self.front_offset_m = float(body.front_bumper_offset_m)
+        self._s_arrive = max(float(driver.length) - self.front_offset_m, 0.0) - 1e-9
         self.dt = float(sim.simulation.getDeltaT())
         self._errors = traci_errors(sim)
         self.safety = LongitudinalSafety(sim, veh_id, speed, body.length_m)
@@ -291,7 +293,7 @@ class EgoVehicle:
                 self._progress = (t, self.state.s)
                 self._place(self.state, t)
                 return True
-            if self.state.s >= self.driver.length - 1e-9:
+            if self.state.s >= self._s_arrive:  # the front bumper at the end of the route, as SUMO's arrival
                 self.sim.vehicle.remove(self.veh_id, tc.REMOVE_ARRIVED)
                 self.arrived = True
                 return False
