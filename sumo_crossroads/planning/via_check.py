@@ -6,17 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry.polyline import project_to_polyline
 from .legs import via_shape
 
 _KINDS = ("turn", "s_curve")  # maneuvers through a junction (turnarounds have their own geometry)
 _DS_M = 0.25
-
-
-def _polyline_distance(points: np.ndarray, shape: np.ndarray) -> np.ndarray:
-    a, b = shape[:-1], shape[1:]
-    ab = b - a
-    t = np.clip(np.einsum("nij,ij->ni", points[:, None, :] - a, ab) / np.maximum((ab * ab).sum(1), 1e-12), 0, 1)
-    return np.hypot(*np.moveaxis(a + t[..., None] * ab - points[:, None, :], -1, 0)).min(axis=1)
 
 
 def deviation_from_internal_lane(network, path, maneuver) -> float | None:
@@ -32,7 +26,7 @@ def deviation_from_internal_lane(network, path, maneuver) -> float | None:
     shape = np.vstack([before, np.asarray(via, float), after])
     n = max(int((maneuver.s_end - maneuver.s_start) / _DS_M), 2)
     x, y, _theta, _kappa = path.evaluate(np.linspace(maneuver.s_start, maneuver.s_end, n))
-    return float(_polyline_distance(np.column_stack([x, y]), shape).max())
+    return float(project_to_polyline(np.column_stack([x, y]), shape)[0].max())
 
 
 def junctions_off_their_lanes(network, path, maneuvers, max_deviation_m: float) -> frozenset:

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.polyline import project_to_polyline
+
 SAMPLE_DS_M = 0.5  # path sampling for the assignment [m]
 
 
@@ -47,17 +49,6 @@ class LaneTrack:
         """(edge id, lane index) at progress s."""
         i = self.index_at(s)
         return self.edge_ids[i], self.lane_indices[i]
-
-
-def _polyline_distance(points: np.ndarray, shape: np.ndarray) -> np.ndarray:
-    """Distance of each point (N, 2) to the polyline `shape` (M, 2)."""
-    a, b = shape[:-1], shape[1:]
-    ab = b - a
-    length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
-    ap = points[:, None, :] - a[None, :, :]
-    t = np.clip(np.einsum("nij,ij->ni", ap, ab) / length2, 0.0, 1.0)
-    closest = a[None, :, :] + t[..., None] * ab[None, :, :]
-    return np.sqrt(((points[:, None, :] - closest) ** 2).sum(axis=2)).min(axis=1)
 
 
 def _junction_steps(net, edge_a, edge_b, from_lanes: Sequence[int] | None) -> list[list]:
@@ -110,7 +101,7 @@ def lane_track(net, edges: Sequence[str], path, front_offset_m: float,
     dist = np.empty((k_count, n))
     best_lane = np.empty((k_count, n), dtype=int)
     for k, lanes in enumerate(segments):
-        d = np.stack([_polyline_distance(points, np.asarray(ln.getShape(), float)[:, :2]) for ln in lanes])
+        d = np.stack([project_to_polyline(points, ln.getShape())[0] for ln in lanes])
         best_lane[k] = d.argmin(axis=0)
         dist[k] = d.min(axis=0)
     # monotone assignment: cost[k] = dist[k, n] + min over k' <= k of the previous cost
@@ -128,31 +119,28 @@ def lane_track(net, edges: Sequence[str], path, front_offset_m: float,
         assign[j] = k
         k = back[j][k] if j > 0 else k
     lanes_at = [segments[assign[j]][best_lane[assign[j], j]] for j in range(n)]
-    starts, lane_ids, edge_ids, indices = [], [], [], []
-    lane_pos = np.empty(n)
+    starts, lane_ids, edge_ids, indices, first = [], [], [], [], []
     for j, lane in enumerate(lanes_at):
         if not lane_ids or lane.getID() != lane_ids[-1]:
             starts.append(0.0 if j == 0 else s[j])
             lane_ids.append(lane.getID())
             edge_ids.append(lane.getEdge().getID())
             indices.append(lane.getIndex())
-        lane_pos[j] = _lane_position(points[j], lane)
+            first.append(j)
+    lane_pos = np.empty(n)
+    for k, j0 in enumerate(first):  # each run's samples on its lane at once
+        j1 = first[k + 1] if k + 1 < len(first) else n
+        lane_pos[j0:j1] = _lane_positions(points[j0:j1], lanes_at[j0])
     return LaneTrack(np.asarray(starts), tuple(lane_ids), tuple(edge_ids), tuple(indices), s, lane_pos)
 
 
-def _lane_position(point: np.ndarray, lane) -> float:
-    """SUMO's lane position of `point` on a sumolib lane (the offset of the nearest point of its
+def _lane_positions(points: np.ndarray, lane) -> np.ndarray:
+    """SUMO's lane positions of `points` on a sumolib lane (the offset of the nearest point of its
     shape, scaled to the lane's length as SUMO does)."""
     shape = np.asarray(lane.getShape(), float)[:, :2]
-    a, b = shape[:-1], shape[1:]
-    ab = b - a
-    seg = np.hypot(ab[:, 0], ab[:, 1])
-    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(seg ** 2, 1e-12), 0.0, 1.0)
-    d = np.hypot(*(a + t[:, None] * ab - point).T)
-    i = int(d.argmin())
-    offset = float(np.concatenate(([0.0], np.cumsum(seg)))[i] + t[i] * seg[i])
-    total = float(seg.sum())
-    return offset * lane.getLength() / total if total > 0 else 0.0
+    total = float(np.hypot(*np.diff(shape, axis=0).T).sum())
+    offset = project_to_polyline(points, shape)[1]
+    return offset * (lane.getLength() / total) if total > 0 else np.zeros(len(points))
 
 
 def _prefix_argmin(values: np.ndarray) -> np.ndarray:

@@ -1,0 +1,21 @@
+"""Points against a polyline (a SUMO lane shape): distance to it and the arc length of the
+nearest point, vectorised over the points."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def project_to_polyline(points, shape) -> tuple[np.ndarray, np.ndarray]:
+    """(distance, offset) of each point (N, 2) to the polyline `shape` (M >= 2, 2): the distance
+    to its nearest point and that point's arc length from the polyline's start."""
+    points = np.atleast_2d(np.asarray(points, float))
+    shape = np.asarray(shape, float)[:, :2]
+    a, ab = shape[:-1], np.diff(shape, axis=0)
+    seg = np.hypot(ab[:, 0], ab[:, 1])
+    t = np.clip(np.einsum("nij,ij->ni", points[:, None, :] - a, ab) / np.maximum(seg * seg, 1e-12), 0.0, 1.0)
+    d = np.hypot(*np.moveaxis(a + t[..., None] * ab - points[:, None, :], -1, 0))
+    i = d.argmin(axis=1)
+    rows = np.arange(len(points))
+    start = np.concatenate(([0.0], np.cumsum(seg)))[:-1]
+    return d[rows, i], start[i] + t[rows, i] * seg[i]
