@@ -11,7 +11,8 @@ _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
 _LANE_CHANGE_OFFSET_M = 0.3  # lateral offset from the lane centre that means a lane change
 _LANE_CHANGE_COMMIT_M = 0.3  # past its start by this much a lane change is under way: no more waiting
-_LANE_CHANGE_GAP_M = 3.0  # least gap to the target lane's follower / leader
+_LANE_CHANGE_GAP_M = 3.0  # room kept free on a target lane the ego has not reached yet
+_LANE_CHANGE_MARGIN_M = 1.0  # beyond SUMO's secure gaps to the target lane's follower and leader
 _V_STOP = 1e-6  # m/s: slower than this is standing
 _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
 _FOE_STANDING_MPS = 0.1  # a foe slower than this, facing a link with priority, is not coming
@@ -156,14 +157,13 @@ class LongitudinalSafety:
     def _gap_blocker(self, v: float, s_start: float, s_end: float, side: int) -> str | None:
         """The vehicle that keeps a lane change over [s_start, s_end] to `side` from starting
         now, or None. On the target lane (every vehicle there, not only the nearest: SUMO's
-        neighbour query misses some), a follower must stay behind for the change's duration with
-        a margin, a leader must leave room to end the change behind it (the ego then follows it,
-        slowing on the way if need be: its lateral motion is tied to its progress); where the
-        change ends on a road the ego has not
-        reached yet (a short road after a junction), no vehicle may stand within the stretch
-        the change needs."""
+        neighbour query misses some) the gaps are SUMO's own secure gaps, as its lane-change
+        model checks them: a follower must have room to brake to the ego's speed behind it
+        (vehicle.getSecureGap of the follower), a leader must be a secure gap ahead of the ego
+        (the ego then follows it through the change, its lateral motion tied to its progress);
+        no vehicle may be beside. Where the change ends on a road the ego has not reached yet (a
+        short road after a junction), no vehicle may stand within the stretch the change needs."""
         p, vehicle, ego = self.params, self.sim.vehicle, self.veh_id
-        t_lc = (s_end - s_start) / max(p.set_speed_mps, 0.5) + p.set_speed_mps / p.accel_mps2 + p.yield_margin_s
         target = self._target_lane(side, s_end)
         if not target:
             return None
@@ -177,11 +177,12 @@ class LongitudinalSafety:
                 back = front - vehicle.getLength(other)
                 v_other = vehicle.getSpeed(other)
                 if front <= ego_front - self.length_m:  # behind
-                    needed = max(v_other - v, 0.0) * t_lc + _LANE_CHANGE_GAP_M + v_other * p.yield_margin_s
-                    if ego_front - self.length_m - front < needed:
+                    secure = vehicle.getSecureGap(other, v_other, v, p.decel_mps2, ego)
+                    if ego_front - self.length_m - front < secure + _LANE_CHANGE_MARGIN_M:
                         return other
-                elif back >= ego_front:  # ahead: room to end the change behind it (then it is the leader)
-                    if back - (ego_front + s_end - s_start) < p.min_gap_m + _LANE_CHANGE_GAP_M:
+                elif back >= ego_front:  # ahead
+                    secure = vehicle.getSecureGap(ego, v, v_other, vehicle.getDecel(other), other)
+                    if back - ego_front < secure + _LANE_CHANGE_MARGIN_M:
                         return other
                 else:
                     return other  # beside
