@@ -345,7 +345,7 @@ routes = [["r11", "r15"]]
     ("[defaults\n", ["TOML"]),
     ("[defaults]\n", ["scenario"]),
 ], ids=["table", "option", "type", "value", "model", "metric", "rule", "not-a-number", "empty-matrix", "empty-values",
-        "matrix-and-defaults", "missing-net", "sumocfg", "road", "random", "name", "duplicate", "toml", "no-scenario"])
+        "matrix-and-defaults", "missing-net", "sumocfg-without-net", "road", "random", "name", "duplicate", "toml", "no-scenario"])
 def test_a_bad_spec_is_one_error_line_before_any_run(tmp_path, capsys, text, words):
     spec, out = tmp_path / "bad.toml", tmp_path / "out"
     if "sumocfg" in text:
@@ -357,22 +357,11 @@ def test_a_bad_spec_is_one_error_line_before_any_run(tmp_path, capsys, text, wor
     assert not out.exists()
 
 
-def test_sumocfg_is_refused_only_while_run_has_no_config_file_option(tmp_path):
-    (tmp_path / "a.sumocfg").write_text("<configuration/>")
-    (tmp_path / "s.toml").write_text('[[scenario]]\nname = "x"\nsumocfg = "a.sumocfg"\nroutes = [["r11", "r15"]]\n')
-    if "sumocfg" not in {f.name for f in fields(__import__("sumo_crossroads.sim.scenario").sim.scenario.RunConfig)}:
-        with pytest.raises(SpecError, match="sumocfg scenarios need run -c support"):
-            load_spec(tmp_path / "s.toml")
-
-
 def test_criteria_are_checked_against_the_metrics_dataclass(tmp_path):
-    """min_ttc_s (issue "Your own SUMO scenario") is a criterion exactly when RunMetrics has it."""
+    """min_ttc_s (issue "Your own SUMO scenario") is a criterion because RunMetrics has it."""
+    assert "min_ttc_s" in {f.name for f in fields(RunMetrics)}
     (tmp_path / "s.toml").write_text(BASE + "[criteria]\nmin_ttc_s = { min = 1.0 }\n")
-    if "min_ttc_s" in {f.name for f in fields(RunMetrics)}:
-        assert load_spec(tmp_path / "s.toml").criteria[0].metric == "min_ttc_s"
-    else:
-        with pytest.raises(SpecError, match="unknown metric 'min_ttc_s'"):
-            load_spec(tmp_path / "s.toml")
+    assert load_spec(tmp_path / "s.toml").criteria[0].metric == "min_ttc_s"
 
 
 @pytest.mark.parametrize("option", [["--shard", "3/2"], ["--shard", "x"], ["--workers", "0"]])

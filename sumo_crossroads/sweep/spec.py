@@ -316,8 +316,10 @@ def _scenario(table, k: int, base: Path) -> Scenario:
     except CrossroadsError as exc:
         raise SpecError(f"{where}: {exc}") from None
     routes = _routes(table.get("routes"), network, where)
-    digest_file = Path(sumocfg or net_path or fig1_net_path())
-    digest = hashlib.sha256(digest_file.read_bytes()).hexdigest()[:16]
+    digest = hashlib.sha256()  # resume: the network's content (and the config's) are parameters
+    for file in ([sumocfg] if sumocfg else []) + [network.path]:
+        digest.update(Path(file).read_bytes())
+    digest = digest.hexdigest()[:16]
     return Scenario(name, net_path, sumocfg, routes, options, digest)
 
 
