@@ -42,7 +42,10 @@ def cut_phases_file(net_file: str, out_dir: Path, max_phase_s: float = 30.0) -> 
         for _pid, program in sorted(tls.getPrograms().items()):
             for ph in program.getPhases():
                 long_phases |= float(ph.duration) > max_phase_s
-                phases.append(f'        <phase duration="{min(float(ph.duration), max_phase_s):g}" state="{ph.state}"/>')
+                if float(ph.duration) > 0:
+                    phases.append(f'        <phase duration="{min(float(ph.duration), max_phase_s):g}" state="{ph.state}"/>')
+        if not phases:
+            continue
         rows.append(f'    <tlLogic id="{tls.getID()}" type="static" programID="cut" offset="0">\n'
                     + "\n".join(phases) + "\n    </tlLogic>")
     if not long_phases:
