@@ -4,6 +4,7 @@ travel-time ratio ego / SUMO driver.
 
     python tools/vs_sumo_driver.py --net NET FROM TO [--traffic 80] [--seed 1] [--speed 3]
     python tools/vs_sumo_driver.py --net NET --random 10 [--route-seed 7] [--json out.json]
+    python tools/vs_sumo_driver.py --networks --random 6 --json eval.json   # the evaluation set
 
 Networks whose lights are meant to be switched by hand (phases of 1000 s and more, as SUMO's game
 networks) get every phase cut to --max-phase-s (30 s) by an additional file, in both runs.
@@ -154,9 +155,25 @@ def summarise(rows: list[dict]) -> dict:
             "jump_warnings": sum(r.get("jump_warnings", 0) for r in rows)}
 
 
+def evaluation_networks(work: Path) -> list[str]:
+    """SUMO's example networks with passenger roads (game grids and OSM cities, a RiLSA real-world
+    scenario) and seeded netgenerate networks (random, spider, two-lane grid) built into `work`."""
+    from sumo_crossroads.network.build import build_netgenerate_grid, build_random, build_spider, sumo_example_networks
+
+    game = sumo_example_networks()
+    nets = [game / "grid6/grid6.net.xml", game / "square/square.net.xml", game / "DRT/osm.net.xml",
+            game / "A10KW/osm.net.xml", game / "bs3d/bs.net.xml",
+            game.parent / "sumolib/scenario/scenarios/RealWorld/RiLSA_example3/rilsa3.net.xml"]
+    work.mkdir(parents=True, exist_ok=True)
+    nets += [build_random(work, seed=5), build_spider(work, arms=6, circles=3),
+             build_netgenerate_grid(work, number=5, lanes=2)]
+    return [str(n) for n in nets]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--net", required=True, help="a .net.xml (or .net.xml.gz)")
+    ap.add_argument("--net", help="a .net.xml (or .net.xml.gz)")
+    ap.add_argument("--networks", action="store_true", help="the evaluation set (SUMO's examples, netgenerate)")
     ap.add_argument("pair", nargs="*", help="FROM TO (or use --random)")
     ap.add_argument("--random", type=int, default=0, help="this many seeded random routable pairs")
     ap.add_argument("--route-seed", type=int, default=7)
@@ -168,17 +185,25 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="vs_sumo_runs")
     ap.add_argument("--json", help="write the rows and the summary here")
     args = ap.parse_args(argv)
-    pairs = [tuple(args.pair)] if args.pair else random_pairs(args.net, args.random, args.route_seed)
-    if not pairs or any(len(p) != 2 for p in pairs):
-        print("error: give FROM TO or --random N", file=sys.stderr)
+    if bool(args.net) == args.networks:
+        print("error: give --net NET or --networks", file=sys.stderr)
         return 2
-    jobs = [{"net": args.net, "from": a, "to": b, "traffic": args.traffic, "seed": args.seed, "speed": args.speed,
-             "max_phase_s": args.max_phase_s, "out": str(Path(args.out) / f"{i:03d}_{a}_{b}".replace("/", "_"))}
-            for i, (a, b) in enumerate(pairs)]
+    nets = evaluation_networks(Path(args.out) / "networks") if args.networks else [args.net]
+    jobs = []
+    for k, net in enumerate(nets):
+        pairs = [tuple(args.pair)] if args.pair else random_pairs(net, args.random, args.route_seed)
+        if not pairs or any(len(p) != 2 for p in pairs):
+            print("error: give FROM TO or --random N", file=sys.stderr)
+            return 2
+        jobs += [{"net": net, "from": a, "to": b, "traffic": args.traffic, "seed": args.seed, "speed": args.speed,
+                  "max_phase_s": args.max_phase_s,
+                  "out": str(Path(args.out) / f"{k:02d}_{Path(net).name.split('.')[0]}_{i:03d}_{a}_{b}".replace("/", "_"))}
+                 for i, (a, b) in enumerate(pairs)]
     rows = run_jobs(jobs, args.workers)
     for r in rows:
         print(json.dumps(r))
     summary = summarise(rows)
+    summary["per_network"] = {net: summarise([r for r in rows if r["net"] == net]) for net in nets}
     print(json.dumps(summary))
     if args.json:
         Path(args.json).write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
