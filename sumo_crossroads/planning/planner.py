@@ -112,14 +112,16 @@ def plan_route(
     depart_pos: float | None = None,
     depart_lane: int | None = None,
     check: bool = True,
+    via: frozenset = frozenset(),
 ) -> Plan:
     """The Plan of a given route (see `plan`); `check=False` skips the corridor check. Where a
     junction's turn does not fit (too short, or leaving the corridor), or a road is too short
     for the turns at its ends, the legs there follow the junctions' internal lanes instead (up
-    to _VIA_ROUNDS times); the first failure is reported when that does not help either."""
+    to _VIA_ROUNDS times); the first failure is reported when that does not help either. `via`:
+    junction ids where the legs follow the internal lanes from the start."""
     if not isinstance(params, PlannerParams):
         raise TypeError(f"params must be a PlannerParams, got {type(params).__name__}")
-    via: frozenset = frozenset()
+    via = frozenset(via)
     first = None
     for _ in range(_VIA_ROUNDS + 1):
         try:
