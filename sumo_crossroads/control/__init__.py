@@ -9,7 +9,6 @@ from .vehicle import (MODELS, ActuatorParams, BicycleModel, PaperModel, VehicleP
 __all__ = [
     "MODELS", "ActuatorParams", "BicycleModel", "MpcController", "MpcParams", "PaperModel", "QpData",
     "Reference", "TrackResult", "VehicleParams", "actuator_jacobians", "advance", "ackermann_angles", "condense",
-    "condensed_qp", "euler_jacobians", "euler_step", "r11_r15_like_path", "reverse_mpc", "rk4_step", "steering_limit", "stopping_speed", "track",
-    "track_geared",
-    "vehicle_model",
+    "condensed_qp", "euler_jacobians", "euler_step", "r11_r15_like_path", "reverse_mpc", "rk4_step",
+    "steering_limit", "stopping_speed", "track", "track_geared", "vehicle_model",
 ]
