@@ -11,13 +11,13 @@ import pytest
 
 from planning_properties import check_plan
 from sumo_crossroads.errors import NoRouteError, PlanningError
-from sumo_crossroads.network import build_grid, build_spider, load_network, sumo_example_networks
+from sumo_crossroads.network import build_grid, build_random, build_spider, load_network, sumo_example_networks
 from sumo_crossroads.planning import plan
 from sumo_crossroads.planning.lanes import drivable_lanes
 
 
 EXAMPLES = ["cross/cross.net.xml", "grid6/grid6.net.xml", "square/square.net.xml", "kuehne/kuehne.net.xml",
-            "A10KW/osm.net.xml"]
+            "A10KW/osm.net.xml", "fkk_in/ingolstadt.net.xml.gz"]
 
 
 @pytest.fixture(scope="module")
@@ -28,6 +28,8 @@ def networks(tmp_path_factory):
         "grid 2x2, 3 lanes, 60 m": load_network(build_grid(tmp / "g22", 2, 2, length=60.0, lanes=3)),
         "spider 5 arms": load_network(build_spider(tmp, 5, 3)),
         "spider 7 arms": load_network(build_spider(tmp, 7, 2)),
+        "spider 6 arms, turnarounds": load_network(build_spider(tmp, 6, 2, turnarounds=True)),
+        "netgenerate rand": load_network(build_random(tmp, 4)),
     }
     for rel in EXAMPLES:
         nets[rel] = load_network(sumo_example_networks() / rel)
@@ -75,10 +77,28 @@ def test_generated_grids_plan_every_route(networks, name):
         check_plan(network, p)
 
 
-@pytest.mark.parametrize("name", ["spider 5 arms", "spider 7 arms", *EXAMPLES])
+@pytest.mark.parametrize("name", ["spider 5 arms", "spider 7 arms", "spider 6 arms, turnarounds", "netgenerate rand",
+                                  *EXAMPLES])
 def test_sweep_random_routes(networks, name):
     planned, failed, _ = _sweep(networks[name], 25, seed=11)
     assert planned > 0  # every network plans some of its routes
+
+
+def test_turnaround_routes_are_planned_on_square(networks):
+    """game/square: every other random route turns around (refused before turnarounds were
+    planned); those routes now get a turnaround maneuver with all the path properties."""
+    network = networks["square/square.net.xml"]
+    rng = random.Random(7)
+    names = sorted(r for r in network.roads if drivable_lanes(network, r))
+    kinds = set()
+    for _ in range(40):
+        try:
+            p = plan(network, *rng.sample(names, 2))
+        except NoRouteError:
+            continue
+        check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+        kinds |= {m.kind for m in p.maneuvers if "t" in p.route.turns}
+    assert kinds & {"u_turn", "multi_point_turn"}
 
 
 def test_spider_turns_at_other_angles(networks):
