@@ -176,35 +176,60 @@ def _plan_route(network, route, params, depart_pos, depart_lane, check, via) -> 
             except PlanningError:  # the lane needed does not continue from the road before
                 raise PlanningAt(str(exc), exc.road) from None
     edges = tuple(network.road(r).edge_id for r in route.roads)
-    result = Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
     if not check:
-        return result
+        return Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
     corr = corridor(network, route.roads, lanes.junctions)
-    bad = off_corridor(corr, path, CHECK_DS_M)
-    if len(bad) and _shrink_leaving_turns(corr, kept, joints, params, spans, bad):
-        spans = []
-        path, maneuvers = realize(kept, joints, params, lanes, spans)
-        result = Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
-        bad = off_corridor(corr, path, CHECK_DS_M)
-    if len(bad):
-        legs2, joints2 = _split_leaving_turns(kept, joints, spans, bad)
-        if legs2 is not None:
-            try:
-                fit(legs2, joints2, params)
-                spans = []
-                path2, maneuvers2 = realize(legs2, joints2, params, lanes, spans)
-                bad2 = off_corridor(corr, path2, CHECK_DS_M)
-                if len(bad2) and _shrink_leaving_turns(corr, legs2, joints2, params, spans, bad2):
-                    path2, maneuvers2 = realize(legs2, joints2, params, lanes)
-                    bad2 = off_corridor(corr, path2, CHECK_DS_M)
-            except PlanningError:
-                bad2 = bad
-            if not len(bad2):
-                return Plan(route, path2, tuple(maneuvers2), params, lanes, edges, float(pos))
-    if len(bad):
-        near = next((m for m in result.maneuvers if m.s_start <= bad[0] <= m.s_end), None)
-        raise PlanningAt(leaves_message(result, bad), near and near.road, near and near.junction)
+    attempt = _Attempt(kept, joints, path, maneuvers, spans, off_corridor(corr, path, CHECK_DS_M))
+    for repair in (_shrunk, _split):  # each returns a new attempt or None
+        if not len(attempt.bad):
+            break
+        better = repair(attempt, corr, params, lanes)
+        if better is not None and len(better.bad) <= len(attempt.bad):
+            attempt = better
+    result = Plan(route, attempt.path, tuple(attempt.maneuvers), params, lanes, edges, float(pos))
+    if len(attempt.bad):
+        near = next((m for m in result.maneuvers if m.s_start <= attempt.bad[0] <= m.s_end), None)
+        raise PlanningAt(leaves_message(result, attempt.bad), near and near.road, near and near.junction)
     return result
+
+
+@dataclass
+class _Attempt:
+    """A realized geometry and where it leaves the corridor (`bad`: arc lengths)."""
+
+    legs: list
+    joints: list
+    path: object
+    maneuvers: list
+    spans: list
+    bad: np.ndarray
+
+
+def _realized(corr, legs, joints, params, lanes) -> _Attempt:
+    spans: list = []
+    path, maneuvers = realize(legs, joints, params, lanes, spans)
+    return _Attempt(legs, joints, path, maneuvers, spans, off_corridor(corr, path, CHECK_DS_M))
+
+
+def _shrunk(attempt: _Attempt, corr, params, lanes) -> _Attempt | None:
+    """The attempt with each turn that leaves the corridor shrunk (in place), or None if none was."""
+    if not _shrink_leaving_turns(corr, attempt.legs, attempt.joints, params, attempt.spans, attempt.bad):
+        return None
+    return _realized(corr, attempt.legs, attempt.joints, params, lanes)
+
+
+def _split(attempt: _Attempt, corr, params, lanes) -> _Attempt | None:
+    """A copy of the attempt with each junction turn that leaves the corridor split at the lanes'
+    ends, fitted and shrunk where it still leaves; None if there is none or it does not fit."""
+    legs, joints = _split_leaving_turns(attempt.legs, attempt.joints, attempt.spans, attempt.bad)
+    if legs is None:
+        return None
+    try:
+        fit(legs, joints, params)
+        split = _realized(corr, legs, joints, params, lanes)
+        return (_shrunk(split, corr, params, lanes) or split) if len(split.bad) else split
+    except PlanningError:
+        return None
 
 
 _TURN_DS_M = 0.05  # corridor check spacing along one turn being shrunk, m
