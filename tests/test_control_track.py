@@ -136,3 +136,23 @@ def test_actuator_model_with_the_rate_constraint():
               mpc=MpcParams(actuator=act, steering_rate_limit_rad_s=rate))
     assert r.reached_end and r.failed_solves == 0 and r.max_abs_error <= 0.4
     assert np.all(np.abs(np.diff(r.phi)) <= rate * 0.05 + 1e-7)
+
+
+@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("actuator_mpc", [False, True])
+def test_reverse_tracking_converges(name, actuator_mpc):
+    """A reverse piece (gear -1, v < 0): an offset start converges onto the path, with and without
+    the MPC's actuator model (the reverse horizon of control.reverse_mpc)."""
+    from sumo_crossroads.control import reverse_mpc
+    from sumo_crossroads.geometry import Path, Pose, turn
+
+    piece = Path.line(Pose(0.0, 0.0, 0.3), 10.0)
+    piece = piece + turn(piece.end_pose, 0.8, 6.0, 0.2)
+    piece = piece + Path.line(piece.end_pose, 10.0)
+    act = ActuatorParams(rate_limit_rad_s=0.5, time_constant_s=0.1)
+    mpc = reverse_mpc(MpcParams(actuator=act if actuator_mpc else None))
+    r = track(piece, 2.0, name, mpc=mpc, gear=-1, initial_offset=0.2, actuator=act if actuator_mpc else None)
+    assert r.reached_end and r.failed_solves == 0
+    assert np.all(r.v < 0)
+    assert np.max(np.abs(r.lateral_error[-20:])) < 0.05
+    assert r.max_abs_error < 0.3
