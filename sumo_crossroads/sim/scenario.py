@@ -30,6 +30,7 @@ from ..planning import Plan, PlannerParams, plan, plan_route
 from ..signals import received
 from .driver import MpcDriver
 from .ego import EgoVehicle
+from .gui import show_path, track
 from .lanes_along import LaneTrack, plan_lane_track
 from .safety import SpeedParams
 from .speed_profile import DEFAULT_LATERAL_ACCEL_MPS2, SpeedProfile, check_set_speed, plan_speed_profile
@@ -659,12 +660,18 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
             out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,
                                  speed=SpeedParams(set_speed_mps=config.speed_mps),
                                  lane_track=run.lane_track, speed_profile=run.profile, ssm=True)
+            tracking = not config.gui  # with the gui: the path drawn, the view follows the ego once it is in
+            if config.gui:
+                show_path(sim, f"{EGO_ID}__path", run.plan.path)
             t_end = t + run.max_time_s
             while t < t_end:
                 sim.simulationStep()
                 out.steps += 1
                 if not out.ego.step():
                     break
+                if not tracking and out.ego.departed:
+                    track(sim, EGO_ID)
+                    tracking = True
                 t = sim.simulation.getTime()
                 bar.update(t, out.ego.state.s, out.ego.v)
         except errors as exc:
