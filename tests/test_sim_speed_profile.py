@@ -94,3 +94,20 @@ def test_run_refuses_a_speed_out_of_range_with_one_error_line(tmp_path, capsys, 
     assert _exit_code(["run", "r11", "r15", f"--speed={speed}", "--out", str(out), "--quiet"]) == 2
     assert "speed" in _one_error_line(capsys)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("uniform", [True, False])
+def test_cap_is_never_above_the_profile_over_the_stretch(fig1_plan, uniform):
+    prof = speed_profile(fig1_plan[1].path, 14.0)
+    if not uniform:  # the same speeds on a grid with uneven spacing
+        from sumo_crossroads.sim.speed_profile import SpeedProfile
+
+        s = prof.s + 0.1 * np.sin(np.arange(prof.s.size)) * (np.arange(prof.s.size) % 3 == 1)
+        prof = SpeedProfile(s, prof.v)
+    rng = np.random.default_rng(3)
+    for a, r in zip(rng.uniform(-1.0, prof.s[-1] + 1.0, 500), rng.uniform(0.0, 4.0, 500)):
+        stretch = np.interp(np.linspace(a, a + r, 64), prof.s, prof.v)
+        assert prof.cap(a, r) <= stretch.min() + 1e-12
+        near = prof.v[(prof.s >= a - 0.6) & (prof.s <= a + r + 0.6)]  # and no lower than its samples nearby
+        if near.size:
+            assert prof.cap(a, r) >= near.min() - 1e-12

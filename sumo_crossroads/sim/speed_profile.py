@@ -45,20 +45,32 @@ class SpeedProfile:
     v: np.ndarray
     reason: tuple[str, ...] = ()
 
+    def __post_init__(self) -> None:
+        # the per-step lookup (`cap`) on Python floats: a list of the speeds and, on a uniform
+        # grid (the last interval may be shorter), its spacing
+        d = np.diff(self.s)
+        uniform = d.size > 0 and d[0] > 0 and np.allclose(d[:-1], d[0], rtol=1e-9, atol=1e-12) and d[-1] <= d[0] * (1 + 1e-9)
+        object.__setattr__(self, "_speeds", [float(x) for x in self.v])
+        object.__setattr__(self, "_ds", float(d[0]) if uniform else None)
+        object.__setattr__(self, "_s0", float(self.s[0]) if self.s.size else 0.0)
+
     def at(self, s: float) -> float:
         """The target speed at progress s (linear between samples)."""
         return float(np.interp(s, self.s, self.v))
 
     def cap(self, s: float, reach: float) -> float:
-        """The least target speed over [s, s + reach]: the speed the ego may keep while it covers
-        the next `reach` metres."""
-        grid = self.s
-        lo = int(np.searchsorted(grid, s, side="right"))
-        hi = int(np.searchsorted(grid, s + max(reach, 0.0), side="right"))
-        v = min(self.at(s), self.at(s + reach))
-        if hi > lo:
-            v = min(v, float(self.v[lo:hi].min()))
-        return v
+        """The least target speed over [s, s + reach], taken over the samples from the one at or
+        before s to the one at or after s + reach (so never above the profile anywhere in
+        between): the speed the ego may keep while it covers the next `reach` metres."""
+        speeds, ds, s0 = self._speeds, self._ds, self._s0
+        if ds is not None:
+            lo = int((s - s0) // ds)
+            hi = int((s + max(reach, 0.0) - s0) // ds) + 2
+        else:
+            lo = int(np.searchsorted(self.s, s, side="right")) - 1
+            hi = int(np.searchsorted(self.s, s + max(reach, 0.0), side="left")) + 1
+        lo = min(max(lo, 0), len(speeds) - 1)
+        return min(speeds[lo:max(hi, lo + 1)])
 
     @property
     def driving_time_s(self) -> float:
