@@ -16,8 +16,10 @@ import pytest
 import sumolib
 
 from sumo_crossroads.cli import main
+from sumo_crossroads.network import fig1_net_path, load_network
+from sumo_crossroads.planning import plan
 from sumo_crossroads.sim.traffic import sumo_tool
-from sumo_crossroads.sweep.spec import load_spec, run_config
+from sumo_crossroads.sweep.spec import SpecError, load_spec, run_config
 
 from test_cli_run import _exit_code, _one_error_line
 from test_sim_scenario import PAPER_MAX_ERROR_M, read_trajectory
@@ -165,8 +167,27 @@ def test_a_sweep_scenario_takes_a_sumocfg_relative_to_the_spec(scenario, tmp_pat
     edges = routes[_long_trip(routes)][1]
     spec = scenario.parent / "sweep.toml"
     spec.write_text(f'[[scenario]]\nname = "grid"\nsumocfg = "scn/scn.sumocfg"\nroutes = [["{edges[0]}", "{edges[-1]}"]]\n'
-                    'depart = 20\n')
+                    'route_files = ["scn/trips.xml"]\ndepart = 20\nstep-length = 0.5\n')
     tasks = load_spec(spec).tasks()
     cfg = run_config(tasks[0], tmp_path / "run")
     assert Path(cfg.sumocfg) == (scenario / "scn.sumocfg").resolve()
     assert cfg.net_path == (scenario / "grid.net.xml").resolve() and cfg.depart_s == 20 and cfg.traffic == 0
+    assert cfg.route_files == (str((scenario / "trips.xml").resolve()),) and cfg.step_length_s == 0.5
+    spec.write_text(spec.read_text().replace("scn/trips.xml", "scn/none.xml"))
+    with pytest.raises(SpecError, match="none.xml"):
+        load_spec(spec)
+
+
+def test_depart_pos_starts_the_ego_that_far_along_its_road(tmp_path, capsys):
+    out = tmp_path / "pos"
+    assert main(["run", "r11", "r15", "--depart-pos", "30", "--step-length", "0.5", "--out", str(out), "--quiet",
+                 "--no-figures"]) == 0
+    p = json.loads((out / "plan.json").read_text())
+    assert p["depart_pos"] == 30.0
+    tr = read_trajectory(out / "trajectory.csv")
+    start = np.array([p["samples"]["x"][0], p["samples"]["y"][0]])
+    assert np.hypot(*(np.array([tr["x"][0], tr["y"][0]]) - start)) < 0.5  # first placement at the path's start
+    m = json.loads((out / "metrics.json").read_text())
+    full = plan(load_network(fig1_net_path()), "r11", "r15").path.length
+    assert 25.0 < full - m["path_length_m"] < 35.0  # about 30 m less of r11 to drive
+    assert m["reached_destination"]

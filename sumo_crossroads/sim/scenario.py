@@ -280,12 +280,25 @@ def _check_output_targets(out_dir: Path) -> None:
         check_output_target(out_dir / name)
 
 
-def _remove_outputs_of_earlier_runs(out_dir: Path) -> None:
+def _replace_outputs_of_earlier_runs(out_dir: Path, stage: str, done: set[str]) -> None:
+    """Move the staged outputs into out_dir over the earlier run's and remove the earlier run's
+    other outputs; `done` (the names dealt with) lets a call cut short by a signal be resumed."""
+    for name in STAGED_OUTPUTS:
+        staged = os.path.join(stage, name)
+        if name not in done and os.path.exists(staged):
+            try:
+                os.replace(staged, check_output_target(out_dir / name))
+            except OSError as exc:
+                raise OutputError(f"cannot write {out_dir / name}: {exc.strerror or exc}") from None
+            done.add(name)
     for name in RUN_OUTPUTS:
+        if name in done:
+            continue
         try:
             (check_output_target(out_dir / name)).unlink(missing_ok=True)
         except OSError as exc:
             raise OutputError(f"cannot remove {out_dir / name} of an earlier run: {exc.strerror or exc}") from None
+        done.add(name)
 
 
 def _check_sumo_output(file: Path, closing_tag: str) -> None:
@@ -486,6 +499,7 @@ class StartedRun:
     depart_s: float | None = None  # SUMO time the ego is added at (None: at once)
     taken_over: DemandVehicle | None = None
     stage: str | None = None  # the staging folder, kept until SUMO is closed (LATE_OUTPUTS)
+    interrupt: KeyboardInterrupt | None = None  # a signal while the run started: drive_run ends it at once
 
     def collect_late_outputs(self) -> None:
         """Move SUMO's late outputs from the staging folder into the run directory and remove the
@@ -602,16 +616,15 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     run = StartedRun(config, network, p, driver, track, profile, out_dir, sim, max_time, wall0,
                      wall_started - wall_start, wall_started, lock,
                      taken.depart_s if taken is not None else config.depart_s, taken, stage)
+    done: set[str] = set()
     try:  # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
-        _remove_outputs_of_earlier_runs(out_dir)
-        for name in STAGED_OUTPUTS:
-            staged = os.path.join(stage, name)
-            if os.path.exists(staged):
-                try:
-                    os.replace(staged, out_dir / name)
-                except OSError as exc:
-                    raise OutputError(f"cannot write {out_dir / name}: {exc.strerror or exc}") from None
-        _write_json(out_dir / "plan.json", p.to_json_dict(network))
+        try:
+            _replace_outputs_of_earlier_runs(out_dir, stage, done)
+            _write_json(out_dir / "plan.json", p.to_json_dict(network))
+        except KeyboardInterrupt as exc:  # finish replacing them, then end the run at once (metrics.json says so)
+            _replace_outputs_of_earlier_runs(out_dir, stage, done)
+            _write_json(out_dir / "plan.json", p.to_json_dict(network))
+            run.interrupt = exc
     except BaseException:
         close_sumo(sim)
         run.release()
@@ -650,6 +663,8 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
     out = DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"), sumo_version=sumo_version(sim), wall_loop_s=0.0)
     try:
         errors = traci_errors(sim)
+        if run.interrupt is not None:
+            raise run.interrupt
         try:
             t = sim.simulation.getTime()
             if run.depart_s is not None:  # SUMO and the user's demand run on until the ego's time

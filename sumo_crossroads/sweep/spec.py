@@ -2,7 +2,8 @@
 validated whole before any run, and expanded into one `RunTask` per run.
 
     [defaults]     any `run` option by its long name (speed, model, max-time, figures, ...)
-    [[scenario]]   name, net ("fig1" or a .net.xml path) or sumocfg, routes, and run options
+    [[scenario]]   name, net ("fig1" or a .net.xml path) or sumocfg, routes, route_files and
+                   additional_files (added to the config's), and run options
     [matrix]       run options, each a non-empty list of values, crossed with every route
     [criteria]     metric = value (equality) or metric = { max = .., min = .. }
 
@@ -28,7 +29,7 @@ from ..sim.scenario import RunConfig, RunMetrics
 from ..sim.sumo import read_sumocfg
 
 SPEC_TABLES = ("defaults", "scenario", "matrix", "criteria")
-SCENARIO_KEYS = ("name", "net", "sumocfg", "routes")
+SCENARIO_KEYS = ("name", "net", "sumocfg", "routes", "route_files", "additional_files")
 # `run` options that make no sense in a headless sweep
 _EXCLUDED_OPTIONS = ("gui", "traci", "quiet")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
@@ -94,6 +95,8 @@ def run_config(task: RunTask, out_dir: str | Path) -> RunConfig:
     overrides = dict(origin=task.origin, destination=task.destination, out_dir=str(out_dir))
     if task.sumocfg is not None:
         overrides["sumocfg"] = task.sumocfg
+    overrides["route_files"] = tuple(task.route_files)
+    overrides["additional_files"] = tuple(task.additional_files)
     return run_cli._config(args, **overrides)
 
 
@@ -163,10 +166,13 @@ class RunTask:
     options: dict
     matrix: dict
     params_hash: str
+    route_files: tuple[str, ...] = ()
+    additional_files: tuple[str, ...] = ()
 
     def parameters(self) -> dict:
         return {"scenario": self.scenario, "origin": self.origin, "destination": self.destination,
-                "net": self.net, "sumocfg": self.sumocfg, "options": self.options}
+                "net": self.net, "sumocfg": self.sumocfg, "route_files": list(self.route_files),
+                "additional_files": list(self.additional_files), "options": self.options}
 
 
 @dataclass(frozen=True)
@@ -177,6 +183,8 @@ class Scenario:
     routes: tuple[tuple[str, str], ...]
     options: dict
     net_digest: str
+    route_files: tuple[str, ...] = ()
+    additional_files: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -201,7 +209,8 @@ class SweepSpec:
                 seen.add(run_id)
                 params = {"net": sc.net_digest, "origin": a, "destination": b, "options": options}
                 digest = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
-                out.append(RunTask(run_id, sc.name, a, b, sc.net, sc.sumocfg, options, matrix, digest))
+                out.append(RunTask(run_id, sc.name, a, b, sc.net, sc.sumocfg, options, matrix, digest,
+                                   sc.route_files, sc.additional_files))
         return out
 
 
@@ -306,9 +315,22 @@ def _scenario(table, k: int, base: Path) -> Scenario:
     except CrossroadsError as exc:
         raise SpecError(f"{where}: {exc}") from None
     routes = _routes(table.get("routes"), network, where)
-    digest_file = Path(sumocfg or net_path or fig1_net_path())
-    digest = hashlib.sha256(digest_file.read_bytes()).hexdigest()[:16]
-    return Scenario(name, net_path, sumocfg, routes, options, digest)
+    files = {key: _file_list(table.get(key, []), base, where, key) for key in ("route_files", "additional_files")}
+    digest = hashlib.sha256()
+    for file in (Path(sumocfg or net_path or fig1_net_path()), *map(Path, files["route_files"]),
+                 *map(Path, files["additional_files"])):
+        digest.update(file.read_bytes())
+    return Scenario(name, net_path, sumocfg, routes, options, digest.hexdigest()[:16],
+                    files["route_files"], files["additional_files"])
+
+
+def _file_list(value, base: Path, where: str, key: str) -> tuple[str, ...]:
+    """A scenario's list of SUMO input files, each relative to the spec file and existing."""
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise SpecError(f"{where}: {key} must be a file name or a list of them")
+    return tuple(_existing(base / v, where, key) for v in value)
 
 
 def _existing(path: Path, where: str, key: str) -> str:
