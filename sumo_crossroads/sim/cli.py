@@ -7,7 +7,7 @@ import shlex
 import sys
 
 from ..control import MODELS, ActuatorParams, MpcParams
-from ..signals import exit_status
+from ..signals import exit_status, received
 from .scenario import RunConfig, RunResult, run_scenario
 
 
@@ -147,6 +147,9 @@ def _cmd_run(args) -> int:
     except KeyboardInterrupt as exc:
         print(f"interrupted: SUMO closed, outputs so far in {cfg.out_dir}", file=sys.stderr)
         return exit_status(exc)
+    if received() is not None:  # a signal Python swallowed late in the run: its outputs are whole
+        print(f"interrupted: SUMO closed, outputs in {cfg.out_dir}", file=sys.stderr)
+        return exit_status(received())
     print(_HEADER)
     m = result.metrics
     print(_summary_row(f"{m['origin']}->{m['destination']}", result))

@@ -170,18 +170,18 @@ class EgoVehicle:
         known = set(sim.edge.getIDList())
         missing = [e for e in edges if e not in known]
         if missing:
-            raise SimulationError(f"ego {self.veh_id!r}: route edge(s) {', '.join(missing)} are not in the network")
+            raise SimulationError(f"ego {self.veh_id!r} refused: route edge(s) {', '.join(missing)} are not in the network")
         for a, b in zip(edges, edges[1:]):
             if not any(link[0].rsplit("_", 1)[0] == b for i in range(sim.edge.getLaneNumber(a))
                        for link in sim.lane.getLinks(f"{a}_{i}")):
-                raise SimulationError(f"ego {self.veh_id!r}: its route has no connection from {a} to {b}")
+                raise SimulationError(f"ego {self.veh_id!r} refused: its route has no connection from {a} to {b}")
         track = self.lane_track
         if track is not None:
             normal = [e for i, e in enumerate(track.edge_ids) if not e.startswith(":")
                       and (i == 0 or e != track.edge_ids[i - 1])]
             rest = iter(edges)
             if not normal or normal[0] != edges[0] or normal[-1] != edges[-1] or not all(e in rest for e in normal):
-                raise SimulationError(f"ego {self.veh_id!r}: its route {' '.join(edges)} does not match its path "
+                raise SimulationError(f"ego {self.veh_id!r} refused: its route {' '.join(edges)} does not match its path "
                                       f"(the path's lane track runs over {' '.join(normal)})")
             return
         path = getattr(self.driver, "path", None)
@@ -194,7 +194,7 @@ class EgoVehicle:
             xf, yf, _angle = front_bumper_scalar(x, y, theta, self.front_offset_m)
             edge = sim.simulation.convertRoad(xf, yf, False, "passenger")[0]
             if edge != expected:
-                raise SimulationError(f"ego {self.veh_id!r}: its path does not {where} on route edge {expected} "
+                raise SimulationError(f"ego {self.veh_id!r} refused: its path does not {where} on route edge {expected} "
                                       f"(SUMO maps it onto {edge or 'no edge'}): the route does not match the path")
 
     def _depart_lane_pos(self, depart_lane: int | None, depart_pos: float | None) -> tuple[int, float]:

@@ -604,6 +604,8 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
                            routes=routes, gui=config.gui, fcd=config.fcd,
                            lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args,
                            config=sumo_config.file if sumo_config else None, additional=additional, trips=True)
+        if received() is not None:  # a signal Python swallowed (one in an import's cleanup, say)
+            raise received()
         wall_start = time.perf_counter()
         sim = start_sumo(cmd, backend=config.backend)
     except BaseException:
@@ -663,6 +665,8 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
     out = DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"), sumo_version=sumo_version(sim), wall_loop_s=0.0)
     try:
         errors = traci_errors(sim)
+        if run.interrupt is None and received() is not None:  # a signal swallowed while the run started
+            run.interrupt = received()
         if run.interrupt is not None:
             raise run.interrupt
         try:
