@@ -404,7 +404,7 @@ def test_two_mpc_egos_in_one_user_loop(fig1, tmp_path):
     assert not left & {"ego_a", "ego_b"}
     for vid, e in egos.items():
         tr = e.trajectory()
-        assert tr["s"][-1] >= plans[vid].path.length - 1e-6
+        assert tr["s"][-1] >= plans[vid].path.length - VehicleParams().front_bumper_offset_m - 1e-6  # front at the end
         dist = distance_to_polyline(*path_samples(plans[vid]), np.column_stack([tr["x"], tr["y"]]))
         assert dist.max() <= PAPER_MAX_ERROR_M, vid
     assert collisions_of(tmp_path / "collisions.xml") == []
