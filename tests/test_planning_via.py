@@ -9,7 +9,7 @@ import pytest
 
 from planning_properties import LANE_TOL_M, check_plan, distance_to_polyline
 from sumo_crossroads.network import build_spider, load_network
-from sumo_crossroads.planning import plan, plan_route
+from sumo_crossroads.planning import PlannerParams, plan, plan_route
 from sumo_crossroads.planning.legs import via_shape
 
 
@@ -20,7 +20,7 @@ def spider(tmp_path_factory):
 
 @pytest.mark.parametrize("origin, destination", [("B7C7", "B1B2"), ("B6C6", "C2C3"), ("B3A1", "C1C7")])
 def test_turn_along_the_internal_lane(spider, origin, destination):
-    corner = plan(spider, origin, destination)
+    corner = plan(spider, origin, destination, PlannerParams(max_via_deviation_m=1e9))  # corners only
     j = next(j for j in corner.lane_plan.junctions if j.direction in "lr")
     p = plan_route(spider, corner.route, via={j.junction})
     check_plan(spider, p, heading_tol=0.05, on_lane_tol=0.05)

@@ -246,9 +246,12 @@ class EgoVehicle:
         xf, yf, angle = front_bumper_scalar(state.x, state.y, state.theta, self.front_offset_m)
         vehicle = self.sim.vehicle
         vehicle.moveToXY(self.veh_id, "", -1, xf, yf, angle, KEEP_ROUTE)
-        vehicle.setSpeed(self.veh_id, self.v)
+        # the driver's own speed where it has one: signed on reverse pieces, 0 at a cusp (SUMO is
+        # told its magnitude: it has no reverse gear)
+        v = getattr(self.driver, "speed_mps", self.v) if self.departed and state.s > 0.0 else self.v
+        vehicle.setSpeed(self.veh_id, abs(v))
         s = state
-        self._log.append((t, s.x, s.y, s.theta, s.s, self.v, s.phi))
+        self._log.append((t, s.x, s.y, s.theta, s.s, v, s.phi))
         self._t_placed = t
 
     def _count_stop(self, reason: str, foe: str, dt: float) -> None:
@@ -319,6 +322,7 @@ class EgoVehicle:
 
     def trajectory(self) -> dict[str, np.ndarray]:
         """The placed states: t (SUMO time at which fcd-output reports the pose), guiding point x,
-        y, theta, progress s, speed v, steering phi; one row per placement."""
+        y, theta, progress s, speed v (negative on reverse pieces), steering phi; one row per
+        placement."""
         rows = np.array(self._log, dtype=float).reshape(-1, len(TRAJECTORY_FIELDS))
         return {name: rows[:, i] for i, name in enumerate(TRAJECTORY_FIELDS)}

@@ -359,7 +359,7 @@ def read_ssm(file: Path) -> dict:
 
 def _trajectory_columns(ego: EgoVehicle, driver: MpcDriver, p: Plan, model) -> dict:
     tr = ego.trajectory()
-    x_ref, y_ref, theta_ref, _phi_ref, kappa_ref, _psi = driver.controller.reference.at(tr["s"])
+    x_ref, y_ref, theta_ref, _phi_ref, kappa_ref, _psi = driver.reference_at(tr["s"])
     if tr["s"].size:
         _s, offset = p.path.project(np.column_stack([tr["x"], tr["y"]]), s_hint=tr["s"])
     else:
@@ -737,7 +737,7 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
             ego_time_s=float(cols["t"][-1] - cols["t"][0]),
             ego_distance_m=float(np.sum(np.hypot(np.diff(cols["x"]), np.diff(cols["y"])))),
             ego_progress_m=float(cols["s"][-1]),
-            ego_stopped_time_s=float(np.count_nonzero(cols["v"] < 0.05) * ego.dt),
+            ego_stopped_time_s=float(np.count_nonzero(np.abs(cols["v"]) < 0.05) * ego.dt),
         )
     if ego is not None:
         tracking.update(
@@ -767,7 +767,7 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
         collisions_total=total,
         collisions_ego=involving,
         ego_collisions=ego_rows,
-        failed_solves=run.driver.controller.failed_solves,
+        failed_solves=run.driver.failed_solves,
         parameters=config.to_json_dict(),
         **read_ssm(run.out_dir / SSM_FILE),
         **tracking,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import gzip
 import itertools
 import os
 import shutil
@@ -205,10 +206,10 @@ def _check_inputs(cmd: Sequence[str]) -> None:
                               "--additional-files"):
         parser = xml.parsers.expat.ParserCreate()
         try:
-            with open(name, "rb") as fh:
+            with (gzip.open if name.endswith(".gz") else open)(name, "rb") as fh:
                 parser.ParseFile(fh)
-        except OSError as exc:
-            raise SimulationError(f"SUMO cannot read {name}: {exc.strerror or exc}") from None
+        except (OSError, EOFError) as exc:  # EOFError: a truncated .gz
+            raise SimulationError(f"SUMO cannot read {name}: {getattr(exc, 'strerror', None) or exc}") from None
         except xml.parsers.expat.ExpatError as exc:
             raise SimulationError(f"SUMO input {name} is not well-formed XML: {exc}") from None
     for name in _option_files(cmd, "--fcd-output", "--collision-output", "--error-log", "--tripinfo-output",
