@@ -56,3 +56,17 @@ def test_corrupt_gz_is_a_network_error(tmp_path, capsys):
     assert main(["route", "--net", str(bad), "r1", "r2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ")
+
+
+def test_run_command_reads_gz(nets, tmp_path, capsys):
+    _plain, packed = nets
+    out = tmp_path / "run"
+    assert main(["run", "--net", str(packed), "r1", "r9", "--out", str(out), "--no-figures", "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["reached_destination"] and m["collisions_ego"] == 0
+    broken = tmp_path / "broken.net.xml.gz"
+    broken.write_bytes(gzip.compress(packed.read_bytes())[:200])
+    capsys.readouterr()
+    assert main(["run", "--net", str(broken), "r1", "r9", "--out", str(tmp_path / "run2"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")
