@@ -154,7 +154,7 @@ def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_la
         return p
     try:
         return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far)
-    except PlanningAt:
+    except PlanningError:  # the internal lane cannot be followed there: the corner plan stands
         return p
 
 

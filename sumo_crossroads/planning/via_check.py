@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import PlanningError
 from ..geometry.polyline import project_to_polyline
 from .legs import via_shape
 
@@ -17,7 +18,10 @@ def deviation_from_internal_lane(network, path, maneuver) -> float | None:
     """The largest distance [m] of the path over `maneuver` (through a junction) from the
     connection's lanes (from lane, internal lane(s), to lane); None where it has no internal
     lane."""
-    via = via_shape(network, maneuver)
+    try:
+        via = via_shape(network, maneuver)
+    except PlanningError:  # a degenerate internal lane (no length): nothing to follow
+        return None
     if via is None or len(via) < 2:
         return None
     # the connection's lanes: a maneuver's ends may lie on the roads before and after

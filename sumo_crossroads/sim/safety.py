@@ -16,6 +16,7 @@ _LANE_CHANGE_MARGIN_M = 1.0  # beyond SUMO's secure gaps to the target lane's fo
 _V_STOP = 1e-6  # m/s: slower than this is standing
 _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
 _FOE_STANDING_MPS = 0.1  # a foe slower than this, facing a link with priority, is not coming
+_TURNS = frozenset("lrLR")  # SUMO link directions of turns
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,7 @@ class LongitudinalSafety:
         self.length_m = length_m
         self._prio_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
         self._lane_length: dict[str, float] = {}
-        self._held_lanes: dict[tuple[str, str], frozenset[str]] = {}
+        self._side_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
         self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
         self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
@@ -240,7 +241,9 @@ class LongitudinalSafety:
         None: a vehicle is on a crossing lane of the junction (lane.getInternalFoes of the link),
         or a vehicle on a foe lane (lane.getFoes) is due before the ego has crossed: any such
         vehicle on a link without priority (yield), one that can no longer stop on a link with
-        priority (a foe clearing on yellow)."""
+        priority (a foe clearing on yellow); in a turn also a vehicle coming up on the lane beside
+        on the outside, which the body's front swings over (SUMO does not see that conflict: the
+        two links are not foes)."""
         sim, p, ego = self.sim, self.params, self.veh_id
         lane = sim.vehicle.getLaneID(ego)
         if not lane or lane[0] == ":":
@@ -251,7 +254,7 @@ class LongitudinalSafety:
         links = sim.vehicle.getNextLinks(ego)
         if not links:
             return None
-        to_lane, has_prio, _open, _has_foe, via, _state, _direction, length = links[0]
+        to_lane, has_prio, _open, _has_foe, via, _state, direction, length = links[0]
         key = (lane, to_lane)
         foes = self._prio_lanes.get(key)
         if foes is None:
@@ -280,4 +283,25 @@ class LongitudinalSafety:
                     if foe_v < _FOE_STANDING_MPS or foe_v * foe_v / (2.0 * sim.vehicle.getDecel(foe)) < foe_dist - _FOE_MARGIN_M:
                         continue
                 return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0)), foe
+        if direction in _TURNS:  # in a turn the body's front swings out over the lane beside it
+            for side_lane in self._outer_lanes(lane, direction):
+                side_length = self._lane_len(side_lane)
+                for other in sim.lane.getLastStepVehicleIDs(side_lane):
+                    o_dist = side_length - sim.vehicle.getLanePosition(other)
+                    o_v = sim.vehicle.getSpeed(other)
+                    # moving, and level with or behind the ego: it would pass it in the junction
+                    if o_v >= _FOE_STANDING_MPS and o_dist >= dist - self.length_m and \
+                            o_dist <= 1.2 * o_v * horizon + _FOE_MARGIN_M:
+                        return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0)), other
         return None
+
+    def _outer_lanes(self, lane: str, direction: str) -> tuple[str, ...]:
+        """The lane beside `lane` on the outside of a turn (left of a right turn, right of a
+        left turn), if the edge has one."""
+        key = (lane, direction)
+        out = self._side_lanes.get(key)
+        if out is None:
+            edge, index = lane.rsplit("_", 1)
+            i = int(index) + (1 if direction in "rR" else -1)
+            out = self._side_lanes[key] = (f"{edge}_{i}",) if 0 <= i < self.sim.edge.getLaneNumber(edge) else ()
+        return out
