@@ -194,6 +194,7 @@ def test_a_signal_in_any_phase_leaves_sumo_closed_and_outputs_whole(tmp_path, ne
     case = _assert_clean_interrupt(result, out, sig, tmp_path)
     if phase == "traffic":
         assert case == "untouched"  # the run had not started: the earlier one is whole
+    assert ("before the run started" in result.stderr) == (case == "untouched"), result.stderr
     if phase in ("loop", "writing"):
         assert case == "interrupted"
 
@@ -347,7 +348,7 @@ def test_a_read_only_run_directory_is_an_error_and_keeps_the_earlier_run(tiny_fs
 def test_a_run_directory_vanishing_mid_run_is_an_error_and_sumo_is_closed(tmp_path, net_copy):
     out = tmp_path / "run"
     proc = subprocess.Popen(_cli("run", "r11", "r15", "--net", str(net_copy), "--out", str(out), "--quiet",
-                                 "--speed", "1", "--traci"),
+                                 "--traci"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         assert _wait_for(lambda: (out / "plan.json").exists(), 60, proc)
@@ -369,7 +370,7 @@ def test_a_run_directory_vanishing_mid_run_is_an_error_and_sumo_is_closed(tmp_pa
 def test_a_second_run_into_a_directory_in_use_is_a_clear_error(tmp_path, capsys):
     out = tmp_path / "run"
     first = subprocess.Popen(_cli("run", "r11", "r15", "--out", str(out), "--quiet", "--no-figures",
-                                  "--traffic", "100", "--speed", "2"),
+                                  "--traffic", "100"),
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert _wait_for(lambda: (out / DirLock.NAME).exists(), 60, first)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from ..control import MODELS, ActuatorParams, MpcParams
@@ -91,13 +92,25 @@ _HEADER = (f"{'run':<16} {'traffic':>7} {'arrived':>8} {'max|e| m':>9} {'rms e m
            f"{'steps':>6} {'ego col':>7} {'all col':>6} {'wall s':>7}")
 
 
+def _mtime(out_dir: str) -> int | None:
+    """metrics.json's modification time (None when absent): it changes only once a run started."""
+    try:
+        return os.stat(os.path.join(out_dir, "metrics.json")).st_mtime_ns
+    except OSError:
+        return None
+
+
 def _cmd_run(args) -> int:
     cfg = _config(args, origin=args.origin, destination=args.destination,
                   out_dir=args.out or f"runs/{args.origin}-{args.destination}")
+    started = _mtime(cfg.out_dir)
     try:
         result = run_scenario(cfg, progress=False if args.quiet else None)
     except KeyboardInterrupt as exc:
-        print(f"interrupted: SUMO closed, outputs so far in {cfg.out_dir}", file=sys.stderr)
+        if _mtime(cfg.out_dir) != started:
+            print(f"interrupted: SUMO closed, outputs so far in {cfg.out_dir}", file=sys.stderr)
+        else:
+            print(f"interrupted before the run started: {cfg.out_dir} is as it was", file=sys.stderr)
         return exit_status(exc)
     print(_HEADER)
     print(_summary_row(f"{args.origin}->{args.destination}", result))
