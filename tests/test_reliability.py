@@ -139,9 +139,9 @@ CASES = [
 def _interrupt_run(tmp_path: Path, net: Path, backend: str, sig: int, group: bool, when=None,
                    delay_s: float = 0.0, speed: str = "3", traffic: str = "100",
                    ) -> tuple[subprocess.CompletedProcess, Path, bool]:
-    """Start `run` into a directory holding an earlier run, send `sig` once `when(out)` holds (or
-    after delay_s), and return the finished process, the run directory and whether the signal
-    was sent."""
+    """Start `run` into a directory holding an earlier run, send `sig` delay_s after `when(out)`
+    holds (after the start without `when`), and return the finished process, the run directory
+    and whether the signal was sent."""
     out = tmp_path / "run"
     _earlier_run(out)
     args = ["run", "r11", "r15", "--net", str(net), "--out", str(out), "--traffic", traffic, "--quiet",
@@ -151,11 +151,9 @@ def _interrupt_run(tmp_path: Path, net: Path, backend: str, sig: int, group: boo
     proc = subprocess.Popen(_cli(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     try:
-        if when is not None:
-            sent = _wait_for(lambda: when(out), 60.0, proc)
-        else:
-            time.sleep(delay_s)
-            sent = proc.poll() is None
+        sent = when is None or _wait_for(lambda: when(out), 60.0, proc)
+        time.sleep(delay_s)
+        sent = sent and proc.poll() is None
         if sent:
             if group:
                 os.killpg(proc.pid, sig)
@@ -200,6 +198,9 @@ def test_a_signal_in_any_phase_leaves_sumo_closed_and_outputs_whole(tmp_path, ne
 
 
 def _stress(tmp_path: Path, net: Path, tries: int) -> list[str]:
+    """`tries` traci runs, SIGINT and SIGTERM alternating, to the process and to its group in
+    turn; three of four at a random moment of the stepping loop (the signal lands in a traci
+    socket read or in an OSQP solve), every fourth at a random moment from the start."""
     rng = random.Random(14)
     cases = []
     for i in range(tries):
@@ -207,7 +208,9 @@ def _stress(tmp_path: Path, net: Path, tries: int) -> list[str]:
         group = (i // 2) % 2 == 1
         work = tmp_path / f"try{i}"
         work.mkdir()
-        result, out, sent = _interrupt_run(work, net, "traci", sig, group, delay_s=rng.uniform(1.0, 4.0),
+        in_loop = i % 4 != 3
+        result, out, sent = _interrupt_run(work, net, "traci", sig, group, _driving if in_loop else None,
+                                           delay_s=rng.uniform(0.0, 2.0) if in_loop else rng.uniform(0.5, 4.0),
                                            speed="0.5")
         assert sent, result.stderr
         cases.append(_assert_clean_interrupt(result, out, sig, work))
@@ -217,7 +220,7 @@ def _stress(tmp_path: Path, net: Path, tries: int) -> list[str]:
 @pytest.mark.slow
 def test_stress_sigint_and_sigterm_under_traci_hold_20_of_20(tmp_path, net_copy):
     cases = _stress(tmp_path, net_copy, 20)
-    assert len(cases) == 20 and "interrupted" in cases
+    assert len(cases) == 20 and cases.count("interrupted") >= 15
 
 
 # ---------------------------------------------------------------------------------------------
