@@ -349,7 +349,13 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
     the file."""
     run = start_run(config, network)
     try:
-        drive = drive_run(run, progress)
+        try:
+            drive = drive_run(run, progress)
+        except KeyboardInterrupt as exc:  # in drive_run's last lines, or before its loop began
+            close_sumo(run.sim)
+            drive = run.outcome or DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"),
+                                                sumo_version="unknown", wall_loop_s=float("nan"))
+            drive.interrupted, drive.interrupt = True, drive.interrupt or exc
         try:
             metrics, cols = measure(run, drive)
             metrics = write_outputs(run, metrics, cols)
@@ -385,6 +391,7 @@ class StartedRun:
     wall_sumo_start_s: float
     wall_started: float  # perf_counter once SUMO is up
     lock: DirLock | None = None  # held until `release`
+    outcome: DriveOutcome | None = None  # set by drive_run as soon as it begins
 
     def release(self) -> None:
         """End the run's hold on its directory (after drive_run closed SUMO)."""
@@ -431,6 +438,8 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     created = _prepare_out_dir(out_dir)
     lock = DirLock(out_dir)
     stage: str | None = None
+    sim = None
+    replaced = False  # whether the earlier run's outputs are gone
     try:
         try:
             lock.acquire()
@@ -450,16 +459,9 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
                            lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args)
         wall_start = time.perf_counter()
         sim = start_sumo(cmd, backend=config.backend)
-    except BaseException:
-        if stage is not None:
-            shutil.rmtree(stage, ignore_errors=True)
-        lock.release()
-        _remove_folders(created)
-        raise
-    wall_started = time.perf_counter()
-    run = StartedRun(config, network, p, driver, out_dir, sim, max_time, wall0,
-                     wall_started - wall_start, wall_started, lock)
-    try:  # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
+        wall_started = time.perf_counter()
+        # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
+        replaced = True
         _remove_outputs_of_earlier_runs(out_dir)
         for name in STAGED_OUTPUTS:
             staged = os.path.join(stage, name)
@@ -470,12 +472,17 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
                     raise OutputError(f"cannot write {out_dir / name}: {exc.strerror or exc}") from None
         shutil.rmtree(stage, ignore_errors=True)
         _write_json(out_dir / "plan.json", p.to_json_dict(network))
+        return StartedRun(config, network, p, driver, out_dir, sim, max_time, wall0,
+                          wall_started - wall_start, wall_started, lock)
     except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        close_sumo(sim)
-        run.release()
+        if sim is not None:
+            close_sumo(sim)
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+        lock.release()
+        if not replaced:
+            _remove_folders(created)
         raise
-    return run
 
 
 def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
@@ -483,8 +490,10 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
     or Ctrl-C ends the loop and is reported in the outcome, not raised."""
     config, sim = run.config, run.sim
     bar = _Progress(run.plan.path.length, progress)
-    out = DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"), sumo_version=sumo_version(sim), wall_loop_s=0.0)
+    out = run.outcome = DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"), sumo_version="unknown",
+                                     wall_loop_s=0.0)
     try:
+        out.sumo_version = sumo_version(sim)
         errors = traci_errors(sim)
         try:
             out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,

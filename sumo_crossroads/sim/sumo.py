@@ -221,6 +221,31 @@ def _start_libsumo(cmd: list[str]):
     return libsumo
 
 
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _unblock_stop_signals() -> None:  # in the child, before exec
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+
+
+def popen_whole(cmd: Sequence[str], **kwargs) -> subprocess.Popen:
+    """subprocess.Popen in a new session, with SIGINT and SIGTERM held back while it runs: a
+    signal arriving between the fork and Popen's return would otherwise leave a child nobody
+    knows of (a SUMO waiting for its traci client forever). The signal is delivered right after."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    proc = None
+    try:
+        proc = subprocess.Popen(cmd, start_new_session=True, preexec_fn=_unblock_stop_signals, **kwargs)
+    finally:
+        try:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a held-back signal is raised here
+        except BaseException:
+            if proc is not None:
+                _end_process(proc, 0.0)
+            raise
+    return proc
+
+
 def _start_traci(cmd: list[str], label: str | None, capture: str):
     """SUMO as a child in its own session, then a traci Connection to it (as traci.start does,
     without its retry messages on stdout)."""
@@ -230,8 +255,8 @@ def _start_traci(cmd: list[str], label: str | None, capture: str):
     label = label or f"sumo-crossroads-{os.getpid()}-{next(_labels)}"
     port = getFreeSocketPort()
     with open(capture, "wb") as err:
-        proc = subprocess.Popen([*cmd, "--remote-port", str(port)], stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        proc = popen_whole([*cmd, "--remote-port", str(port)], stdin=subprocess.DEVNULL,
+                           stdout=subprocess.DEVNULL, stderr=err)
     try:
         deadline = time.monotonic() + CONNECT_TIMEOUT_S
         while True:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..errors import SimulationError
 from ..fileio import TEMP_PREFIX, check_output_target, write_atomic
-from .sumo import _sumo_errors, comma_free_path
+from .sumo import _sumo_errors, comma_free_path, popen_whole
 
 BACKGROUND_FILE = "background.rou.xml"
 # At most this many background vehicles (randomTrips' output grows by about 8 MB/s without bound).
@@ -128,8 +128,7 @@ def _run_tool(cmd: list[str], cwd: str) -> tuple[int, str]:
     timeout included); return its exit status and its stderr + stdout."""
     log = os.path.join(cwd, "tool.log")
     with open(log, "wb") as fh:
-        proc = subprocess.Popen(cmd, cwd=cwd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+        proc = popen_whole(cmd, cwd=cwd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT)
     try:
         returncode = proc.wait(RANDOM_TRIPS_TIMEOUT_S)
     except subprocess.TimeoutExpired:
