@@ -1,5 +1,6 @@
 """The corridor check: a planned path must stay on the lanes of its route's roads or inside the
-junctions it crosses (their polygons and internal lanes)."""
+junctions it crosses (their polygons and internal lanes). A lane's strip reaches MEDIAN_GAP_M / 2
+beyond its edge, so that the painted gaps SUMO leaves between adjacent lanes are crossed."""
 
 from __future__ import annotations
 
@@ -7,8 +8,10 @@ import numpy as np
 from matplotlib.path import Path as _Polygon
 
 
-CHECK_DS_M = 0.2  # corridor check spacing along a whole path, m
+CHECK_DS_M = 0.1  # corridor check spacing along a whole path, m (the spacing of plan.json and the sweep's checker)
 _MARGIN_M = 0.002  # m beyond half a lane width (SUMO writes coordinates to 0.01 m)
+MEDIAN_GAP_M = 0.11  # gaps this wide between lanes are crossed (SUMO often spaces 3.2 m lanes 3.3 m apart)
+_LANE_MARGIN_M = 0.5 * MEDIAN_GAP_M  # m beyond half a lane width: adjacent lanes' strips touch across such a gap
 
 
 def _near_polyline(points: np.ndarray, poly: np.ndarray, radius: float) -> np.ndarray:
@@ -32,25 +35,33 @@ def corridor(network, roads, junctions) -> tuple[list, list]:
             polygons.append(shape[:, :2])
         edge_a, edge_b = network.edge(j.from_road), network.edge(j.to_road)
         lanes += [net.getLane(c.getViaLaneID()) for c in edge_a.getOutgoing().get(edge_b, []) if c.getViaLaneID()]
-    strips = [(np.asarray(lane.getShape(), float)[:, :2], 0.5 * lane.getWidth() + _MARGIN_M) for lane in lanes]
+    strips = [(np.asarray(lane.getShape(), float)[:, :2], 0.5 * lane.getWidth() + _LANE_MARGIN_M) for lane in lanes]
     return polygons, strips
 
 
 def inside(corr: tuple[list, list], pts: np.ndarray) -> np.ndarray:
-    """For each point (n, 2): inside a junction polygon of the corridor or within a lane's strip."""
+    """For each point (n, 2): inside a junction polygon of the corridor or within a lane's strip.
+    The points are sorted by x once, so each shape tests only those within its bounding box."""
     polygons, strips = corr
     x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    order = np.argsort(x, kind="stable")
+    xs = x[order]
     ok = np.zeros(len(pts), bool)
+
+    def candidates(x0, y0, x1, y1) -> np.ndarray:
+        idx = order[np.searchsorted(xs, x0, "left"):np.searchsorted(xs, x1, "right")]
+        return idx[~ok[idx] & (y[idx] >= y0) & (y[idx] <= y1)]
+
     for shape in polygons:
         (x0, y0), (x1, y1) = shape.min(axis=0) - _MARGIN_M, shape.max(axis=0) + _MARGIN_M
-        idx = np.flatnonzero(~ok & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
+        idx = candidates(x0, y0, x1, y1)
         if len(idx):
             poly = _Polygon(shape)
             q = pts[idx]
             ok[idx] = poly.contains_points(q, radius=_MARGIN_M) | poly.contains_points(q, radius=-_MARGIN_M)
     for shape, r in strips:
         (x0, y0), (x1, y1) = shape.min(axis=0) - r, shape.max(axis=0) + r
-        idx = np.flatnonzero(~ok & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
+        idx = candidates(x0, y0, x1, y1)
         if len(idx):
             ok[idx] = _near_polyline(pts[idx], shape, r)
     return ok

@@ -6,7 +6,10 @@ lane's polyline, or at a junction the intersection of the incoming lane's last s
 the outgoing lane's first segment line. Where those lines are (nearly) parallel, or cross far from
 the junction, a straight connector through the junction joins them (an S curve). Every corner
 gets the symmetric turn (paper Fig. 4) for its deflection; its distance T = xc / cos(delta) from
-the corner is shrunk (down to what kappa_max allows) where neighbouring corners are too close.
+the corner is shrunk (down to what kappa_max and max_sharpness allow) where neighbouring corners
+are too close. At junctions named for it the legs follow the connection's internal lane instead
+(via_shape); a turnaround joint (SUMO direction 't') holds a U-turn or three-point turn
+(planning.turnaround) taking fixed lengths of the legs on both sides.
 """
 
 from __future__ import annotations
@@ -19,9 +22,10 @@ import numpy as np
 from ..errors import GeometryError, LaneChangeRoomError, PlanningAt, PlanningError
 from ..geometry import Line, Path, Pose, lane_change, min_lane_change_length, min_xc, turn
 from ..geometry.gears import GearedPath
+from ..geometry.turnaround import u_turn_width
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
-from .turnaround import Turnaround, plan_turnaround
+from .turnaround import Turnaround, band, plan_turnaround
 
 _DEDUP_M = 0.05  # points of a lane shape closer than this are one point
 _SIMPLIFY_M = 0.02  # Douglas-Peucker tolerance (SUMO writes coordinates to 0.01 m)
@@ -245,8 +249,37 @@ def _half(deflection: float) -> float:
     return 0.5 * abs(deflection)
 
 
-def build_legs(network, lanes: LanePlan, params: PlannerParams) -> tuple[list[Leg], list[Joint]]:
-    """Legs and joints of the whole route, corners set (t0, t1), T not yet fitted."""
+def via_shape(network, jl) -> np.ndarray | None:
+    """The centre line of the junction's internal lane(s) (SUMO's `via` lane of the connection
+    taken, and the internal lanes after it), simplified; None without internal lanes."""
+    conns = network.edge(jl.from_road).getOutgoing().get(network.edge(jl.to_road), [])
+    c = next((c for c in conns if c.getFromLane().getIndex() == jl.from_lane
+              and c.getToLane().getIndex() == jl.to_lane), None)
+    if c is None or not c.getViaLaneID():
+        return None
+    net = network.net
+    points = []
+    lane = net.getLane(c.getViaLaneID())
+    for _ in range(8):  # an internal lane may continue into another one (internal junctions)
+        points += [p[:2] for p in lane.getShape()]
+        nxt = [o.getToLane() for o in lane.getOutgoing() if o.getToLane().getID().startswith(":")]
+        if not nxt:
+            break
+        lane = nxt[0]
+    end = c.getToLane().getShape()[0][:2]
+    if math.dist(points[-1], end) > _DEDUP_M:
+        points.append(end)
+    start = c.getFromLane().getShape()[-1][:2]
+    if math.dist(points[0], start) > _DEDUP_M:
+        points.insert(0, start)
+    return simplify(points)
+
+
+def build_legs(network, lanes: LanePlan, params: PlannerParams,
+               via: frozenset = frozenset()) -> tuple[list[Leg], list[Joint]]:
+    """Legs and joints of the whole route, corners set (t0, t1), T not yet fitted. At the
+    junctions named in `via` the legs follow the connection's internal lane (via_shape) instead
+    of meeting at one corner."""
     cache: dict = {}
     per_road = [_road_legs(network, rl, params, cache) for rl in lanes.roads]
     t_pref = params.turn_xc / math.cos(math.pi / 4)
@@ -282,14 +315,40 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams) -> tuple[list[Le
             if legs:
                 if i == 0:
                     jl = lanes.junctions[k - 1]
-                    if jl.direction == "t":
+                    shape = None
+                    if jl.junction in via and jl.direction != "t" or (
+                            jl.direction == "t" and band(network, legs[-1], leg, legs[-1].road, leg.road) is None):
+                        shape = via_shape(network, jl)  # along the internal lane (a turnaround across a median)
+                    if jl.direction == "t" and shape is not None:
+                        check_median_u_turn(legs[-1], leg, jl, params)
+                    if jl.direction == "t" and shape is None:
                         turn_around(legs[-1], leg, jl.junction)
+                    elif shape is not None and len(shape) >= 2:
+                        for q0, q1 in zip(shape[:-1], shape[1:]):
+                            u, length = _unit(q1 - q0)
+                            inner = Leg(q0.copy(), u, None, (), (0.0,), 0.0, length, junction=jl.junction)
+                            join(legs[-1], inner, "turn", None, jl.junction)
+                            legs.append(inner)
+                        join(legs[-1], leg, "turn", None, jl.junction)
                     else:
                         join(legs[-1], leg, "turn", None, jl.junction)
                 else:
                     join(legs[-1], leg, "smoothing", leg.road, None)
             legs.append(leg)
     return legs, joints
+
+
+def check_median_u_turn(a: Leg, b: Leg, jl, params: PlannerParams) -> None:
+    """PlanningAt with the widths when a turnaround across a median (along the junction's internal
+    lane) cannot be a U-turn within kappa_max and max_sharpness."""
+    eps = _wrap(b.angle - a.angle - math.pi)
+    w = abs(float((b.point(b.raw_start, 0) - a.point(a.raw_end, -1)) @ a.n))
+    need = u_turn_width(eps, params.kappa_max, params.max_sharpness)
+    if w < need:
+        raise PlanningAt(f"junction {jl.junction}: turnaround from road {jl.from_road} to road {jl.to_road} across a "
+                         f"median: the lanes' centre lines are {w:.2f} m apart, a U-turn needs {need:.2f} m "
+                         f"(kappa_max = {params.kappa_max} 1/m, max_sharpness = {params.max_sharpness} 1/m^2)",
+                         None, jl.junction)
 
 
 def _leg_name(leg: Leg) -> str:
@@ -304,8 +363,9 @@ class _ShortLeg(Exception):
 
 def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
     """fit_turns, dropping interior legs too short for their corners' turns (a short piece of a
-    lane shape, or a very short road): the neighbouring legs then meet at one corner. Edits the
-    lists in place. Raises PlanningError when a leg cannot be dropped."""
+    lane shape, or a very short road): the neighbouring legs then meet at one corner; a departure
+    lane's first segment too short for the bend after it is dropped (the path starts at the bend).
+    Edits the lists in place. Raises PlanningError when a leg cannot be dropped."""
     t_pref = params.turn_xc / math.cos(math.pi / 4)
     while True:
         try:
@@ -316,6 +376,9 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
                 raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
             if legs[i].num_lane_changes:
                 raise LaneChangeRoomError(str(short), legs[i].road) from None
+            if i == 0 and len(legs) > 1 and joints[0].kind == "smoothing":
+                del legs[0], joints[0]  # a stub before the departure lane's first bend: start at the bend
+                continue
             if not (0 < i < len(legs) - 1):
                 raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
             a, b = legs[i - 1], legs[i + 1]
@@ -442,9 +505,10 @@ def _peak(primitives) -> float:
 
 
 def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: LanePlan,
-            spans: list | None = None) -> tuple[Path, list[Maneuver]]:
-    """The Path through the fitted legs and joints, and its maneuvers; `spans` (if given) gets
-    (s_start, s_end, joint index) of each joint's turn."""
+            spans: list | None = None) -> tuple[Path | GearedPath, list[Maneuver]]:
+    """The Path through the fitted legs and joints (a GearedPath when a turnaround has reverse
+    pieces), and its maneuvers; `spans` (if given) gets (s_start, s_end, joint index) of each
+    joint's turn."""
     kappa_max = params.kappa_max
     prims: list = []
     segments: list = []  # (start pose of travel, primitives, gear) of each piece between cusps
@@ -517,7 +581,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
         pose = Pose(float(q[0]), float(q[1]), heading)
         if jout.turnaround is not None:
             s_start = s
-            pose = _turn_around(jout, pose, segments, out)
+            pose = _turn_around(jout, pose, segments)
             prims = segments[-1][1]
             s = s_start + jout.turnaround.shape.length
             heading += jout.deflection + carry
@@ -549,7 +613,7 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
     return GearedPath([(Path(st, pr), g) for st, pr, g in segments]), out
 
 
-def _turn_around(joint: Joint, pose: Pose, segments: list, out: list) -> Pose:
+def _turn_around(joint: Joint, pose: Pose, segments: list) -> Pose:
     """Append the turnaround's pieces to `segments` from `pose` (its start, checked); the pose
     after it."""
     shape = joint.turnaround.shape

@@ -14,10 +14,11 @@ from ..errors import GeometryError, PlanningAt
 from ..geometry import Line, Path, Pose
 from ..geometry.gears import GearedPath, vehicle_pose
 from ..geometry.turnaround import three_point_turn, u_turn
+from .corridor import MEDIAN_GAP_M
 
 _END_MARGIN_M = 0.1  # the maneuver stays this far before the incoming lane's end
 _BAND_MARGIN_M = 0.05  # and this far inside the outer lane edges
-_TOUCH_M = 0.05  # lanes closer than this (edge to edge) are one stretch of road
+_TOUCH_M = MEDIAN_GAP_M + 1e-9  # lanes closer than this (edge to edge) are one stretch of road
 
 
 @dataclass
@@ -32,9 +33,21 @@ class Turnaround:
     ahead: float
 
 
-def _band(network, a, b, road_a: str, road_b: str) -> tuple[float, float]:
+def median_gap(network, road_a: str, road_b: str) -> float:
+    """The lateral gap (m) between the leftmost lanes of road_a (at its end) and road_b (at its
+    start), across a's last segment: about 0 for a painted centre line, more for a median."""
+    la, lb = network.edge(road_a).getLanes()[-1], network.edge(road_b).getLanes()[-1]
+    a = np.asarray(la.getShape(), float)[-2:, :2]
+    d = a[1] - a[0]
+    n = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-12)
+    off = abs(float((np.asarray(lb.getShape()[0][:2], float) - a[1]) @ n))
+    return off - 0.5 * (la.getWidth() + lb.getWidth())
+
+
+def band(network, a, b, road_a: str, road_b: str) -> tuple[float, float] | None:
     """Lateral extent (m, left of a's line, positive) of the contiguous lanes of both roads around
-    the end of a, holding a's line (0) and b's line."""
+    the end of a, holding a's line (0) and b's line; None when a gap wider than MEDIAN_GAP_M (a
+    median) separates them."""
     spans = []
     A = a.point(a.raw_end, -1)
     for road, end in ((road_a, -1), (road_b, 0)):
@@ -54,13 +67,15 @@ def _band(network, a, b, road_a: str, road_b: str) -> tuple[float, float]:
             lo, hi = s0, s1
         else:
             hi = max(hi, s1)
+    if not (lo <= lo_need and hi >= hi_need):
+        return None
     return lo + _BAND_MARGIN_M, hi - _BAND_MARGIN_M
 
 
-def _shape_at(kind: str, start: Pose, w: float, eps: float, band, params) -> object:
+def _shape_at(kind: str, start: Pose, w: float, eps: float, band, params, like=None) -> object:
     if kind == "u_turn":
         return u_turn(start, w, eps, params.kappa_max, params.max_sharpness, params.turn_xc)
-    return three_point_turn(start, w, eps, band, params.kappa_max, params.max_sharpness)
+    return three_point_turn(start, w, eps, band, params.kappa_max, params.max_sharpness, like=like)
 
 
 def _extent(shape, frame: Pose) -> tuple[float, float]:
@@ -95,11 +110,14 @@ def plan_turnaround(network, a, b, junction: str, road_a: str, road_b: str, para
     A = a.point(a.raw_end, -1)
     B0 = b.point(b.raw_start, 0)
     w0 = float((B0 - A) @ a.n)
-    band = _band(network, a, b, road_a, road_b)
+    lanes_band = band(network, a, b, road_a, road_b)
+    if lanes_band is None:
+        raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b}: a median separates "
+                         "the roads' lanes and the junction has no internal lane for it", None, junction)
     reasons = []
     for kind in ("u_turn", "multi_point_turn"):
         try:
-            return _fit(kind, a, b, A, B0, w0, eps, band, params)
+            return _fit(kind, a, b, A, B0, w0, eps, lanes_band, params)
         except GeometryError as exc:
             reasons.append(str(exc))
     raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b} does not fit: "
@@ -116,16 +134,17 @@ def _fit(kind, a, b, A, B0, w0, eps, band, params) -> Turnaround:
     start = Pose(float(q[0]), float(q[1]), a.angle)
 
     def miss(w: float):
-        shape = _shape_at(kind, start, w, eps, band, params)
+        shape = _shape_at(kind, start, w, eps, band, params, probe if kind != "u_turn" else None)
         e = shape.end_pose
         return shape, float((np.array([e.x, e.y]) - B0) @ b.n)
 
-    # the end lands on b's line: its offset from b's line is affine in the lateral target (secant)
+    # the end lands on b's line: its offset from b's line is nearly affine in the lateral target (secant)
     w1, (shape, f1) = w0, miss(w0)
-    if abs(f1) > 1e-9:
-        w2 = w0 + 1e-3
-        _, f2 = miss(w2)
-        w1 = w0 - f1 * (w2 - w0) / (f2 - f1)
+    w2, f2 = w0 + 1e-3, miss(w0 + 1e-3)[1]
+    for _ in range(6):
+        if abs(f1) <= 1e-9 or f1 == f2:
+            break
+        w1, w2, f2 = w1 - f1 * (w2 - w1) / (f2 - f1), w1, f1
         shape, f1 = miss(w1)
     if abs(f1) > 1e-6:
         raise GeometryError(f"{kind}: the end misses the far lane by {f1:.3g} m")
@@ -134,4 +153,4 @@ def _fit(kind, a, b, A, B0, w0, eps, band, params) -> Turnaround:
     return Turnaround(kind, _prefix(shape, behind), back + behind, ahead)
 
 
-__all__ = ["Turnaround", "plan_turnaround"]
+__all__ = ["Turnaround", "band", "median_gap", "plan_turnaround"]

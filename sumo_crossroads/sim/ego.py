@@ -20,7 +20,9 @@ from .sumo import FCD_DEVICE_PARAM, traci_errors
 KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the exact position (2)
 TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
 STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reason)
-PROGRESS_M = 0.5  # progress along the path that counts as moving on (stuck detection)
+PROGRESS_M = 0.5
+STUCK_AT_LIGHT_FACTOR = 5.0  # waiting at a red light counts as stuck only after 5 x stuck_after_s
+DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end  # progress along the path that counts as moving on (stuck detection)
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,7 +75,8 @@ class EgoVehicle:
     Connection). Construct it between simulation steps; then call `step()` once after every
     `sim.simulationStep()` of the user's loop. It adds the vType `type_id` (once per simulation)
     and the vehicle `veh_id` with the full route `route_edges`, and places it at the driver's
-    start. `step()` returns False once the ego has arrived (s >= driver.length) and left SUMO.
+    start. `step()` returns False once the ego has arrived (its front bumper at the end of the path,
+    s >= driver.length - the front offset, as SUMO's vehicles arrive) and left SUMO.
 
     Insertion is SUMO's own: the ego is added at its departure lane and position (the driver's
     start, or `depart_lane` / `depart_pos`) with its departure speed, and SUMO inserts it only
@@ -84,8 +87,13 @@ class EgoVehicle:
 
     `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap),
     `stop_foes` the vehicles behind each. When the ego makes no progress for `stuck_after_s`
-    (None: never), `step()` ends it: it is removed from SUMO and `stuck` says why ("deadlock"
-    when the vehicle it waits for stands as well)."""
+    (None: never; at a red light five times that), `step()` ends it: it is removed from SUMO and
+    `stuck` says why ("deadlock" when the vehicle it waits for stands as well).
+
+    `speed_profile` (a sim.speed_profile.SpeedProfile of the driver's path), when given, caps the
+    speed along the path (the safety layer lowers it further for traffic); the ego departs at its
+    speed at s = 0 unless `depart_speed` says otherwise. `ssm` gives the ego SUMO's SSM device
+    (start SUMO with --device.ssm.file to say where it writes)."""
 
     def __init__(
         self,
@@ -103,6 +111,8 @@ class EgoVehicle:
         depart_lane: int | None = None,
         depart_pos: float | None = None,
         stuck_after_s: float | None = 120.0,
+        speed_profile=None,
+        ssm: bool = False,
     ):
         self.sim = sim
         self.veh_id = veh_id
@@ -111,10 +121,14 @@ class EgoVehicle:
         self.body = body
         self.params = speed
         self.front_offset_m = float(body.front_bumper_offset_m)
+        self._s_arrive = max(float(driver.length) - self.front_offset_m, 0.0) - 1e-9
         self.dt = float(sim.simulation.getDeltaT())
         self._errors = traci_errors(sim)
         self.safety = LongitudinalSafety(sim, veh_id, speed, body.length_m)
-        self.v = speed.set_speed_mps if depart_speed is None else float(depart_speed)
+        self.safety.profile = speed_profile
+        if depart_speed is None:
+            depart_speed = speed.set_speed_mps if speed_profile is None else min(speed.set_speed_mps, speed_profile.at(0.0))
+        self.v = float(depart_speed)
         if not (math.isfinite(self.v) and self.v >= 0):
             raise ValueError(f"depart speed must be a finite number >= 0 m/s, got {depart_speed!r}")
         if not self.route_edges:
@@ -137,7 +151,8 @@ class EgoVehicle:
         self._lane_index = 0
         try:
             self.t_requested = float(sim.simulation.getTime())
-            self._add(type_id, color, depart_lane, depart_pos)
+            self._check_route()
+            self._add(type_id, color, depart_lane, depart_pos, ssm)
         except self._errors as exc:
             raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
         self.t_departed = math.nan
@@ -149,6 +164,42 @@ class EgoVehicle:
         if self.departed:
             return self.t_departed - self.t_requested
         return float(self.sim.simulation.getTime()) - self.t_requested
+
+    def _check_route(self) -> None:
+        """SimulationError unless the route fits the driver's path: its edges exist and follow one
+        another (a connection from each to the next), and the path starts on the first edge and
+        ends on the last (by the lane track when there is one, else by SUMO's map matching of
+        the path's ends). moveToXY along a route the path leaves misplaces or loses the ego."""
+        sim, edges = self.sim, self.route_edges
+        known = set(sim.edge.getIDList())
+        missing = [e for e in edges if e not in known]
+        if missing:
+            raise SimulationError(f"ego {self.veh_id!r}: route edge(s) {', '.join(missing)} are not in the network")
+        for a, b in zip(edges, edges[1:]):
+            if not any(link[0].rsplit("_", 1)[0] == b for i in range(sim.edge.getLaneNumber(a))
+                       for link in sim.lane.getLinks(f"{a}_{i}")):
+                raise SimulationError(f"ego {self.veh_id!r}: its route has no connection from {a} to {b}")
+        track = self.lane_track
+        if track is not None:
+            normal = [e for i, e in enumerate(track.edge_ids) if not e.startswith(":")
+                      and (i == 0 or e != track.edge_ids[i - 1])]
+            rest = iter(edges)
+            if not normal or normal[0] != edges[0] or normal[-1] != edges[-1] or not all(e in rest for e in normal):
+                raise SimulationError(f"ego {self.veh_id!r}: its route {' '.join(edges)} does not match its path "
+                                      f"(the path's lane track runs over {' '.join(normal)})")
+            return
+        path = getattr(self.driver, "path", None)
+        if path is None:
+            return
+        length = float(path.length)
+        for s, expected, where in ((min(1.0, 0.25 * length), edges[0], "start"),
+                                   (length - min(5.0, 0.25 * length), edges[-1], "end")):
+            x, y, theta, _kappa = (float(a[0]) for a in path.evaluate(np.array([s])))
+            xf, yf, _angle = front_bumper_scalar(x, y, theta, self.front_offset_m)
+            edge = sim.simulation.convertRoad(xf, yf, False, "passenger")[0]
+            if edge != expected:
+                raise SimulationError(f"ego {self.veh_id!r}: its path does not {where} on route edge {expected} "
+                                      f"(SUMO maps it onto {edge or 'no edge'}): the route does not match the path")
 
     def _depart_lane_pos(self, depart_lane: int | None, depart_pos: float | None) -> tuple[int, float]:
         """The departure lane index and front-bumper lane position: given, or where the driver's
@@ -164,7 +215,7 @@ class EgoVehicle:
         pos = float(pos) if depart_pos is None else float(depart_pos)
         return lane, min(max(pos, 0.0), max(length - 0.1, 0.0))
 
-    def _add(self, type_id: str, color, depart_lane: int | None, depart_pos: float | None) -> None:
+    def _add(self, type_id: str, color, depart_lane: int | None, depart_pos: float | None, ssm: bool = False) -> None:
         sim, body, p = self.sim, self.body, self.params
         if type_id not in sim.vehicletype.getIDList():
             sim.vehicletype.copy("DEFAULT_VEHTYPE", type_id)
@@ -178,9 +229,15 @@ class EgoVehicle:
             # SUMO measures moveToXY steps along its lanes, which is longer where a path cuts a corner)
             sim.vehicletype.setColor(type_id, color)
             sim.vehicletype.setParameter(type_id, FCD_DEVICE_PARAM, "true")
+        if ssm:  # SUMO's SSM device (TTC, DRAC, PET) for the vehicles of this type
+            sim.vehicletype.setParameter(type_id, "has.ssm.device", "true")
         route_id = f"{self.veh_id}__route"
         sim.route.add(route_id, list(self.route_edges))
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
+        # SUMO refuses for good a departure too fast to stop before the end of the lane (an
+        # unprioritised junction right ahead): depart no faster than that allows
+        to_end = sim.lane.getLength(f"{self.route_edges[0]}_{lane}") - pos
+        self.v = min(self.v, math.sqrt(2.0 * p.decel_mps2 * max(to_end - DEPART_STOP_MARGIN_M, 0.0)))
         sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departLane=str(lane),
                         departPos=repr(pos), departSpeed=repr(float(self.v)))
         sim.vehicle.setSpeedMode(self.veh_id, 0)
@@ -205,7 +262,10 @@ class EgoVehicle:
         if self.state.s > s_last + PROGRESS_M:
             self._progress = (t, self.state.s)
             return False
-        if self.stuck_after_s is None or t - t_last < self.stuck_after_s:
+        limit = self.stuck_after_s
+        if limit is not None and self.safety.reason == "light":
+            limit *= STUCK_AT_LIGHT_FACTOR
+        if limit is None or t - t_last < limit:
             return False
         reason, foe = self.safety.reason, self.safety.foe
         vehicle = self.sim.vehicle
@@ -233,7 +293,7 @@ class EgoVehicle:
                 self._progress = (t, self.state.s)
                 self._place(self.state, t)
                 return True
-            if self.state.s >= self.driver.length - 1e-9:
+            if self.state.s >= self._s_arrive:  # the front bumper at the end of the route, as SUMO's arrival
                 self.sim.vehicle.remove(self.veh_id, tc.REMOVE_ARRIVED)
                 self.arrived = True
                 return False

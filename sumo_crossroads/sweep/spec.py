@@ -20,11 +20,14 @@ import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+import networkx as nx
+
 from ..errors import CrossroadsError
 from ..network import RoadNetwork, fig1_net_path, load_network
 from ..planning import plan
 from ..sim import cli as run_cli
 from ..sim.scenario import RunConfig, RunMetrics
+from ..sim.sumo import read_sumocfg
 
 SPEC_TABLES = ("defaults", "scenario", "matrix", "criteria")
 SCENARIO_KEYS = ("name", "net", "sumocfg", "routes")
@@ -99,6 +102,9 @@ def run_config(task: RunTask, out_dir: str | Path) -> RunConfig:
 # ---- criteria ----
 
 METRICS = tuple(f.name for f in fields(RunMetrics))
+# metrics that max/min apply to: those the dataclass declares as numbers (bool excluded)
+NUMERIC_METRICS = tuple(f.name for f in fields(RunMetrics)
+                        if re.search(r"\b(int|float)\b", str(f.type)) and "bool" not in str(f.type))
 
 
 @dataclass(frozen=True)
@@ -114,11 +120,14 @@ class Criterion:
         """None when the criterion holds for these metrics.json values, else {criterion, actual,
         expected}. A metric the run did not measure fails."""
         actual = metrics.get(self.metric)
-        holds = actual is not None and {
-            "max": lambda: actual <= self.expected,
-            "min": lambda: actual >= self.expected,
-            "eq": lambda: actual == self.expected,
-        }[self.op]()
+        try:
+            holds = actual is not None and {
+                "max": lambda: actual <= self.expected,
+                "min": lambda: actual >= self.expected,
+                "eq": lambda: actual == self.expected,
+            }[self.op]()
+        except TypeError:  # not comparable with the expected value
+            holds = False
         if holds:
             return None
         return {"criterion": self.metric, "actual": actual, "expected": self.describe()}
@@ -135,6 +144,8 @@ def _criteria(table: dict) -> tuple[Criterion, ...]:
         if isinstance(rule, dict):
             if not rule or set(rule) - {"max", "min"}:
                 raise SpecError(f"[criteria]: {metric} = {_toml(rule)}: give max, min or both")
+            if metric not in NUMERIC_METRICS:
+                raise SpecError(f"[criteria]: {metric} is not a number: max and min do not apply (use equality)")
             for op, value in rule.items():
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise SpecError(f"[criteria]: {metric}.{op} = {_toml(value)}: expected a number")
@@ -285,8 +296,6 @@ def _scenario(table, k: int, base: Path) -> Scenario:
         raise SpecError(f"{where}: name must be letters, digits, '.', '_' or '-' (got {_toml(name)})")
     options = _options({key: v for key, v in table.items() if key not in SCENARIO_KEYS}, where)
     if "sumocfg" in table:
-        if "sumocfg" not in {f.name for f in fields(RunConfig)}:
-            raise SpecError(f"{where}: sumocfg scenarios need run -c support (not in this version); use net")
         if "net" in table:
             raise SpecError(f"{where}: give net or sumocfg, not both")
     net = table.get("net", "fig1")
@@ -294,12 +303,18 @@ def _scenario(table, k: int, base: Path) -> Scenario:
         raise SpecError(f"{where}: net must be \"fig1\" or a .net.xml path")
     net_path = None if net == "fig1" else _existing(base / net, where, "net")
     sumocfg = _existing(base / table["sumocfg"], where, "sumocfg") if "sumocfg" in table else None
-    network = None
-    if sumocfg is None:
-        try:
+    try:
+        if sumocfg is None:
             network = load_network(net_path)
-        except CrossroadsError as exc:
-            raise SpecError(f"{where}: {exc}") from None
+        else:  # the config's net, its paths relative to the config file
+            cfg_net = read_sumocfg(sumocfg).net
+            if cfg_net is None:
+                raise SpecError(f"{where}: sumocfg {sumocfg} names no net-file")
+            network = load_network(cfg_net)
+    except SpecError:
+        raise
+    except CrossroadsError as exc:
+        raise SpecError(f"{where}: {exc}") from None
     routes = _routes(table.get("routes"), network, where)
     digest_file = Path(sumocfg or net_path or fig1_net_path())
     digest = hashlib.sha256(digest_file.read_bytes()).hexdigest()[:16]
@@ -338,12 +353,15 @@ def random_routes(network: RoadNetwork, n: int, seed: int, where: str = "random 
     road graph, each with a route and a plannable path; the same for the same network and seed."""
     rng = random.Random(seed)
     roads = sorted(network.graph.nodes)
+    n_pairs = len(roads) * (len(roads) - 1)
     found: list[tuple[str, str]] = []
-    for _ in range(_MAX_RANDOM_TRIES * n):
-        if len(found) == n:
-            break
+    tried: set[tuple[str, str]] = set()
+    while len(found) < n and len(tried) < min(n_pairs, _MAX_RANDOM_TRIES * n):
         a, b = rng.sample(roads, 2)
-        if (a, b) in found:
+        if (a, b) in tried:
+            continue
+        tried.add((a, b))
+        if not nx.has_path(network.graph, a, b):
             continue
         try:
             plan(network, a, b)
