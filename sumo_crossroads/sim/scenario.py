@@ -31,6 +31,7 @@ from ..planning import Plan, PlannerParams, plan, plan_route
 from ..signals import interrupt, received
 from .driver import MpcDriver
 from .ego import EgoVehicle
+from .gui import show_path, track
 from .lanes_along import LaneTrack, plan_lane_track
 from .safety import SpeedParams
 from .speed_profile import DEFAULT_LATERAL_ACCEL_MPS2, SpeedProfile, check_set_speed, plan_speed_profile
@@ -281,12 +282,25 @@ def _check_output_targets(out_dir: Path) -> None:
         check_output_target(out_dir / name)
 
 
-def _remove_outputs_of_earlier_runs(out_dir: Path) -> None:
+def _replace_outputs_of_earlier_runs(out_dir: Path, stage: str, done: set[str]) -> None:
+    """Move the staged outputs into out_dir over the earlier run's and remove the earlier run's
+    other outputs; `done` (the names dealt with) lets a call cut short by a signal be resumed."""
+    for name in STAGED_OUTPUTS:
+        staged = os.path.join(stage, name)
+        if name not in done and os.path.exists(staged):
+            try:
+                os.replace(staged, check_output_target(out_dir / name))
+            except OSError as exc:
+                raise OutputError(f"cannot write {out_dir / name}: {exc.strerror or exc}") from None
+            done.add(name)
     for name in RUN_OUTPUTS:
+        if name in done:
+            continue
         try:
             (check_output_target(out_dir / name)).unlink(missing_ok=True)
         except OSError as exc:
             raise OutputError(f"cannot remove {out_dir / name} of an earlier run: {exc.strerror or exc}") from None
+        done.add(name)
 
 
 def _check_sumo_output(file: Path, closing_tag: str) -> None:
@@ -498,6 +512,7 @@ class StartedRun:
     taken_over: DemandVehicle | None = None
     stage: str | None = None  # the staging folder, kept until SUMO is closed (LATE_OUTPUTS)
     outcome: DriveOutcome | None = None  # set by drive_run as soon as it begins
+    interrupt: KeyboardInterrupt | None = None  # a signal while the run started: drive_run ends it at once
 
     def collect_late_outputs(self) -> None:
         """Move SUMO's late outputs from the staging folder into the run directory and remove the
@@ -579,7 +594,6 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     lock = DirLock(out_dir)
     stage: str | None = None
     sim = None
-    replaced = False  # whether the earlier run's outputs are gone
     try:
         try:
             lock.acquire()
@@ -604,32 +618,37 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
                            routes=routes, gui=config.gui, fcd=config.fcd,
                            lateral_resolution=config.lateral_resolution_m, extra=config.sumo_args,
                            config=sumo_config.file if sumo_config else None, additional=additional, trips=True)
+        if received() is not None:  # a signal Python swallowed (one in an import's cleanup, say)
+            raise received()
         wall_start = time.perf_counter()
         sim = start_sumo(cmd, backend=config.backend)
         wall_started = time.perf_counter()
-        # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
-        replaced = True
-        _remove_outputs_of_earlier_runs(out_dir)
-        for name in STAGED_OUTPUTS:
-            staged = os.path.join(stage, name)
-            if os.path.exists(staged):
-                try:
-                    os.replace(staged, out_dir / name)
-                except OSError as exc:
-                    raise OutputError(f"cannot write {out_dir / name}: {exc.strerror or exc}") from None
-        _write_json(out_dir / "plan.json", p.to_json_dict(network))
-        return StartedRun(config, network, p, driver, track, profile, out_dir, sim, max_time, wall0,
-                          wall_started - wall_start, wall_started, lock,
-                          taken.depart_s if taken is not None else config.depart_s, taken, stage)
-    except BaseException:  # one cleanup for every failure up to the run's start
+        run = StartedRun(config, network, p, driver, track, profile, out_dir, sim, max_time, wall0,
+                         wall_started - wall_start, wall_started, lock,
+                         taken.depart_s if taken is not None else config.depart_s, taken, stage)
+    except BaseException:  # one cleanup for every failure before the run started
         if sim is not None:
             close_sumo(sim)
         if stage is not None:
             shutil.rmtree(stage, ignore_errors=True)
         lock.release()
-        if not replaced:
-            _remove_folders(created)
+        _remove_folders(created)
         raise
+    done: set[str] = set()
+    try:  # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
+        try:
+            _replace_outputs_of_earlier_runs(out_dir, stage, done)
+            _write_json(out_dir / "plan.json", p.to_json_dict(network))
+        except KeyboardInterrupt as exc:  # finish replacing them, then end the run at once (metrics.json says so)
+            _replace_outputs_of_earlier_runs(out_dir, stage, done)
+            _write_json(out_dir / "plan.json", p.to_json_dict(network))
+            run.interrupt = exc
+    except BaseException:
+        close_sumo(sim)
+        shutil.rmtree(stage, ignore_errors=True)
+        run.release()
+        raise
+    return run
 
 
 def _plan_ego(config: RunConfig, network: RoadNetwork, taken: DemandVehicle | None) -> Plan:
@@ -665,6 +684,10 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
     try:
         out.sumo_version = sumo_version(sim)
         errors = traci_errors(sim)
+        if run.interrupt is None and received() is not None:  # a signal swallowed while the run started
+            run.interrupt = received()
+        if run.interrupt is not None:
+            raise run.interrupt
         try:
             t = sim.simulation.getTime()
             if run.depart_s is not None:  # SUMO and the user's demand run on until the ego's time
@@ -676,6 +699,9 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
                                  speed=SpeedParams(set_speed_mps=config.speed_mps),
                                  lane_track=run.lane_track, speed_profile=run.profile, ssm=True)
             driver = run.driver
+            tracking = not config.gui  # with the gui: the path drawn, the view follows the ego once it is in
+            if config.gui:
+                show_path(sim, f"{EGO_ID}__path", run.plan.path)
             t_end = t + run.max_time_s
             while t < t_end:
                 sim.simulationStep()
@@ -684,6 +710,9 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
                     break
                 if driver.controller.last_status == _OSQP_SIGINT:  # OSQP caught a Ctrl-C during its solve
                     raise interrupt()
+                if not tracking and out.ego.departed:
+                    track(sim, EGO_ID)
+                    tracking = True
                 t = sim.simulation.getTime()
                 bar.update(t, out.ego.state.s, out.ego.v)
         except errors as exc:

@@ -2,7 +2,8 @@
 validated whole before any run, and expanded into one `RunTask` per run.
 
     [defaults]     any `run` option by its long name (speed, model, max-time, figures, ...)
-    [[scenario]]   name, net ("fig1" or a .net.xml path) or sumocfg, routes, and run options
+    [[scenario]]   name, net ("fig1" or a .net.xml path) or sumocfg, routes, route_files and
+                   additional_files (added to the config's), and run options
     [matrix]       run options, each a non-empty list of values, crossed with every route
     [criteria]     metric = value (equality) or metric = { max = .., min = .. }
 
@@ -30,7 +31,7 @@ from ..sim.scenario import RunConfig, RunMetrics
 from ..sim.sumo import read_sumocfg
 
 SPEC_TABLES = ("defaults", "scenario", "matrix", "criteria")
-SCENARIO_KEYS = ("name", "net", "sumocfg", "routes")
+SCENARIO_KEYS = ("name", "net", "sumocfg", "routes", "route_files", "additional_files")
 # `run` options that make no sense in a headless sweep
 _EXCLUDED_OPTIONS = ("gui", "traci", "quiet")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
@@ -96,6 +97,8 @@ def run_config(task: RunTask, out_dir: str | Path) -> RunConfig:
     overrides = dict(origin=task.origin, destination=task.destination, out_dir=str(out_dir))
     if task.sumocfg is not None:
         overrides["sumocfg"] = task.sumocfg
+    overrides["route_files"] = tuple(task.route_files)
+    overrides["additional_files"] = tuple(task.additional_files)
     return run_cli._config(args, **overrides)
 
 
@@ -173,10 +176,13 @@ class RunTask:
     options: dict
     matrix: dict
     params_hash: str
+    route_files: tuple[str, ...] = ()
+    additional_files: tuple[str, ...] = ()
 
     def parameters(self) -> dict:
         return {"scenario": self.scenario, "origin": self.origin, "destination": self.destination,
-                "net": self.net, "sumocfg": self.sumocfg, "options": self.options}
+                "net": self.net, "sumocfg": self.sumocfg, "route_files": list(self.route_files),
+                "additional_files": list(self.additional_files), "options": self.options}
 
 
 @dataclass(frozen=True)
@@ -187,6 +193,8 @@ class Scenario:
     routes: tuple[tuple[str, str], ...]
     options: dict
     net_digest: str
+    route_files: tuple[str, ...] = ()
+    additional_files: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -211,7 +219,8 @@ class SweepSpec:
                 seen.add(run_id)
                 params = {"net": sc.net_digest, "origin": a, "destination": b, "options": options}
                 digest = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
-                out.append(RunTask(run_id, sc.name, a, b, sc.net, sc.sumocfg, options, matrix, digest))
+                out.append(RunTask(run_id, sc.name, a, b, sc.net, sc.sumocfg, options, matrix, digest,
+                                   sc.route_files, sc.additional_files))
         return out
 
 
@@ -316,11 +325,22 @@ def _scenario(table, k: int, base: Path) -> Scenario:
     except CrossroadsError as exc:
         raise SpecError(f"{where}: {exc}") from None
     routes = _routes(table.get("routes"), network, where)
-    digest = hashlib.sha256()  # resume: the network's content (and the config's) are parameters
-    for file in ([sumocfg] if sumocfg else []) + [network.path]:
-        digest.update(Path(file).read_bytes())
-    digest = digest.hexdigest()[:16]
-    return Scenario(name, net_path, sumocfg, routes, options, digest)
+    files = {key: _file_list(table.get(key, []), base, where, key) for key in ("route_files", "additional_files")}
+    digest = hashlib.sha256()  # resume: the network's, the config's and the demand's content are parameters
+    for file in ([Path(sumocfg)] if sumocfg else []) + [Path(network.path), *map(Path, files["route_files"]),
+                                                         *map(Path, files["additional_files"])]:
+        digest.update(file.read_bytes())
+    return Scenario(name, net_path, sumocfg, routes, options, digest.hexdigest()[:16],
+                    files["route_files"], files["additional_files"])
+
+
+def _file_list(value, base: Path, where: str, key: str) -> tuple[str, ...]:
+    """A scenario's list of SUMO input files, each relative to the spec file and existing."""
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise SpecError(f"{where}: {key} must be a file name or a list of them")
+    return tuple(_existing(base / v, where, key) for v in value)
 
 
 def _existing(path: Path, where: str, key: str) -> str:
