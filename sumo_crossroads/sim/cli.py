@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import sys
 
@@ -130,6 +131,14 @@ _HEADER = (f"{'run':<16} {'traffic':>7} {'arrived':>8} {'max|e| m':>9} {'rms e m
            f"{'steps':>6} {'ego col':>7} {'all col':>6} {'wall s':>7}")
 
 
+def _mtime(out_dir: str) -> int | None:
+    """metrics.json's modification time (None when absent): it changes only once a run started."""
+    try:
+        return os.stat(os.path.join(out_dir, "metrics.json")).st_mtime_ns
+    except OSError:
+        return None
+
+
 def _cmd_run(args) -> int:
     if args.take_over is None and (args.origin is None or args.destination is None):
         raise ValueError("give FROM and TO, or --take-over VEH_ID")
@@ -142,10 +151,14 @@ def _cmd_run(args) -> int:
     cfg = _config(args, **ends, out_dir=args.out or f"runs/{name}", sumocfg=args.sumocfg,
                   route_files=tuple(args.route_files or ()), additional_files=tuple(args.additional_files or ()),
                   take_over=args.take_over)
+    started = _mtime(cfg.out_dir)
     try:
         result = run_scenario(cfg, progress=False if args.quiet else None)
     except KeyboardInterrupt as exc:
-        print(f"interrupted: SUMO closed, outputs so far in {cfg.out_dir}", file=sys.stderr)
+        if _mtime(cfg.out_dir) != started:
+            print(f"interrupted: SUMO closed, outputs so far in {cfg.out_dir}", file=sys.stderr)
+        else:
+            print(f"interrupted before the run started: {cfg.out_dir} is as it was", file=sys.stderr)
         return exit_status(exc)
     if received() is not None:  # a signal Python swallowed late in the run: its outputs are whole
         print(f"interrupted: SUMO closed, outputs in {cfg.out_dir}", file=sys.stderr)

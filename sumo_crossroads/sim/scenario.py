@@ -460,7 +460,17 @@ def run_scenario(config: RunConfig = RunConfig(), network: RoadNetwork | None = 
     the file."""
     run = start_run(config, network)
     try:
-        drive = drive_run(run, progress)
+        try:
+            drive = drive_run(run, progress)
+        except KeyboardInterrupt as exc:  # in drive_run's last lines, or before its loop began
+            close_sumo(run.sim)
+            try:
+                run.collect_late_outputs()
+            except OutputError:
+                pass  # the interrupt is the answer; metrics.json is still written below
+            drive = run.outcome or DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"),
+                                                sumo_version="unknown", wall_loop_s=float("nan"))
+            drive.interrupted, drive.interrupt = True, drive.interrupt or exc
         try:
             metrics, cols = measure(run, drive)
             metrics = write_outputs(run, metrics, cols)
@@ -501,6 +511,7 @@ class StartedRun:
     depart_s: float | None = None  # SUMO time the ego is added at (None: at once)
     taken_over: DemandVehicle | None = None
     stage: str | None = None  # the staging folder, kept until SUMO is closed (LATE_OUTPUTS)
+    outcome: DriveOutcome | None = None  # set by drive_run as soon as it begins
     interrupt: KeyboardInterrupt | None = None  # a signal while the run started: drive_run ends it at once
 
     def collect_late_outputs(self) -> None:
@@ -582,6 +593,7 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     created = _prepare_out_dir(out_dir)
     lock = DirLock(out_dir)
     stage: str | None = None
+    sim = None
     try:
         try:
             lock.acquire()
@@ -610,16 +622,18 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
             raise received()
         wall_start = time.perf_counter()
         sim = start_sumo(cmd, backend=config.backend)
-    except BaseException:
+        wall_started = time.perf_counter()
+        run = StartedRun(config, network, p, driver, track, profile, out_dir, sim, max_time, wall0,
+                         wall_started - wall_start, wall_started, lock,
+                         taken.depart_s if taken is not None else config.depart_s, taken, stage)
+    except BaseException:  # one cleanup for every failure before the run started
+        if sim is not None:
+            close_sumo(sim)
         if stage is not None:
             shutil.rmtree(stage, ignore_errors=True)
         lock.release()
         _remove_folders(created)
         raise
-    wall_started = time.perf_counter()
-    run = StartedRun(config, network, p, driver, track, profile, out_dir, sim, max_time, wall0,
-                     wall_started - wall_start, wall_started, lock,
-                     taken.depart_s if taken is not None else config.depart_s, taken, stage)
     done: set[str] = set()
     try:  # the run has started: its files replace the earlier run's (SUMO keeps writing to them)
         try:
@@ -631,6 +645,7 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
             run.interrupt = exc
     except BaseException:
         close_sumo(sim)
+        shutil.rmtree(stage, ignore_errors=True)
         run.release()
         raise
     return run
@@ -664,8 +679,10 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
     or Ctrl-C ends the loop and is reported in the outcome, not raised."""
     config, sim = run.config, run.sim
     bar = _Progress(run.plan.path.length, progress)
-    out = DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"), sumo_version=sumo_version(sim), wall_loop_s=0.0)
+    out = run.outcome = DriveOutcome(ego=None, steps=0, sim_time_s=float("nan"), sumo_version="unknown",
+                                     wall_loop_s=0.0)
     try:
+        out.sumo_version = sumo_version(sim)
         errors = traci_errors(sim)
         if run.interrupt is None and received() is not None:  # a signal swallowed while the run started
             run.interrupt = received()
