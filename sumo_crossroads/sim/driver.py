@@ -43,6 +43,8 @@ class MpcDriver:
         self.lane_changes = tuple(lane_changes)
         self.pieces = tuple(path.pieces) if hasattr(path, "pieces") else ((path, 1),)
         self.offsets = np.r_[0.0, np.cumsum([p.length for p, _ in self.pieces])]
+        self._offsets = [float(o) for o in self.offsets]  # Python floats for the per-period scalar math
+        self._lengths = [float(p.length) for p, _ in self.pieces]
         self._build = (model, vehicle, strict)
         self._period0 = mpc.sampling_period_s  # the controller's own period T
         self.controllers = self._controllers(mpc)
@@ -122,7 +124,7 @@ class MpcDriver:
         braking profile allows (down to the creep speed)."""
         if self.piece == len(self.pieces) - 1:
             return v
-        left = self.pieces[self.piece][0].length - s_local
+        left = self._lengths[self.piece] - s_local
         return min(v, max(math.sqrt(max(2.0 * CUSP_DECEL_MPS2 * left, 0.0)), CUSP_CREEP_MPS))
 
     def step(self, state: EgoState, v: float, dt: float) -> EgoState:
@@ -145,21 +147,21 @@ class MpcDriver:
         """One controller period."""
         k = self.piece
         piece, gear = self.pieces[k]
-        s_local = state.s - self.offsets[k]
+        s_local = state.s - self._offsets[k]
         last = k == len(self.pieces) - 1
-        if not last and s_local >= piece.length - _AT_CUSP_M:  # at the cusp: stand still, steer for the next piece
+        if not last and s_local >= self._lengths[k] - _AT_CUSP_M:  # at the cusp: stand still, steer for the next piece
             self.piece = k + 1
             self.speed_mps = 0.0
             phi = float(self.controller.reference.at(0.0)[3])
             if self.phi_actual is not None:
                 phi = self.phi_actual
-            return EgoState(state.x, state.y, state.theta, float(self.offsets[k + 1]), phi)
+            return EgoState(state.x, state.y, state.theta, self._offsets[k + 1], phi)
         signed = gear * self._speed(v, s_local)
         phi, xyz, self.phi_actual, s, _offset = advance(
             self.controller, piece, np.array((state.x, state.y, state.theta)), s_local, signed,
             self.actuator, self.phi_actual)
         if not last:
-            s = min(s, piece.length)
+            s = min(s, self._lengths[k])
         self.speed_mps = signed
-        return EgoState(float(xyz[0]), float(xyz[1]), float(xyz[2]), float(s + self.offsets[k]),
+        return EgoState(float(xyz[0]), float(xyz[1]), float(xyz[2]), float(s) + self._offsets[k],
                         float(phi if self.phi_actual is None else self.phi_actual))
