@@ -41,6 +41,13 @@ def _grid(tmp_path, n=4):
     return net
 
 
+def _add_standing(sim, veh_id, route_id, **where):
+    """A SUMO vehicle added on route `route_id` at `where` (departLane, departPos) that stands still."""
+    sim.vehicle.add(veh_id, route_id, depart="now", departSpeed="0", **where)
+    sim.vehicle.setSpeedMode(veh_id, 0)
+    sim.vehicle.setSpeed(veh_id, 0.0)
+
+
 def test_background_traffic_on_a_network_without_fringe_edges(tmp_path):
     net = _grid(tmp_path)  # netgenerate's closed grid: every edge has an incoming and an outgoing one
     loaded = load_network(net)  # read with internal edges, which look like fringe edges
@@ -54,9 +61,7 @@ def test_the_ego_waits_for_sumos_insertion_gap(sims, tmp_path):
     net = build_crossroads(tmp_path)
     sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
     sim.route.add("r", ["WC", "CE"])
-    sim.vehicle.add("blocker", "r", depart="now", departPos="10", departSpeed="0")
-    sim.vehicle.setSpeedMode("blocker", 0)
-    sim.vehicle.setSpeed("blocker", 0.0)
+    _add_standing(sim, "blocker", "r", departPos="10")
     sim.simulationStep()
     ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=5.0)))
     for _ in range(100):  # 5 s: the blocker stands where the ego would depart
@@ -87,9 +92,7 @@ def test_a_foe_waiting_at_its_red_is_not_due(sims, tmp_path):
     sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
     _set_lights(sim, "WC")
     sim.route.add("cross", ["SC", "CN"])
-    sim.vehicle.add("foe", "cross", depart="now", departPos=str(sim.lane.getLength("SC_0") - 1.0), departSpeed="0")
-    sim.vehicle.setSpeedMode("foe", 0)
-    sim.vehicle.setSpeed("foe", 0.0)  # stands 1 m before its (red) line
+    _add_standing(sim, "foe", "cross", departPos=str(sim.lane.getLength("SC_0") - 1.0))
     sim.simulationStep()
     ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=60.0, end_m=30.0)))
     reasons, steps = set(), 0
@@ -108,9 +111,7 @@ def test_a_blocked_ego_ends_stuck_with_the_reason(sims, tmp_path):
     net = build_crossroads(tmp_path)
     sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
     sim.route.add("r", ["WC", "CE"])
-    sim.vehicle.add("lead", "r", depart="now", departPos="50", departSpeed="0")
-    sim.vehicle.setSpeedMode("lead", 0)
-    sim.vehicle.setSpeed("lead", 0.0)
+    _add_standing(sim, "lead", "r", departPos="50")
     sim.simulationStep()
     ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=5.0)),
                      stuck_after_s=10.0)
@@ -177,9 +178,7 @@ def test_a_lane_change_on_the_next_road_waits_for_its_target_lane(sims, tmp_path
     net = build_crossroads(tmp_path, lanes=2)
     sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
     sim.route.add("r", ["CE"])
-    sim.vehicle.add("stopped", "r", depart="now", departLane="1", departPos="9", departSpeed="0")
-    sim.vehicle.setSpeedMode("stopped", 0)
-    sim.vehicle.setSpeed("stopped", 0.0)
+    _add_standing(sim, "stopped", "r", departLane="1", departPos="9")
     sim.simulationStep()
     s_junction = sim.lane.getLength("WC_0") - 5.0
     s_next = s_junction + 12.0
@@ -206,9 +205,7 @@ def test_a_lane_change_under_way_holds_while_a_vehicle_is_beside(sims, tmp_path)
         ego.step()
     sim.route.add("r", ["WC", "CE"])
     front = sim.vehicle.getLanePosition("ego")
-    sim.vehicle.add("beside", "r", depart="now", departLane="1", departPos=repr(front + 3.0), departSpeed="0")
-    sim.vehicle.setSpeedMode("beside", 0)
-    sim.vehicle.setSpeed("beside", 0.0)
+    _add_standing(sim, "beside", "r", departLane="1", departPos=repr(front + 3.0))
     for _ in range(400):
         sim.simulationStep()
         ego.step()
