@@ -9,17 +9,8 @@ import sys
 
 from ..control import MODELS, ActuatorParams, MpcParams
 from ..signals import exit_status, received
+from ..cli import whole_number
 from .scenario import RunConfig, RunResult, run_scenario
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
 
 
 def _positive_float(text: str) -> float:
@@ -50,7 +41,7 @@ def _sumo_args(text: str) -> tuple[str, ...]:
 
 
 def _add_run_options(p: argparse.ArgumentParser, traffic: int | None, seed: int) -> None:
-    p.add_argument("--traffic", type=_non_negative_int, default=traffic, metavar="N",
+    p.add_argument("--traffic", type=whole_number(0), default=traffic, metavar="N",
                    help="number of background vehicles (randomTrips.py + duarouter, fringe to fringe, "
                         "departing evenly over --traffic-duration; default 0 with a config or route "
                         "files, which then come on top of their demand; else %(default)s)")

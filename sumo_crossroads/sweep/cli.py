@@ -5,18 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..cli import whole_number
 from ..signals import exit_status
 from .runner import SweepInterrupted, merge_shards, sweep
-
-
-def _workers(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 def _cmd_sweep(args) -> int:
@@ -55,7 +46,7 @@ def register(subparsers) -> None:
             "when any failed or ended in an error, 2 on a bad spec or option, 130 on Ctrl-C (SIGINT), 143 on SIGTERM. See docs/ci.md."))
     p.add_argument("spec", metavar="SPEC", help="the sweep spec (TOML)")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
-    p.add_argument("--workers", type=_workers, default=None, metavar="N",
+    p.add_argument("--workers", type=whole_number(1), default=None, metavar="N",
                    help="local worker processes (default: the number of cores)")
     p.add_argument("--shard", default=None, metavar="K/N",
                    help="run only shard K of N (a deterministic 1/N of the runs), e.g. one per CI job")
