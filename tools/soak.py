@@ -30,9 +30,10 @@ def soak_figure(rows: list[dict], out_file: Path) -> None:
                 max(1, sum(1 for r in rows if r["seed"] == s))) for s in seeds]
         ax.bar(seeds, vals)
         ax.set_ylabel(label)
+        ax.set_ylim(0, max(1.0, max(vals, default=0.0)))
     stopped = [sum(sum((r.get("stopped_time_by_reason_s") or {}).values()) for r in rows if r["seed"] == s) for s in seeds]
     axes[2].bar(seeds, stopped)
-    axes[2].set_ylabel("time stopped s")
+    axes[2].set_ylabel("time stopped s\n(all routes)")
     axes[2].set_xlabel("seed")
     fig.tight_layout()
     fig.savefig(out_file, dpi=110)
