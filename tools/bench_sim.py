@@ -59,6 +59,7 @@ def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int) -> f
         vt.setDecel("ego", speed.decel_mps2)
         vt.setEmergencyDecel("ego", speed.emergency_decel_mps2)
         vt.setParameter("ego", FCD_DEVICE_PARAM, "true")
+        vt.setParameter("ego", "has.ssm.device", "true")  # the ego run's outputs: SUMO's SSM device on it
         sim.route.add("ego__route", list(plan.edges))
         sim.vehicle.add("ego", "ego__route", typeID="ego", depart="now", departLane=str(plan.maneuvers[0].from_lane),
                         departPos=str(plan.depart_pos), departSpeed=str(v))
