@@ -119,7 +119,10 @@ def _sumo_starting(out: Path) -> bool:
 
 def _driving(out: Path) -> bool:
     plan = out / "plan.json"
-    return plan.exists() and json.loads(plan.read_text() or "{}") != {} and (out / "fcd.xml").stat().st_size > 2000
+    try:  # the run replaces the earlier run's files meanwhile: any of them may vanish between two looks
+        return json.loads(plan.read_text() or "{}") != {} and (out / "fcd.xml").stat().st_size > 2000
+    except (FileNotFoundError, json.JSONDecodeError):
+        return False
 
 
 def _writing(out: Path) -> bool:
