@@ -148,7 +148,6 @@ class EgoVehicle:
         self.stuck_after_s = stuck_after_s
         self.stuck: dict | None = None
         self._progress = (math.nan, -math.inf)  # (time, s) of the last progress
-        self._lane_index = 0
         try:
             self.t_requested = float(sim.simulation.getTime())
             self._check_route()
