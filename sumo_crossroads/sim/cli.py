@@ -130,6 +130,15 @@ def _mtime(out_dir: str) -> int | None:
         return None
 
 
+def _interrupted(out_dir: str, started: int | None, exc: BaseException) -> int:
+    """Say how a signal left the run directory (the earlier run's outputs, or this run's so far)."""
+    if _mtime(out_dir) != started:
+        print(f"interrupted: SUMO closed, outputs so far in {out_dir}", file=sys.stderr)
+    else:
+        print(f"interrupted before the run started: {out_dir} is as it was", file=sys.stderr)
+    return exit_status(exc)
+
+
 def _cmd_run(args) -> int:
     if args.take_over is None and (args.origin is None or args.destination is None):
         raise ValueError("give FROM and TO, or --take-over VEH_ID")
@@ -145,12 +154,12 @@ def _cmd_run(args) -> int:
     started = _mtime(cfg.out_dir)
     try:
         result = run_scenario(cfg, progress=False if args.quiet else None)
+    except Exception:
+        if received() is None:
+            raise
+        return _interrupted(cfg.out_dir, started, received())  # the signal, surfaced as another exception
     except KeyboardInterrupt as exc:
-        if _mtime(cfg.out_dir) != started:
-            print(f"interrupted: SUMO closed, outputs so far in {cfg.out_dir}", file=sys.stderr)
-        else:
-            print(f"interrupted before the run started: {cfg.out_dir} is as it was", file=sys.stderr)
-        return exit_status(exc)
+        return _interrupted(cfg.out_dir, started, exc)
     if received() is not None:  # a signal Python swallowed late in the run: its outputs are whole
         print(f"interrupted: SUMO closed, outputs in {cfg.out_dir}", file=sys.stderr)
         return exit_status(received())
