@@ -44,7 +44,7 @@ def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int) -> f
     run_dir.mkdir(parents=True, exist_ok=True)
     cmd = sumo_command(config.net_path, run_dir, step_length=config.mpc.sampling_period_s, seed=config.seed,
                        routes=routes, fcd=config.fcd, lateral_resolution=config.lateral_resolution_m,
-                       extra=config.sumo_args)
+                       extra=config.sumo_args, trips=True)  # the ego run's outputs (ssm.xml into run_dir)
     body, v, speed = config.vehicle, config.speed_mps, SpeedParams()
     sim = start_sumo(cmd, backend=config.backend)
     t0 = time.perf_counter()
