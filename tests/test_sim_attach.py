@@ -88,7 +88,7 @@ def test_an_ego_whose_route_does_not_match_its_path_is_refused(which):
     route = {"first edge only": p.edges[:1], "another route": other.edges,
              "without its first edge": p.edges[1:], "unknown edge": (*p.edges[:2], "no_such_edge")}[which]
     with sumo_crossroads.simulation(["-n", fig1_net_path()]) as sim:
-        for track in (None, plan_lane_track(p, net, MpcDriver(p.path).controllers[0].vehicle)):
+        for track in (None, plan_lane_track(p, net, MpcDriver(p.path).front_offset_m)):
             with pytest.raises(SimulationError, match="route"):
                 EgoVehicle(sim, "ego", route, MpcDriver(p.path), lane_track=track)
             assert "ego" not in sim.vehicle.getIDList()

@@ -13,6 +13,7 @@ from test_sim_nets import build_crossroads, lane_path
 
 from sumo_crossroads.sim.ego import EgoVehicle, PathFollower
 from sumo_crossroads.control import VehicleParams
+from sumo_crossroads.control.vehicle import front_offset_m, vehicle_model
 from sumo_crossroads.sim.placement import front_bumper_scalar, from_front_bumper, sumo_angle, to_front_bumper, yaw
 from sumo_crossroads.sim.sumo import FCD_FILE, close_sumo, start_sumo, sumo_command
 
@@ -42,6 +43,36 @@ def test_body_rejects_an_axle_outside_the_body():
     with pytest.raises(ValueError):
         VehicleParams(wheelbase_m=4.0, length_m=4.5, rear_overhang_m=0.9)
     assert VehicleParams().front_bumper_offset_m == pytest.approx(4.5 - 0.9)
+
+
+@pytest.mark.parametrize("model_name", ["paper", "bicycle"])
+@given(phi=st.floats(-0.25, 0.25), v=st.floats(0.5, 15.0), theta0=st.floats(-math.pi, math.pi))
+def test_the_placed_body_rolls_on_its_rear_wheels(model_name, phi, v, theta0):
+    """Whatever point a model steers, SUMO's body is placed so that its rear axle (front bumper
+    minus the body's rear-axle offset) moves along the body's yaw: the rear wheels do not slip.
+    Eq. 8 steers the point midway between the axles (it moves along theta + phi); placing the body
+    as if that point were the rear axle made a car turning at kappa_max swing its front 1.9 m
+    outside its path (1.0 m when placed right), over the next lane, where a junction's crossing
+    traffic met it."""
+    body = VehicleParams()
+    model = vehicle_model(model_name, body)
+    offset = front_offset_m(model, body)
+    dt, n = 1e-3, 400
+    x, y, theta = [0.0], [0.0], [theta0]
+    for _ in range(n):  # Heun's method on the model at constant steering
+        d1 = model.f_scalar(theta[-1], phi, v)
+        d2 = model.f_scalar(theta[-1] + dt * d1[2], phi, v)
+        x.append(x[-1] + 0.5 * dt * (d1[0] + d2[0]))
+        y.append(y[-1] + 0.5 * dt * (d1[1] + d2[1]))
+        theta.append(theta[-1] + 0.5 * dt * (d1[2] + d2[2]))
+    x, y, theta = map(np.asarray, (x, y, theta))
+    xf, yf, _angle = to_front_bumper(x, y, theta, offset)
+    xr, yr = xf - body.front_bumper_offset_m * np.cos(theta), yf - body.front_bumper_offset_m * np.sin(theta)
+    vx, vy = np.gradient(xr, dt), np.gradient(yr, dt)
+    lateral = -vx * np.sin(theta) + vy * np.cos(theta)  # the rear axle's speed across the body
+    assert np.abs(lateral[1:-1]).max() <= 1e-5 * v
+    turning = model.curvature(phi) * v  # and SUMO's body turns at the model's own rate
+    assert np.gradient(theta, dt)[1:-1] == pytest.approx(np.full(n - 1, turning), abs=1e-6)
 
 
 def _fcd(path, veh_id):

@@ -131,7 +131,7 @@ def test_lane_track_follows_the_route_and_lies_on_its_lanes():
     network = load_network()
     p = plan(network, "r11", "r15")
     body = VehicleParams()
-    track = plan_lane_track(p, network, body)
+    track = plan_lane_track(p, network, body.front_bumper_offset_m)
     # the normal edges appear in route order, each junction's internal lanes between them
     normal = [e for e in track.edge_ids if not e.startswith(":")]
     assert [e for i, e in enumerate(normal) if i == 0 or e != normal[i - 1]] == list(p.edges)
@@ -247,7 +247,8 @@ def test_a_follower_sees_the_ego_through_a_left_turn(sims, tmp_path):
     network = _grid_two_lanes(tmp_path)
     p = plan(network, "C2C1", "D1D2")
     sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
-    ego = EgoVehicle(sim, "ego", p.edges, MpcDriver(p.path), lane_track=plan_lane_track(p, network, VehicleParams()))
+    driver = MpcDriver(p.path)
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
     sim.route.add("follow", list(p.edges))
     added, off_network = False, 0
     while True:

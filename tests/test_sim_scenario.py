@@ -13,6 +13,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from sumo_crossroads.control import VehicleParams
+from sumo_crossroads.control.vehicle import front_offset_m, vehicle_model
 from sumo_crossroads.network import fig1_net_path, load_network
 from sumo_crossroads.planning import plan
 from sumo_crossroads.sim.driver import MpcDriver
@@ -115,7 +116,8 @@ def test_alone_arrives_within_the_papers_error_from_metrics_and_trajectory(alone
     assert m["wall_time_s"] > 0 and m["failed_solves"] == 0
 
     tr = read_trajectory(out / "trajectory.csv")
-    arrival_s = m["path_length_m"] - VehicleParams().front_bumper_offset_m  # the front bumper at the path's end
+    offset = front_offset_m(vehicle_model(model), VehicleParams())
+    arrival_s = m["path_length_m"] - offset  # the front bumper at the path's end
     assert np.all(np.diff(tr["t"]) > 0) and tr["s"][-1] >= arrival_s - 1e-6
     assert m["steps"] >= len(tr["t"]) - 1
     assert m["ego_time_s"] == pytest.approx(tr["t"][-1] - tr["t"][0], abs=1e-6)
@@ -168,12 +170,15 @@ def test_alone_curvature_stays_within_kappa_max(alone):
 
 
 def test_alone_fcd_is_the_trajectory_at_the_front_bumper(alone):
-    _model, result, out = alone
+    model, result, out = alone
     tr = read_trajectory(out / "trajectory.csv")
     fcd = read_fcd(out / "fcd.xml")
     assert set(fcd) == {"ego"}  # fcd="ego": only the ego is recorded
     ego = fcd["ego"]
-    xf, yf, angle = to_front_bumper(tr["x"], tr["y"], tr["theta"], VehicleParams().front_bumper_offset_m)
+    # the guiding point is the model's: midway between the axles under Eq. 8, the rear axle's middle otherwise
+    offset = front_offset_m(vehicle_model(model), VehicleParams())
+    assert offset == pytest.approx(VehicleParams().front_bumper_offset_m - (VehicleParams().wheelbase_m / 2 if model == "paper" else 0.0))
+    xf, yf, angle = to_front_bumper(tr["x"], tr["y"], tr["theta"], offset)
     times = np.round(tr["t"], 3)
     missing = [t for t in times if t not in ego]
     assert not missing
@@ -404,7 +409,7 @@ def test_two_mpc_egos_in_one_user_loop(fig1, tmp_path):
     assert not left & {"ego_a", "ego_b"}
     for vid, e in egos.items():
         tr = e.trajectory()
-        assert tr["s"][-1] >= plans[vid].path.length - VehicleParams().front_bumper_offset_m - 1e-6  # front at the end
+        assert tr["s"][-1] >= plans[vid].path.length - e.front_offset_m - 1e-6  # front at the end
         dist = distance_to_polyline(*path_samples(plans[vid]), np.column_stack([tr["x"], tr["y"]]))
         assert dist.max() <= PAPER_MAX_ERROR_M, vid
     assert collisions_of(tmp_path / "collisions.xml") == []

@@ -52,7 +52,7 @@ def test_profile_keeps_curvature_sharpness_and_braking_limits(fig1_plan, model):
 
 def test_profile_keeps_lane_speed_limits_and_grows_with_the_lateral_budget(fig1_plan):
     net, p = fig1_plan
-    track = plan_lane_track(p, net, VehicleParams())
+    track = plan_lane_track(p, net, VehicleParams().front_bumper_offset_m)
     limits = lane_speeds_of(net.net, track)
     assert limits and set(limits) <= set(track.lane_ids)
     prof = speed_profile(p.path, 60.0, lane_track=track, lane_speeds=limits)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sumo_crossroads.control import VehicleParams
+from sumo_crossroads.control.vehicle import front_offset_m, vehicle_model
 from sumo_crossroads.network import fig1_net_path, load_network
 from sumo_crossroads.planning import plan
 from sumo_crossroads.sim.driver import MpcDriver
@@ -35,7 +36,8 @@ def test_r11_r15_at_any_step_length_tracks_within_the_papers_error(tmp_path, ste
     assert np.allclose(np.diff(tr["t"]), step)  # placed once per SUMO step
     dist = distance_to_polyline(*path_samples(result.plan), np.column_stack([tr["x"], tr["y"]]))
     assert dist.max() <= PAPER_MAX_ERROR_M
-    assert tr["s"][-1] >= result.plan.path.length - VehicleParams().front_bumper_offset_m - 1e-6  # front bumper at the end
+    offset = front_offset_m(vehicle_model(RunConfig().model), VehicleParams())
+    assert tr["s"][-1] >= result.plan.path.length - offset - 1e-6  # front bumper at the end
 
 
 def test_one_long_step_is_the_same_as_its_periods():

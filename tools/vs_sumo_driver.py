@@ -24,6 +24,7 @@ from pathlib import Path
 import sumolib
 
 from sumo_crossroads.control import VehicleParams
+from sumo_crossroads.control.vehicle import front_offset_m, vehicle_model
 from sumo_crossroads.network import load_network
 from sumo_crossroads.sim.safety import SpeedParams
 from sumo_crossroads.sim.scenario import RunConfig, run_scenario
@@ -104,7 +105,7 @@ def one_run(job: dict) -> dict:
     plan = json.loads((out / "plan.json").read_text())
     lane = plan["lane_plan"][0]["entry_lane"]
     ref = None if not job.get("reference", True) else sumo_driver_time(str(cfg.net_path), out, plan["route"]["edges"], lane,
-                           min(plan["depart_pos"] + VehicleParams().front_bumper_offset_m, 1e9),
+                           min(plan["depart_pos"] + front_offset_m(vehicle_model(cfg.model, cfg.vehicle), cfg.vehicle), 1e9),
                            job["speed"], extra, 3.0 * (ego_time or m["sim_time_s"]) + 300.0)
     return {**row, "ok": bool(m["reached_destination"] and m["collisions_ego"] == 0
                               and m.get("max_abs_lateral_error_m", 1e9) <= 0.4),

@@ -1,4 +1,6 @@
-"""Vehicle parameters and the two kinematic models (guiding point = middle of the rear axle).
+"""Vehicle parameters and the two kinematic models. The guiding point (x, y), the point the MPC
+steers along the path, is where each model is referenced: midway between the axles for the paper's
+Eq. 8 (phi is the slip angle of that point), the middle of the rear axle for the bicycle model.
 
 A model is the continuous f(theta, phi, v) of x' = f; neither model depends on x or y and only
 x', y' depend on theta, so the Euler Jacobians are A = I + T v [0 0 jt_x; 0 0 jt_y; 0 0 0] and
@@ -41,7 +43,7 @@ class VehicleParams:
 
     @property
     def front_bumper_offset_m(self) -> float:
-        """Distance from the guiding point (mid rear axle) forward to the front bumper (SUMO's x, y)."""
+        """Distance from the middle of the rear axle forward to the front bumper (SUMO's x, y)."""
         return self.length_m - self.rear_overhang_m
 
 
@@ -65,6 +67,11 @@ class PaperModel:
 
     wheelbase_m: float
     name: str = "paper"
+
+    def guiding_point_ahead_of_rear_axle_m(self) -> float:
+        """Eq. 8 is the kinematic bicycle referenced midway between the axles (l_r = l_f = D / 2):
+        the rear axle moves along theta, that point along theta + phi."""
+        return 0.5 * self.wheelbase_m
 
     def f(self, theta, phi, v):
         a = theta + phi
@@ -101,6 +108,9 @@ class BicycleModel:
     wheelbase_m: float
     name: str = "bicycle"
 
+    def guiding_point_ahead_of_rear_axle_m(self) -> float:
+        return 0.0
+
     def f(self, theta, phi, v):
         return v * np.cos(theta), v * np.sin(theta), v * np.tan(phi) / self.wheelbase_m
 
@@ -132,6 +142,12 @@ def vehicle_model(name: str, vehicle: VehicleParams = VehicleParams()) -> PaperM
     if name == "bicycle":
         return BicycleModel(vehicle.wheelbase_m)
     raise ValueError(f"unknown vehicle model {name!r}; choose one of {', '.join(MODELS)}")
+
+
+def front_offset_m(model, vehicle: VehicleParams) -> float:
+    """Distance from the model's guiding point forward (along the yaw theta) to the front bumper,
+    SUMO's position of a vehicle."""
+    return vehicle.front_bumper_offset_m - model.guiding_point_ahead_of_rear_axle_m()
 
 
 def steering_limit(model, vehicle: VehicleParams) -> float:

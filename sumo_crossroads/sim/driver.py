@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..control import ActuatorParams, MpcController, MpcParams, Reference, VehicleParams, advance, reverse_mpc
-from ..control.vehicle import vehicle_model
+from ..control.vehicle import front_offset_m, vehicle_model
 from .ego import EgoState
 
 CUSP_DECEL_MPS2 = 1.0  # braking towards a cusp [m/s^2]
@@ -46,6 +46,7 @@ class MpcDriver:
         self._offsets = [float(o) for o in self.offsets]  # Python floats for the per-period scalar math
         self._lengths = [float(p.length) for p, _ in self.pieces]
         self._build = (model, vehicle, strict)
+        self.front_offset_m = front_offset_m(vehicle_model(model, vehicle), vehicle)  # guiding point -> front bumper
         self._period0 = mpc.sampling_period_s  # the controller's own period T
         self.controllers = self._controllers(mpc)
         self.actuator = actuator

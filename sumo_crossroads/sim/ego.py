@@ -27,8 +27,9 @@ DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far b
 
 @dataclass(frozen=True, slots=True)
 class EgoState:
-    """Guiding point (mid rear axle) x, y [m], yaw theta [rad], progress s along the path [m],
-    steering phi [rad]."""
+    """Guiding point x, y [m] (the driver model's reference point: midway between the axles for
+    the paper's model, the middle of the rear axle otherwise), yaw theta [rad], progress s along
+    the path [m], steering phi [rad]."""
 
     x: float
     y: float
@@ -43,6 +44,8 @@ class Driver(Protocol):
 
     length: float  # path length [m]: the ego has arrived when its state's s reaches it
     lane_changes: tuple  # (s_start, s_end, side) of each lane change, side +1 left / -1 right; may be ()
+    # optional: front_offset_m, from the guiding point forward to the front bumper [m] (without
+    # it, the body's: the guiding point is the middle of the rear axle)
 
     def start(self) -> EgoState: ...
 
@@ -120,7 +123,8 @@ class EgoVehicle:
         self.driver = driver
         self.body = body
         self.params = speed
-        self.front_offset_m = float(body.front_bumper_offset_m)
+        # from the driver's guiding point (its model's reference point) to the front bumper
+        self.front_offset_m = float(getattr(driver, "front_offset_m", body.front_bumper_offset_m))
         self._s_arrive = max(float(driver.length) - self.front_offset_m, 0.0) - 1e-9
         self.dt = float(sim.simulation.getDeltaT())
         self._errors = traci_errors(sim)

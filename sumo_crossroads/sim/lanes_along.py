@@ -152,7 +152,8 @@ def _prefix_argmin(values: np.ndarray) -> np.ndarray:
     return np.maximum.accumulate(positions)
 
 
-def plan_lane_track(p, network, body) -> LaneTrack:
-    """The LaneTrack of a planning.Plan on its RoadNetwork for a body (control.VehicleParams)."""
-    return lane_track(network.net, p.edges, p.path, float(body.front_bumper_offset_m),
+def plan_lane_track(p, network, front_offset_m: float) -> LaneTrack:
+    """The LaneTrack of a planning.Plan on its RoadNetwork, for a front bumper front_offset_m
+    ahead of the guiding point (the driver's `front_offset_m`)."""
+    return lane_track(network.net, p.edges, p.path, float(front_offset_m),
                       [r.exit_lane for r in p.lane_plan.roads])

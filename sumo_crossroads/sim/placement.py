@@ -1,4 +1,4 @@
-"""The model's guiding point (mid rear axle, yaw theta) <-> SUMO's vehicle position (centre of the
+"""The model's guiding point (x, y, yaw theta) <-> SUMO's vehicle position (centre of the
 front bumper, navigational angle in degrees: 0 = north, clockwise)."""
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ def yaw(angle_deg):
 
 
 def to_front_bumper(x, y, theta, front_offset_m: float):
-    """Guiding point (mid rear axle) -> (x_front, y_front, sumo_angle_deg); arrays or scalars.
-    The body is aligned with the yaw theta (under Eq. 8 too, not theta + phi)."""
+    """Guiding point -> (x_front, y_front, sumo_angle_deg); arrays or scalars. The body is
+    aligned with the yaw theta (under Eq. 8 too, not theta + phi); front_offset_m is the distance
+    from the guiding point forward to the front bumper (control.vehicle.front_offset_m)."""
     return (
         x + front_offset_m * np.cos(theta),
         y + front_offset_m * np.sin(theta),
