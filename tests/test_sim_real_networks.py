@@ -263,3 +263,39 @@ def test_a_follower_sees_the_ego_through_a_left_turn(sims, tmp_path):
     assert ego.arrived and added and off_network == 0
     close_sumo(sim)
     assert collisions(tmp_path) == []
+
+
+def test_a_first_edge_shorter_than_the_body_departs_at_its_end(sims, tmp_path):
+    """Departing on a 2 m edge (a roundabout's piece, say) the front bumper is already beyond
+    it: SUMO inserts the ego with its front at that edge's end, not at its start, so the first
+    placement does not jump it forward by the whole front offset ("implied speed" in sumo.log)."""
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    (tmp_path / "n.nod.xml").write_text(
+        '<nodes>\n  <node id="S" x="-60" y="0" type="priority"/>\n  <node id="A" x="0" y="0" type="priority"/>\n'
+        '  <node id="B" x="2" y="0" type="priority"/>\n  <node id="E" x="80" y="0" type="priority"/>\n</nodes>\n')
+    (tmp_path / "n.edg.xml").write_text(
+        '<edges>\n  <edge id="SA" from="S" to="A"/>\n  <edge id="AB" from="A" to="B"/>\n'
+        '  <edge id="BE" from="B" to="E"/>\n</edges>\n')
+    net_file = tmp_path / "short.net.xml"
+    subprocess.run([sumolib.checkBinary("netconvert"), "-n", str(tmp_path / "n.nod.xml"), "-e", str(tmp_path / "n.edg.xml"),
+                    "-o", str(net_file), "--no-turnarounds"], check=True, capture_output=True)
+    network = load_network(net_file)
+    p = plan(network, "AB", "BE")
+    length = network.net.getEdge("AB").getLength()
+    driver = MpcDriver(p.path, "bicycle")  # its front bumper 3.6 m ahead of the guiding point
+    assert driver.front_offset_m > length + 1.0
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
+    sim.simulationStep()
+    assert ego.step() and ego.departed
+    assert sim.vehicle.getRoadID("ego") == "AB" and sim.vehicle.getLanePosition("ego") > length - 0.5
+    steps = 0
+    while ego.step() and steps < 2000:
+        sim.simulationStep()
+        steps += 1
+    assert ego.arrived
+    close_sumo(sim)
+    sims.remove(sim)
+    assert "implied speed" not in (tmp_path / "sumo.log").read_text()
+    assert collisions(tmp_path) == []

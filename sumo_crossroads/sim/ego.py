@@ -209,10 +209,16 @@ class EgoVehicle:
         start puts the front bumper on the first route edge."""
         if depart_lane is not None and depart_pos is not None:
             return int(depart_lane), float(depart_pos)
-        xf, yf, _angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
-        edge, pos, lane = self.sim.simulation.convertRoad(xf, yf, False, "passenger")
-        if edge != self.route_edges[0]:
-            lane, pos = 0, 0.0
+        track = self.lane_track
+        if track is not None and track.edge_ids[0] == self.route_edges[0]:
+            # the track's lane and position of the front at s = 0 (the end of a first edge
+            # shorter than the body when the front is beyond it)
+            lane, pos = track.lane_indices[0], track.lane_pos(self.state.s)
+        else:
+            xf, yf, _angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
+            edge, pos, lane = self.sim.simulation.convertRoad(xf, yf, False, "passenger")
+            if edge != self.route_edges[0]:
+                lane, pos = 0, 0.0
         lane = int(lane) if depart_lane is None else int(depart_lane)
         length = self.sim.lane.getLength(f"{self.route_edges[0]}_{lane}")
         pos = float(pos) if depart_pos is None else float(depart_pos)
