@@ -23,6 +23,19 @@ def _near_polyline(points: np.ndarray, poly: np.ndarray, radius: float) -> np.nd
     return ((gap**2).sum(axis=2) <= radius * radius).any(axis=1)
 
 
+def internal_lanes(net, conn) -> list:
+    """The internal lanes (sumolib Lanes) a connection drives through, in order: its via lane and
+    the ones after it (a left turn with an internal waiting point has two: the first lane's own
+    connection names the second as its via)."""
+    out = []
+    via = conn.getViaLaneID()
+    while via and len(out) < 8:
+        lane = net.getLane(via)
+        out.append(lane)
+        via = next((o.getViaLaneID() for o in lane.getOutgoing() if o.getViaLaneID()), "")
+    return out
+
+
 def corridor(network, roads, junctions) -> tuple[list, list]:
     """The corridor of `roads` and `junctions` (JunctionLanes): (junction polygons as (n, 2) arrays,
     lanes as (shape (n, 2), half width + margin)), junction polygons first."""
@@ -34,7 +47,7 @@ def corridor(network, roads, junctions) -> tuple[list, list]:
         if len(shape) >= 3:
             polygons.append(shape[:, :2])
         edge_a, edge_b = network.edge(j.from_road), network.edge(j.to_road)
-        lanes += [net.getLane(c.getViaLaneID()) for c in edge_a.getOutgoing().get(edge_b, []) if c.getViaLaneID()]
+        lanes += [lane for c in edge_a.getOutgoing().get(edge_b, []) for lane in internal_lanes(net, c)]
     strips = [(np.asarray(lane.getShape(), float)[:, :2], 0.5 * lane.getWidth() + _LANE_MARGIN_M) for lane in lanes]
     return polygons, strips
 

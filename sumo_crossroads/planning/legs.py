@@ -23,6 +23,7 @@ from ..errors import GeometryError, LaneChangeRoomError, PlanningAt, PlanningErr
 from ..geometry import Line, Path, Pose, lane_change, min_lane_change_length, min_xc, turn
 from ..geometry.gears import GearedPath
 from ..geometry.turnaround import u_turn_width
+from .corridor import internal_lanes
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
 from .turnaround import Turnaround, band, plan_turnaround
@@ -257,15 +258,8 @@ def via_shape(network, jl) -> np.ndarray | None:
               and c.getToLane().getIndex() == jl.to_lane), None)
     if c is None or not c.getViaLaneID():
         return None
-    net = network.net
-    points = []
-    lane = net.getLane(c.getViaLaneID())
-    for _ in range(8):  # an internal lane may continue into another one (internal junctions)
-        points += [p[:2] for p in lane.getShape()]
-        nxt = [o.getToLane() for o in lane.getOutgoing() if o.getToLane().getID().startswith(":")]
-        if not nxt:
-            break
-        lane = nxt[0]
+    # an internal lane may continue into another one (an internal junction: a left turn's waiting point)
+    points = [p[:2] for lane in internal_lanes(network.net, c) for p in lane.getShape()]
     end = c.getToLane().getShape()[0][:2]
     if math.dist(points[-1], end) > _DEDUP_M:
         points.append(end)
