@@ -299,3 +299,47 @@ def test_a_first_edge_shorter_than_the_body_departs_at_its_end(sims, tmp_path):
     sims.remove(sim)
     assert "implied speed" not in (tmp_path / "sumo.log").read_text()
     assert collisions(tmp_path) == []
+
+
+def test_the_ego_looks_behind_before_it_reverses(sims, tmp_path):
+    """sim.reversing on a dead end's three-point turn, with real SUMO cars placed around it: a car
+    within reach of what the ego's body still sweeps reversing blocks it, standing or coming
+    towards that area fast enough; the same car further off, or driving away, does not; nothing
+    is looked at before LOOK_AHEAD_M ahead of the cusp. (SUMO's followers do not expect their
+    leader to back towards them: a rear-end at a dead end in the evaluation.)"""
+    from sumo_crossroads.network import build_dead_end
+    from sumo_crossroads.sim.driver import MpcDriver
+    from sumo_crossroads.sim.reversing import LOOK_AHEAD_M, REVERSE_MARGIN_M, ReverseWatch
+
+    network = load_network(build_dead_end(tmp_path, lanes=1))
+    p = plan(network, "in", "out")
+    driver, body = MpcDriver(p.path), VehicleParams()
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    watch = ReverseWatch(sim, "ego", p.path, driver.front_offset_m, body.length_m, body.width_m,
+                         plan_lane_track(p, network, driver.front_offset_m))
+    s0, s1, _s, sweep, _lanes = watch.spans[0]
+    assert (s0, s1) == (pytest.approx(p.path.cusps[0]), pytest.approx(p.path.cusps[1]))
+    sim.route.add("back", ["side", "in", "out"])
+    sim.vehicle.add("car", "back", depart="now", departPos="0", departSpeed="0")
+    sim.simulationStep()
+    sim.vehicle.setSpeedMode("car", 0)
+    # the car on the street heading for the dead end (+x): where its front end (inset by half its
+    # width, the capsule's end) is this far from the rear bumper's sweep
+    lane_y = float(network.edge("in").getLane(0).getShape()[0][1])
+    xs = np.linspace(80.0, 100.0, 2001)
+    clear = np.array([np.hypot(sweep[:, 0] - (x - 0.9), sweep[:, 1] - lane_y).min() for x in xs]) - body.width_m
+    near = float(xs[np.flatnonzero(clear <= 0.5 * REVERSE_MARGIN_M)[0]])
+    far = float(xs[np.flatnonzero(clear <= REVERSE_MARGIN_M + 8.0)[0]])
+
+    def car_at(front_x: float, speed: float, angle: float = 90.0) -> str | None:
+        sim.vehicle.moveToXY("car", "in", 0, front_x, lane_y, angle, 2)
+        sim.vehicle.setSpeed("car", speed)
+        sim.simulationStep()
+        return watch.blocker(s0)
+
+    assert car_at(near, 0.0) == "car"
+    assert car_at(far, 0.0) is None
+    assert car_at(far, 12.0) == "car"  # coming up fast: there before the ego has backed up
+    assert car_at(far, 12.0, angle=270.0) is None  # driving away from it
+    assert car_at(near, 0.0) == "car" and watch.blocker(s0 - LOOK_AHEAD_M - 0.5) is None
+    assert watch.blocker(s1 + 0.1) is None  # past the reverse piece

@@ -14,11 +14,13 @@ from traci import constants as tc
 from ..errors import SimulationError
 from ..control.vehicle import VehicleParams
 from .placement import front_bumper_scalar
+from .reversing import ReverseWatch
 from .safety import LongitudinalSafety, SpeedParams
 from .sumo import FCD_DEVICE_PARAM, traci_errors
 
 KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the exact position (2)
 TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
+REVERSE_STOP_BEFORE_M = 0.3  # waiting to reverse, the ego stops this far before the cusp
 STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reason)
 PROGRESS_M = 0.5
 STUCK_AT_LIGHT_FACTOR = 5.0  # waiting at a red light counts as stuck only after 5 x stuck_after_s
@@ -88,7 +90,8 @@ class EgoVehicle:
     sim.lanes_along.LaneTrack of the path) names the SUMO lane of every point of the path: the
     lane-change gap check then also sees the target lane of a change on a road not reached yet.
 
-    `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap),
+    `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap,
+    reverse: a vehicle within reach behind where a multi-point turn reverses, see sim.reversing),
     `stop_foes` the vehicles behind each. When the ego makes no progress for `stuck_after_s`
     (None: never; at a red light five times that), `step()` ends it: it is removed from SUMO and
     `stuck` says why ("deadlock" when the vehicle it waits for stands as well).
@@ -145,6 +148,8 @@ class EgoVehicle:
         self._t_placed = math.nan
         self.lane_track = lane_track
         self.safety.lane_track = lane_track
+        self.reverse_watch = ReverseWatch(sim, veh_id, getattr(driver, "path", None), self.front_offset_m,
+                                          body.length_m, body.width_m, lane_track)
         self.stopped_s: dict[str, float] = {}
         self.stop_foes: dict[str, set[str]] = {}
         if stuck_after_s is not None and not (math.isfinite(stuck_after_s) and stuck_after_s > 0):
@@ -263,6 +268,24 @@ class EgoVehicle:
         self._log.append((t, s.x, s.y, s.theta, s.s, v, s.phi))
         self._t_placed = t
 
+    def _look_behind(self) -> None:
+        """Before a reverse piece stop short of its cusp, and on one stop, while a vehicle is
+        within reach of the area the body still sweeps (sim.reversing): reason "reverse"."""
+        s = self.state.s
+        blocker = self.reverse_watch.blocker(s)
+        if blocker is None:
+            return
+        s0 = self.reverse_watch.span_at(s)[0]
+        p = self.params
+        if s < s0:  # still forward: stop before the cusp
+            v = math.sqrt(2.0 * p.decel_mps2 * max(s0 - s - REVERSE_STOP_BEFORE_M, 0.0))
+            v = max(v, self.v - p.emergency_decel_mps2 * self.dt)
+        else:
+            v = max(self.v - p.emergency_decel_mps2 * self.dt, 0.0)
+        if v < self.v:
+            self.v = v
+            self.safety.reason, self.safety.foe = "reverse", blocker
+
     def _count_stop(self, reason: str, foe: str, dt: float) -> None:
         self.stopped_s[reason] = self.stopped_s.get(reason, 0.0) + dt
         if foe:
@@ -310,6 +333,8 @@ class EgoVehicle:
                 self.arrived = True
                 return False
             self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
+            if self.reverse_watch.spans:
+                self._look_behind()
             if self.v < STANDING_MPS:
                 self._count_stop(self.safety.reason, self.safety.foe, self.dt)
             if self._is_stuck(t):
