@@ -343,3 +343,26 @@ def test_the_ego_looks_behind_before_it_reverses(sims, tmp_path):
     assert car_at(far, 12.0, angle=270.0) is None  # driving away from it
     assert car_at(near, 0.0) == "car" and watch.blocker(s0 - LOOK_AHEAD_M - 0.5) is None
     assert watch.blocker(s1 + 0.1) is None  # past the reverse piece
+
+
+def test_the_ego_departs_close_before_a_junction_without_priority(sims, tmp_path):
+    """On SUMO's DRT example network the first lane of 172013798#0 is 4.1 m long and its left
+    turn has no priority: the ego's departure speed must be one SUMO's insertion accepts. SUMO
+    checks it with Krauss's stop speed (reaction time included) and refuses a faster one for good
+    ("unpriorised junction too close": the ego never departed)."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    network = load_network(sumo_example_networks() / "DRT" / "osm.net.xml")
+    p = plan(network, "172013798#0", "26991766#1")
+    assert p.lane_plan.roads[0].entry_lane == 1 and network.edge("172013798#0").getLane(1).getLength() < 5.0
+    driver = MpcDriver(p.path)
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
+    for _ in range(20):
+        sim.simulationStep()
+        ego.step()
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.departed and ego.insertion_delay_s <= 0.1
+    assert "will not be able to depart" not in (tmp_path / "sumo.log").read_text()

@@ -22,9 +22,9 @@ KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the e
 TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
 REVERSE_STOP_BEFORE_M = 0.3  # waiting to reverse, the ego stops this far before the cusp
 STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reason)
-PROGRESS_M = 0.5
+PROGRESS_M = 0.5  # progress along the path that counts as moving on (stuck detection)
 STUCK_AT_LIGHT_FACTOR = 5.0  # waiting at a red light counts as stuck only after 5 x stuck_after_s
-DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end  # progress along the path that counts as moving on (stuck detection)
+DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end
 
 
 @dataclass(frozen=True, slots=True)
@@ -250,8 +250,10 @@ class EgoVehicle:
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
         # SUMO refuses for good a departure too fast to stop before the end of the lane (an
         # unprioritised junction right ahead): depart no faster than that allows
-        to_end = sim.lane.getLength(f"{self.route_edges[0]}_{lane}") - pos
-        self.v = min(self.v, math.sqrt(2.0 * p.decel_mps2 * max(to_end - DEPART_STOP_MARGIN_M, 0.0)))
+        # (SUMO checks with its car-following model's stop speed: Krauss's, with the reaction time tau)
+        gap = max(sim.lane.getLength(f"{self.route_edges[0]}_{lane}") - pos - DEPART_STOP_MARGIN_M, 0.0)
+        b_tau = p.decel_mps2 * float(sim.vehicletype.getTau(type_id))
+        self.v = min(self.v, max(-b_tau + math.sqrt(b_tau * b_tau + 2.0 * p.decel_mps2 * gap), 0.0))
         sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departLane=str(lane),
                         departPos=repr(pos), departSpeed=repr(float(self.v)))
         sim.vehicle.setSpeedMode(self.veh_id, 0)
