@@ -153,7 +153,27 @@ def summarise(rows: list[dict]) -> dict:
             "ok_rate": sum(r["ok"] for r in rows) / max(len(rows), 1),
             "median_ratio": statistics.median(ratios) if ratios else None,
             "max_ratio": max(ratios) if ratios else None,
-            "jump_warnings": sum(r.get("jump_warnings", 0) for r in rows)}
+            "jump_warnings": sum(r.get("jump_warnings", 0) for r in rows),
+            "runs_with_jump_warnings": sum(1 for r in rows if r.get("jump_warnings")),
+            "failures": _failures(rows)}
+
+
+def _failures(rows: list[dict]) -> dict:
+    """Failed runs by the first reason: refused (no plan, or SUMO refused), not arrived,
+    collision, lateral error above 0.4 m."""
+    out = {"refused": 0, "not_arrived": 0, "collision": 0, "error_above_0.4m": 0}
+    for r in rows:
+        if r["ok"]:
+            continue
+        if r.get("error"):
+            out["refused"] += 1
+        elif not r.get("arrived"):
+            out["not_arrived"] += 1
+        elif r.get("collisions_ego"):
+            out["collision"] += 1
+        else:
+            out["error_above_0.4m"] += 1
+    return out
 
 
 def evaluation_networks(work: Path) -> list[str]:
