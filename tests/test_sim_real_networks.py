@@ -366,3 +366,33 @@ def test_the_ego_departs_close_before_a_junction_without_priority(sims, tmp_path
     sims.remove(sim)
     assert ego.departed and ego.insertion_delay_s <= 0.1
     assert "will not be able to depart" not in (tmp_path / "sumo.log").read_text()
+
+
+def test_a_route_through_a_junction_twice_is_matched_to_the_pass_driven(sims, tmp_path):
+    """On SUMO's game/grid6 the route gneE28 -> 0/0to0/1 passes junction 1/0 twice (north, then
+    west after a loop round the block). SUMO's map matching scans the whole route ahead: it put
+    the ego crossing 1/0 the first time onto its second pass for a second (a 302 m jump, "implied
+    speed" in sumo.log). SUMO holds the route only up to that second pass until the first is
+    behind."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    network = load_network(sumo_example_networks() / "grid6" / "grid6.net.xml")
+    p = plan(network, "gneE28", "0/0to0/1")
+    junctions = [network.edge(r).getToNode().getID() for r in p.route.roads]
+    assert junctions.count("1/0") == 2
+    driver = MpcDriver(p.path)
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m),
+                     speed=SpeedParams(set_speed_mps=8.0))
+    held, steps = [], 0
+    while ego.step() and steps < 8000:
+        sim.simulationStep()
+        steps += 1
+        if ego.departed and not ego.arrived and steps % 20 == 0:
+            held.append(len(sim.vehicle.getRoute("ego")))
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.arrived
+    assert min(held) < len(p.edges) and held[-1] == len(p.edges)  # cut before the second pass, then whole
+    assert "implied speed" not in (tmp_path / "sumo.log").read_text()

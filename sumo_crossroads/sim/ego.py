@@ -246,7 +246,9 @@ class EgoVehicle:
         if ssm:  # SUMO's SSM device (TTC, DRAC, PET) for the vehicles of this type
             sim.vehicletype.setParameter(type_id, "has.ssm.device", "true")
         route_id = f"{self.veh_id}__route"
-        sim.route.add(route_id, list(self.route_edges))
+        self._junctions = tuple(sim.edge.getToJunction(e) for e in self.route_edges)
+        self._window_end = self._route_window(0)
+        sim.route.add(route_id, list(self.route_edges[:self._window_end]))
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
         # SUMO refuses for good a departure too fast to stop before the end of the lane (an
         # unprioritised junction right ahead): depart no faster than that allows
@@ -257,6 +259,27 @@ class EgoVehicle:
         sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departLane=str(lane),
                         departPos=repr(pos), departSpeed=repr(float(self.v)))
         sim.vehicle.setSpeedMode(self.veh_id, 0)
+
+    def _route_window(self, i: int) -> int:
+        """The end (exclusive index) of the route SUMO holds while the ego is on route edge i:
+        up to and with the edge that enters a junction passed once already from edge i on. SUMO's
+        map matching scans the whole route ahead for the nearest lane, and on a route through a
+        junction twice it matched the ego onto the second pass (a 302 m jump on game/grid6)."""
+        seen: set[str] = set()
+        for m in range(i, len(self._junctions)):
+            if self._junctions[m] in seen:
+                return m + 1
+            seen.add(self._junctions[m])
+        return len(self.route_edges)
+
+    def _extend_route(self) -> None:
+        """Give SUMO more of the route once the ego has passed the first visit of a junction it
+        goes through again (SUMO keeps the edges passed)."""
+        i = self.sim.vehicle.getRouteIndex(self.veh_id)
+        end = self._route_window(max(i, 0))
+        if end > self._window_end:
+            self.sim.vehicle.setRoute(self.veh_id, list(self.route_edges[i:end]))
+            self._window_end = end
 
     def _place(self, state: EgoState, t: float) -> None:
         xf, yf, angle = front_bumper_scalar(state.x, state.y, state.theta, self.front_offset_m)
@@ -344,6 +367,8 @@ class EgoVehicle:
                 return False
             self.state = self.driver.step(self.state, self.v, self.dt)
             self._place(self.state, t)
+            if self._window_end < len(self.route_edges):
+                self._extend_route()
         except self._errors as exc:
             try:
                 if self.veh_id in self.sim.simulation.getArrivedIDList():
