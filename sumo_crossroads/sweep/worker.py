@@ -1,5 +1,6 @@
 """One sweep run in its own process (libsumo runs one simulation per process): `run_isolated`
-forks a child from a forkserver that has this package imported (a few ms, no import cost),
+forks a child from a forkserver that has this package and the main script imported (a few ms,
+no import cost),
 or, inside a daemonic process such as a Dask nanny's worker, runs `python -m
 sumo_crossroads.sweep.worker`. A child that dies (SUMO segfault, killed) is an error outcome,
 never an exception of the caller.
@@ -30,8 +31,10 @@ from .spec import RunTask, run_config
 _CONTEXT = multiprocessing.get_context("forkserver")
 # libsumo too: start_sumo imports it lazily, 0.1 s that every run would pay again. "__main__":
 # the forkserver imports the main script once, so that children do not run it again each (the
-# `dask worker` script imports the Dask CLI: about a second a run)
+# `dask worker` script imports the Dask CLI: 0.13 s a run on an idle machine, 0.3-0.6 s on a
+# busy one); that needs _start_forkserver
 _CONTEXT.set_forkserver_preload(["__main__", __name__, "libsumo"])
+_FORKSERVER_LOCK = threading.Lock()
 _LIVE: set = set()  # running children (Process or Popen), to stop them on Ctrl-C
 _LIVE_LOCK = threading.Lock()
 _STOPPING = threading.Event()  # set by stop_all: no new child starts
@@ -86,7 +89,32 @@ def _child(conn, task: dict, run_dir: str) -> None:
     os._exit(0)  # the outcome is sent: skip the interpreter's teardown (10-20 ms a run)
 
 
+def _start_forkserver() -> None:
+    """Start the forkserver unless it runs, telling it the main script's path so that its
+    "__main__" preload imports it. CPython 3.11's ForkServer.ensure_running passes it only under
+    the key "main_path", which spawn.get_preparation_data never makes ("init_main_from_path"):
+    without this the preload is a no-op and every run process runs the main script again
+    (prepare -> _fixup_main_from_path). Cheap when the forkserver runs already."""
+    from multiprocessing import forkserver, spawn
+
+    with _FORKSERVER_LOCK:
+        original = spawn.get_preparation_data
+
+        def with_main_path(name):
+            data = original(name)
+            if "init_main_from_path" in data:
+                data.setdefault("main_path", data["init_main_from_path"])
+            return data
+
+        spawn.get_preparation_data = with_main_path  # an extra key: prepare() ignores it
+        try:
+            forkserver.ensure_running()
+        finally:
+            spawn.get_preparation_data = original
+
+
 def _run_in_fork(task: dict, run_dir: str) -> dict:
+    _start_forkserver()
     receive, send = _CONTEXT.Pipe(duplex=False)
     proc = _CONTEXT.Process(target=_child, args=(send, task, run_dir), name=f"sweep-{task['run_id']}")
     with _LIVE_LOCK:
@@ -144,6 +172,7 @@ def start_workers() -> None:
     """Start the forkserver now and wait until it forks (once per process, about a second: it
     imports the package), so that its start is not counted in the first runs' wall time."""
     if not multiprocessing.current_process().daemon:
+        _start_forkserver()
         proc = _CONTEXT.Process(target=_noop, name="sweep-warm-up")
         proc.start()
         proc.join()
