@@ -10,6 +10,7 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -89,6 +90,33 @@ def cluster(tmp_path_factory):
                 p.wait()
 
 
+class _Watch:
+    """The most sweep runs seen on one worker (running or waiting there) while the block runs,
+    sampled every 20 ms through a client of its own."""
+
+    def __init__(self, address: str):
+        self.client = distributed.Client(address, timeout="10s", set_as_default=False)
+        self.most_per_worker = self.samples = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._poll, daemon=True)
+
+    def _poll(self) -> None:
+        while not self._stop.wait(0.02):
+            per_worker = self.client.processing()
+            self.most_per_worker = max([self.most_per_worker] + [
+                sum(str(k).startswith("sweep-") for k in keys) for keys in per_worker.values()])
+            self.samples += 1
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self.client.close()
+
+
 def _records(out: Path) -> dict[str, dict]:
     return {json.loads(line)["id"]: json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()}
 
@@ -105,7 +133,10 @@ def test_dask_cluster_gives_the_metrics_of_the_local_pool(cluster, tmp_path, cap
     spec.write_text(SPEC)
     local, remote = tmp_path / "local", tmp_path / "dask"
     assert main(["sweep", str(spec), "--out", str(local), "--workers", "2", "--quiet", "--no-plots"]) == 0
-    assert main(["sweep", str(spec), "--out", str(remote), "--scheduler", cluster, "--quiet", "--no-plots"]) == 0
+    with _Watch(cluster) as watch:
+        assert main(["sweep", str(spec), "--out", str(remote), "--scheduler", cluster, "--quiet", "--no-plots"]) == 0
+    # a run per worker thread at a time, none waiting on a worker while another may be idle
+    assert watch.samples > 0 and watch.most_per_worker == 1
     a, b = _records(local), _records(remote)
     assert list(a) == list(b) and len(a) == 8
     for run_id in a:

@@ -174,13 +174,36 @@ def _dask_submitter(address: str):
         raise SpecError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
 
     def submit(tasks: list[RunTask], out_dir: Path, done) -> None:
+        """As many runs in flight as the cluster has worker threads, the next submitted as soon
+        as one finishes (before its outcome is fetched), as the local pool does. Submitted all
+        at once, the scheduler queues a second run on each worker (worker-saturation 1.1 of one
+        thread rounds up to 2), so at the end a worker may go idle while another still has a
+        run waiting: up to a run's time lost (with sleeps for runs: 0.89-1.13x the pool's
+        schedule, against 1.02-1.05x so). The cost: a round trip to the client per run, about
+        10 ms. An adaptive cluster sees no more runs than it has threads: scale it yourself."""
         from distributed import as_completed
 
+        todo = iter(tasks)
+        futures: dict = {}
+        running = as_completed(loop=client.loop)
+        slots = _Slots(client)
+
+        def submit_next() -> None:
+            task = next(todo, None)
+            if task is not None:
+                fut = client.submit(run_isolated, asdict(task), str(run_dir_of(out_dir, task)), pure=False,
+                                    key=f"sweep-{task.run_id}-{task.params_hash}-{time.time_ns()}")
+                futures[fut] = task
+                running.add(fut)
+
         try:
-            futures = {client.submit(run_isolated, asdict(t), str(run_dir_of(out_dir, t)), pure=False,
-                                     key=f"sweep-{t.run_id}-{t.params_hash}-{time.time_ns()}"): t for t in tasks}
-            for fut in as_completed(futures, loop=client.loop):
-                task = futures[fut]
+            for _ in range(min(slots.count(), len(tasks))):
+                submit_next()
+            for fut in running:
+                submit_next()  # to the thread this run freed, first
+                for _ in range(slots.count() - running.count()):  # the cluster has grown
+                    submit_next()
+                task = futures.pop(fut)
                 try:
                     outcome = fut.result()
                 except KeyboardInterrupt:
@@ -196,6 +219,24 @@ def _dask_submitter(address: str):
             client.close()
 
     return submit
+
+
+class _Slots:
+    """The number of worker threads of a Dask cluster (at least 1, so that a sweep started before
+    its workers waits for them), asked of the scheduler at most once a second."""
+
+    def __init__(self, client):
+        self.client, self._count, self._at = client, 1, None
+
+    def count(self) -> int:
+        now = time.monotonic()
+        if self._at is None or now - self._at >= 1.0:
+            try:
+                self._count = max(1, sum(self.client.nthreads().values()))
+            except (OSError, TimeoutError):
+                pass  # the scheduler is gone: the runs in flight end as errors
+            self._at = now
+        return self._count
 
 
 def merge_shards(spec: SweepSpec | str | Path, shard_dirs: list[str | Path], out_dir: str | Path,
