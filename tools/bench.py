@@ -78,7 +78,7 @@ ROWS = {
     "sweep_overhead_fraction": ("sweep overhead per run", "", ("<=", 0.05),
                                 "(sweep wall - time in run_scenario) / runs, over the mean time in run_scenario"),
     "sweep_dask_vs_pool": ("sweep on Dask (127.0.0.1) vs pool", "x", ("<=", 1.1),
-                           "wall time ratio, 2 workers each (not measured with --quick)"),
+                           "wall time ratio, 2 workers each, 3 pairs of sweeps alternated (not measured with --quick)"),
 }
 
 
@@ -228,7 +228,7 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
         "sweep_speedup_2w": [swp["speedup_2_workers"]],
         "sweep_concurrency_2w": [swp["concurrency_2_workers"]],
         "sweep_overhead_fraction": [swp["overhead_fraction"]],
-        "sweep_dask_vs_pool": None if swp["dask_vs_pool_wall"] is None else [swp["dask_vs_pool_wall"]],
+        "sweep_dask_vs_pool": swp["dask_vs_pool_pairs"],  # None with --quick
     }
     for key, values in figures.items():
         if values is None:

@@ -9,19 +9,25 @@ figures, ego fcd) swept
   spec loading, a process per run, records and results files (the forkserver's start, once
   per process, is reported apart as forkserver_start_s);
 - through a Dask scheduler and two `dask worker --no-nanny --nthreads 1` on 127.0.0.1 against the
-  pool of 2 workers (target: Dask wall time within 10 % of the pool's); skipped without the
-  `distributed` extra.
+  pool of 2 workers (target: Dask wall time within 10 % of the pool's): `--pairs` pool and Dask
+  sweeps alternated (which goes first swapped each pair, so that both see the same load from
+  other processes on the machine; the cluster's processes are paused while the pool runs), the
+  ratio of each pair and their median; the cluster's start and each side's warm-up (its fork
+  servers) are outside the measured sweeps on both sides. Skipped without the `distributed`
+  extra.
 
 Each sweep starts from an empty directory (nothing resumed).
 
-    python tools/bench_sweep.py [--quick] [--json FILE]
+    python tools/bench_sweep.py [--quick] [--pairs N] [--json FILE]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import signal
 import socket
 import statistics
 import subprocess
@@ -98,6 +104,19 @@ def _dask_cluster(folder: Path):
     return address, procs
 
 
+@contextlib.contextmanager
+def _paused(procs):
+    """The scheduler and workers stopped (SIGSTOP) meanwhile: idle, they still take about 2 % of a
+    core each (event loop ticks, heartbeats, system monitor)."""
+    for p in procs:
+        p.send_signal(signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGCONT)
+
+
 def _stop(procs) -> None:
     for p in reversed(procs):
         p.terminate()
@@ -109,7 +128,7 @@ def _stop(procs) -> None:
             p.wait()
 
 
-def run(quick: bool = False, log=lambda msg: None, dask: bool = True) -> dict:
+def run(quick: bool = False, log=lambda msg: None, dask: bool = True, pairs: int = 3) -> dict:
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         tmp = Path(tmp)
         spec = load_spec(_spec(tmp, quick))
@@ -138,7 +157,7 @@ def run(quick: bool = False, log=lambda msg: None, dask: bool = True) -> dict:
             "all_passed": one["passed"] == two["passed"] == n,
         }
         out["overhead_fraction"] = out["overhead_per_run_s"] / out["mean_run_wall_s"]
-        out["dask_runs_per_min"] = out["dask_vs_pool_wall"] = None
+        out["dask_runs_per_min"] = out["dask_vs_pool_wall"] = out["dask_vs_pool_pairs"] = None
         if not dask:
             out["notes"] = ["Dask not measured (quick)"]
             return out
@@ -148,14 +167,28 @@ def run(quick: bool = False, log=lambda msg: None, dask: bool = True) -> dict:
             return out
         address, procs = cluster
         try:
-            log(f"sweep: {n} runs, Dask on 127.0.0.1 (2 workers)")
+            log(f"sweep: {n} runs, Dask on 127.0.0.1 (2 workers) against the pool, {pairs} pairs")
             sweep(spec, tmp / "dask-warm", scheduler=address, plots=False, progress=False)  # forkservers start
-            dask = _timed_sweep(spec, tmp / "dask", scheduler=address)
+            pool_s, dask_s = [], []
+            for k in range(pairs):  # alternated, the first of a pair swapped each time: both see the same load
+                for backend in (("pool", "dask") if k % 2 == 0 else ("dask", "pool")):
+                    if backend == "pool":
+                        with _paused(procs):  # the pool alone, as the cluster was not there
+                            pool_s.append(_timed_sweep(spec, tmp / f"pool{k}", workers=2))
+                    else:
+                        dask_s.append(_timed_sweep(spec, tmp / f"dask{k}", scheduler=address))
         finally:
             _stop(procs)
-        out["dask_runs_per_min"] = dask["runs_per_min"]
-        out["dask_vs_pool_wall"] = dask["wall_s"] / two["wall_s"]
-        out["all_passed"] = out["all_passed"] and dask["passed"] == n
+        ratios = [d["wall_s"] / p["wall_s"] for d, p in zip(dask_s, pool_s)]
+        out["dask_vs_pool_pairs"] = ratios
+        out["dask_vs_pool_wall"] = statistics.median(ratios)
+        out["dask_runs_per_min"] = statistics.median(d["runs_per_min"] for d in dask_s)
+        out["dask_concurrency"] = statistics.median(d["concurrency"] for d in dask_s)
+        out["pool_concurrency_in_pairs"] = statistics.median(p["concurrency"] for p in pool_s)
+        # a run's wall time seen by its caller minus its time in run_scenario: fork, imports, exit
+        out["dask_process_overhead_per_run_s"] = statistics.median(x for d in dask_s for x in d["process_overhead_s"])
+        out["pool_process_overhead_in_pairs_s"] = statistics.median(x for p in pool_s for x in p["process_overhead_s"])
+        out["all_passed"] = out["all_passed"] and all(r["passed"] == n for r in dask_s + pool_s)
         return out
 
 
@@ -164,8 +197,10 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="4 short runs instead of 12")
     parser.add_argument("--json", metavar="FILE", help="also write the figures to FILE")
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask comparison")
+    parser.add_argument("--pairs", type=int, default=3, metavar="N",
+                        help="pool and Dask sweeps compared N times, alternated (default 3)")
     args = parser.parse_args(argv)
-    out = run(args.quick, dask=not args.no_dask, log=lambda msg: print(f"[bench_sweep] {msg}", file=sys.stderr, flush=True))
+    out = run(args.quick, dask=not args.no_dask, pairs=args.pairs, log=lambda msg: print(f"[bench_sweep] {msg}", file=sys.stderr, flush=True))
     for key, value in out.items():
         print(f"{key}: {value:.3f}" if isinstance(value, float) else f"{key}: {value}")
     if args.json:
