@@ -31,8 +31,8 @@ from .spec import RunTask, run_config
 _CONTEXT = multiprocessing.get_context("forkserver")
 # libsumo too: start_sumo imports it lazily, 0.1 s that every run would pay again. "__main__":
 # the forkserver imports the main script once, so that children do not run it again each (the
-# `dask worker` script imports the Dask CLI: 0.13 s a run on an idle machine, 0.3-0.6 s on a
-# busy one); that needs _start_forkserver
+# `dask worker` script imports the Dask CLI: 0.13-0.4 s a run, measured at a load average of
+# 5-8 on 2 cores); that needs _start_forkserver
 _CONTEXT.set_forkserver_preload(["__main__", __name__, "libsumo"])
 _FORKSERVER_LOCK = threading.Lock()
 _LIVE: set = set()  # running children (Process or Popen), to stop them on Ctrl-C
