@@ -14,6 +14,10 @@ from .reference import Reference
 from .vehicle import ActuatorParams, VehicleParams, actuator_jacobians, steering_limit, vehicle_model
 
 _TWO_PI = 2.0 * math.pi
+# the columns of MpcController.table, one row per reference sample: the reference pose, the
+# Jacobians' columns divided by v T (Eq. 14-15) and the steering bounds on u~ = phi - phi_ref
+TABLE_COLUMNS = ("x_ref", "y_ref", "theta_ref", "phi_ref", "jtheta_x", "jtheta_y", "jphi_x", "jphi_y",
+                 "jphi_theta", "du_min", "du_max")
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 
 
@@ -222,6 +226,7 @@ class MpcController:
         self._actuator = mpc.actuator
         if mpc.actuator is not None:
             self._setup_lagged()
+        self.table, self.table_diff = tab, dtab  # the packed columns (TABLE_COLUMNS) and their steps to the next sample
         self._rows = list(map(tuple, tab.tolist()))
         self._drows = list(map(tuple, dtab.tolist()))
         self._inv_ds = 1.0 / ref.ds

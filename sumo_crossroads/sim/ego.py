@@ -286,38 +286,53 @@ class EgoVehicle:
             t = self.sim.simulation.getTime()
             if t == self._t_placed:
                 return True
-            if not self.departed:
-                if self.veh_id not in self.sim.simulation.getDepartedIDList():
-                    self._count_stop("insertion", "", self.dt)  # SUMO's insertion check has not found the gap yet
-                    return True
-                self.departed = True
-                self.t_departed = t
-                self._progress = (t, self.state.s)
-                self._place(self.state, t)
-                return True
-            if self.state.s >= self._s_arrive:  # the front bumper at the end of the route, as SUMO's arrival
-                self.sim.vehicle.remove(self.veh_id, tc.REMOVE_ARRIVED)
-                self.arrived = True
-                return False
-            self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
-            if self.v < STANDING_MPS:
-                self._count_stop(self.safety.reason, self.safety.foe, self.dt)
-            if self._is_stuck(t):
-                self.sim.vehicle.remove(self.veh_id)
-                return False
+            done = self.prepare_step(t)
+            if done is not None:
+                return done
             self.state = self.driver.step(self.state, self.v, self.dt)
             self._place(self.state, t)
         except self._errors as exc:
-            try:
-                if self.veh_id in self.sim.simulation.getArrivedIDList():
-                    self.arrived = True
-                    return False
-                t = self.sim.simulation.getTime()
-            except self._errors:  # the connection itself is gone (e.g. the sumo-gui window closed)
-                raise SimulationError(f"SUMO connection lost at t={t:.2f} s driving ego {self.veh_id!r}: "
-                                      f"{exc}") from None
-            raise SimulationError(f"SUMO error at t={t:.2f} s driving ego {self.veh_id!r}: {exc}") from None
+            return self.handle_error(exc, t)
         return True
+
+    def prepare_step(self, t: float) -> bool | None:
+        """The part of `step` at SUMO time t before the driver moves: departure, arrival, the
+        safe speed `v` and stuck detection. Returns step()'s result when the ego does not drive
+        this step, None when the driver is to step from `state` at `v` and the ego be placed
+        (`_place(state, t)`). EgoFleet calls it for all its egos, then steps their drivers at once."""
+        if not self.departed:
+            if self.veh_id not in self.sim.simulation.getDepartedIDList():
+                self._count_stop("insertion", "", self.dt)  # SUMO's insertion check has not found the gap yet
+                return True
+            self.departed = True
+            self.t_departed = t
+            self._progress = (t, self.state.s)
+            self._place(self.state, t)
+            return True
+        if self.state.s >= self._s_arrive:  # the front bumper at the end of the route, as SUMO's arrival
+            self.sim.vehicle.remove(self.veh_id, tc.REMOVE_ARRIVED)
+            self.arrived = True
+            return False
+        self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
+        if self.v < STANDING_MPS:
+            self._count_stop(self.safety.reason, self.safety.foe, self.dt)
+        if self._is_stuck(t):
+            self.sim.vehicle.remove(self.veh_id)
+            return False
+        return None
+
+    def handle_error(self, exc: Exception, t: float) -> bool:
+        """A SUMO error while stepping: False when the ego has arrived meanwhile (SUMO removed it),
+        else SimulationError naming the time (or the lost connection)."""
+        try:
+            if self.veh_id in self.sim.simulation.getArrivedIDList():
+                self.arrived = True
+                return False
+            t = self.sim.simulation.getTime()
+        except self._errors:  # the connection itself is gone (e.g. the sumo-gui window closed)
+            raise SimulationError(f"SUMO connection lost at t={t:.2f} s driving ego {self.veh_id!r}: "
+                                  f"{exc}") from None
+        raise SimulationError(f"SUMO error at t={t:.2f} s driving ego {self.veh_id!r}: {exc}") from None
 
     def trajectory(self) -> dict[str, np.ndarray]:
         """The placed states: t (SUMO time at which fcd-output reports the pose), guiding point x,
