@@ -33,6 +33,16 @@ def _non_negative_float(text: str) -> float:
     return value
 
 
+def _share(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number from 0 to 1, got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number from 0 to 1 (a share of the vehicles), got {text}")
+    return value
+
+
 def _sumo_args(text: str) -> tuple[str, ...]:
     try:
         return tuple(shlex.split(text))
@@ -150,7 +160,7 @@ def _cmd_run(args) -> int:
     ends = {} if args.take_over is not None else dict(origin=args.origin, destination=args.destination)
     cfg = _config(args, **ends, out_dir=args.out or f"runs/{name}", sumocfg=args.sumocfg,
                   route_files=tuple(args.route_files or ()), additional_files=tuple(args.additional_files or ()),
-                  take_over=args.take_over)
+                  take_over=args.take_over, ego_share=args.ego_share)
     started = _mtime(cfg.out_dir)
     try:
         result = run_scenario(cfg, progress=False if args.quiet else None)
@@ -179,8 +189,18 @@ def _cmd_run(args) -> int:
               f"simulated time (progress {m.get('ego_progress_m', 0.0):.1f} of {m['path_length_m']:.1f} m)",
               file=sys.stderr)
         return 1
+    fleet = m.get("fleet")
+    if fleet is not None:
+        worst = fleet["worst_max_abs_lateral_error_m"]
+        print(f"egos: {fleet['egos']} of {fleet['chosen']} chosen ({fleet['left_to_sumo']} left to SUMO), "
+              f"{fleet['arrived']} arrived, {fleet['collisions_any_ego']} collision(s) involving an ego, worst "
+              f"max|e| {'n/a' if worst is None else f'{worst:.3f} m'} (egos.csv)")
     if m["collisions_ego"]:
         print(f"error: {m['collisions_ego']} collision(s) involving the ego (see collisions.xml)", file=sys.stderr)
+        return 1
+    if fleet is not None and fleet["collisions_any_ego"]:
+        print(f"error: {fleet['collisions_any_ego']} collision(s) involving the egos (see collisions.xml, egos.csv)",
+              file=sys.stderr)
         return 1
     return 0
 
@@ -231,6 +251,12 @@ def register(subparsers) -> None:
     run.add_argument("--take-over", default=None, metavar="VEH_ID",
                      help="the ego replaces vehicle VEH_ID of the route files: its route and depart time "
                           "(the vehicle is not inserted); FROM and TO are then not given")
+    run.add_argument("--ego-share", type=_share, default=0.0, metavar="F",
+                     help="mixed traffic: the share F (0 to 1) of the other vehicles (--traffic and the route "
+                          "files' vehicles with a depart time; a choice seeded by --seed) is driven by MPC egos too, "
+                          "each on its own route from its own depart time; a vehicle whose route cannot be planned "
+                          "stays SUMO-driven and is counted. The run goes on until every ego has arrived or ended; "
+                          "egos.csv gets a row per ego and metrics.json the fleet's totals (default 0)")
     run.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/FROM-TO)")
     _add_run_options(run, traffic=None, seed=42)
     run.set_defaults(func=_cmd_run)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..control.mpc import _SOLVED
 from ..control.vehicle import PaperModel
-from ..errors import SimulationError
+from ..errors import CrossroadsError, SimulationError
 from .driver import MpcDriver
 from .ego import EgoState, EgoVehicle
 from .sumo import traci_errors
@@ -77,9 +77,20 @@ class EgoFleet:
         """Egos waiting for their depart time."""
         return len(self._pending)
 
-    def _add_due(self, t: float) -> None:
-        from ..errors import CrossroadsError
+    def add_due(self) -> None:
+        """Add the egos whose depart time has come (step() does this after stepping)."""
+        self._add_due(self.sim.simulation.getTime())
 
+    def end(self, ego: EgoVehicle) -> None:
+        """Take `ego` out of the fleet and out of SUMO (its time is up); it counts as not arrived."""
+        if ego in self.active:
+            self.active.remove(ego)
+            try:
+                self.sim.vehicle.remove(ego.veh_id)
+            except self._errors:
+                pass  # SUMO has already removed it
+
+    def _add_due(self, t: float) -> None:
         while self._pending and self._pending[0][0] <= t + 1e-6:
             _depart, _seq, veh_id, make = heapq.heappop(self._pending)
             try:
@@ -112,6 +123,8 @@ class EgoFleet:
                 still.append(ego)
             elif done:
                 still.append(ego)
+            elif ego.arrived:
+                ego.t_arrived = t
         self.active = still
         if driving:
             if self.batched:

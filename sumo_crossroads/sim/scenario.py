@@ -31,6 +31,9 @@ from ..planning import Plan, PlannerParams, plan, plan_route
 from ..signals import interrupt, received
 from .driver import MpcDriver
 from .ego import EgoVehicle
+from .fleet import EgoFleet
+from .mixed import EGOS_FILE, FleetPlan, check_share, choose, ego_row, fleet_totals, make_ego, plan_fleet, \
+    write_egos_csv, write_without_many
 from .gui import show_path, track
 from .lanes_along import LaneTrack, plan_lane_track
 from .safety import SpeedParams
@@ -53,6 +56,8 @@ class RunConfig:
     """Everything a run depends on. `net` None is the bundled Fig. 1 network (or the net of
     `sumocfg`, a SUMO configuration whose options SUMO reads: routes, additional files, begin,
     end, step length...); `route_files` and `additional_files` are added to the config's.
+    `ego_share` (0 to 1): that share of the route files' and the background traffic's vehicles
+    (a seeded choice) is driven by MPC egos on their own routes besides the ego (sim.mixed).
     `depart_s`: the ego enters at this SUMO time (None: at once); `depart_pos_m`: where on the
     origin road it starts. `take_over`: the ego replaces that vehicle of the route files (its
     route and depart time; the vehicle is not inserted; origin and destination are then its
@@ -86,6 +91,7 @@ class RunConfig:
     depart_s: float | None = None
     depart_pos_m: float | None = None
     take_over: str | None = None
+    ego_share: float = 0.0
     planner: PlannerParams = field(default_factory=PlannerParams)
     mpc: MpcParams = field(default_factory=MpcParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
@@ -118,6 +124,7 @@ class RunConfig:
                                  f">= 0, got {value!r}")
         if self.take_over is not None and self.depart_s is not None:
             raise ValueError("take_over departs at the vehicle's own time: give take_over or depart, not both")
+        object.__setattr__(self, "ego_share", check_share(self.ego_share))
         if not (math.isfinite(self.traffic_duration_s) and self.traffic_duration_s > 0):
             raise ValueError(f"traffic duration must be positive, got {self.traffic_duration_s!r}")
         if self.planner.kappa_max != self.vehicle.kappa_max:
@@ -196,6 +203,8 @@ class RunMetrics:
     stopped_time_by_reason_s: dict | None = field(default=None, metadata=OPTIONAL)
     stop_foes: dict | None = field(default=None, metadata=OPTIONAL)
     stuck: dict | None = field(default=None, metadata=OPTIONAL)
+    # mixed traffic (ego_share > 0): the share's egos and their totals (sim.mixed.fleet_totals)
+    fleet: dict | None = field(default=None, metadata=OPTIONAL)
     # the files written, filled in by `write_outputs`
     figures: list[str] | None = field(default=None, metadata=OPTIONAL)
     outputs: list[str] = field(default_factory=list)
@@ -266,7 +275,7 @@ def _write_json(file: Path, data) -> None:
 # What a run writes into its directory: removed once the new run has started, so that no file of
 # an earlier run in the same directory passes for this run's.
 RUN_OUTPUTS = ("metrics.json", "trajectory.csv", "plan.json", "fcd.xml", "collisions.xml", "sumo.log",
-               "background.rou.xml", TRIPINFO_FILE, STATISTICS_FILE, SSM_FILE, DEMAND_FILE, "fig11_paths.png", "fig12_lateral_error.png", "fig13_heading.png",
+               "background.rou.xml", EGOS_FILE, TRIPINFO_FILE, STATISTICS_FILE, SSM_FILE, DEMAND_FILE, "fig11_paths.png", "fig12_lateral_error.png", "fig13_heading.png",
                "fig14_curvature.png", "map_driven.png")
 # What SUMO and the traffic generator write into the staging folder before the run has started.
 STAGED_OUTPUTS = (FCD_FILE, COLLISION_FILE, SUMO_LOG_FILE, BACKGROUND_FILE, TRIPINFO_FILE, STATISTICS_FILE,
@@ -316,16 +325,21 @@ def _check_sumo_output(file: Path, closing_tag: str) -> None:
         raise OutputError(f"SUMO's output {file} is incomplete (a full disk?): it does not end with {closing_tag}")
 
 
-def read_collisions(file: Path, ego_id: str = EGO_ID) -> tuple[int, int, list[dict]]:
-    """(total, involving the ego, the ego's collision records) from SUMO's collision-output."""
+def read_collision_rows(file: Path) -> list[dict]:
+    """The records of SUMO's collision-output (attributes collider, victim, time, ...)."""
     if not file.exists() or file.stat().st_size == 0:
-        return 0, 0, []
+        return []
     try:
         root = ET.parse(file).getroot()
     except ET.ParseError:  # a run cut short leaves the file unterminated
         text = file.read_text(errors="replace")
         root = ET.fromstring(text if text.rstrip().endswith("</collisions>") else text + "</collisions>")
-    rows = [c.attrib for c in root.iter("collision")]
+    return [c.attrib for c in root.iter("collision")]
+
+
+def read_collisions(file: Path, ego_id: str = EGO_ID) -> tuple[int, int, list[dict]]:
+    """(total, involving the ego, the ego's collision records) from SUMO's collision-output."""
+    rows = read_collision_rows(file)
     ego_rows = [r for r in rows if ego_id in (r.get("collider"), r.get("victim"))]
     return len(rows), len(ego_rows), ego_rows
 
@@ -513,6 +527,8 @@ class StartedRun:
     stage: str | None = None  # the staging folder, kept until SUMO is closed (LATE_OUTPUTS)
     outcome: DriveOutcome | None = None  # set by drive_run as soon as it begins
     interrupt: KeyboardInterrupt | None = None  # a signal while the run started: drive_run ends it at once
+    fleet_plan: FleetPlan | None = None  # with ego_share > 0: the share's planned vehicles
+    fleet_rows: list[dict] | None = None  # egos.csv's rows, set by `measure`
 
     def collect_late_outputs(self) -> None:
         """Move SUMO's late outputs from the staging folder into the run directory and remove the
@@ -553,6 +569,7 @@ class DriveOutcome:
     interrupted: bool = False
     error: CrossroadsError | None = None
     interrupt: KeyboardInterrupt | None = None  # re-raised by run_scenario (its signal sets the exit status)
+    fleet: EgoFleet | None = None  # with ego_share > 0: every ego, the main one first
 
 
 def run_speed_profile(config: RunConfig, p: Plan, network: RoadNetwork, track: LaneTrack) -> SpeedProfile:
@@ -611,6 +628,9 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
         if config.traffic > 0:
             routes.append(background_traffic(net_path, stage, config.traffic, seed=config.seed,
                                              duration_s=config.traffic_duration_s, sumo_net=network.net))
+        fleet_plan = None
+        if config.ego_share > 0:
+            fleet_plan = _plan_share(config, network, routes, taken, stage)
         step_length = config.step_length_s
         if step_length is None and sumo_config is None:
             step_length = config.mpc.sampling_period_s
@@ -625,7 +645,8 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
         wall_started = time.perf_counter()
         run = StartedRun(config, network, p, driver, track, profile, out_dir, sim, max_time, wall0,
                          wall_started - wall_start, wall_started, lock,
-                         taken.depart_s if taken is not None else config.depart_s, taken, stage)
+                         taken.depart_s if taken is not None else config.depart_s, taken, stage,
+                         fleet_plan=fleet_plan)
     except BaseException:  # one cleanup for every failure before the run started
         if sim is not None:
             close_sumo(sim)
@@ -651,11 +672,29 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     return run
 
 
-def _plan_ego(config: RunConfig, network: RoadNetwork, taken: DemandVehicle | None) -> Plan:
+def _plan_share(config: RunConfig, network: RoadNetwork, routes: list, taken: DemandVehicle | None,
+                stage: str) -> FleetPlan:
+    """Choose and plan the ego share's vehicles (sim.mixed) and put into `routes`, in place of each
+    route file that holds planned ones, a copy without them (in the staging folder)."""
+    vehicles = choose(routes, config.ego_share, config.seed, exclude=[taken.veh_id] if taken else [])
+    fleet_plan = plan_fleet(vehicles, lambda d: _plan_ego(config, network, d, depart_pos=None))
+    by_file: dict = {}
+    for d, _p in fleet_plan.planned:
+        by_file.setdefault(d.file, set()).add(d.veh_id)
+    for k, (file, ids) in enumerate(by_file.items()):
+        out = Path(stage) / f"fleet-{k}-{Path(file).name}"
+        write_without_many(file, ids, out)
+        routes[routes.index(file)] = out
+    return fleet_plan
+
+
+def _plan_ego(config: RunConfig, network: RoadNetwork, taken: DemandVehicle | None, **depart) -> Plan:
     """The ego's plan: from origin to destination, or along the route of the vehicle it takes
-    over (the shortest route between its ends when that route is a trip or cannot be planned)."""
+    over (the shortest route between its ends when that route is a trip or cannot be planned).
+    `depart_pos` overrides the config's depart_pos_m."""
+    depart_pos = depart.get("depart_pos", config.depart_pos_m)
     if taken is None:
-        return plan(network, config.origin, config.destination, config.planner, depart_pos=config.depart_pos_m)
+        return plan(network, config.origin, config.destination, config.planner, depart_pos=depart_pos)
     roads = {network.road(r).edge_id: r for r in network.graph.nodes}
     unknown = [e for e in (taken.edges[0], taken.edges[-1]) if e not in roads]
     if unknown:
@@ -668,10 +707,10 @@ def _plan_ego(config: RunConfig, network: RoadNetwork, taken: DemandVehicle | No
             arcs = [graph[a][b] for a, b in zip(names, names[1:])]
             route = Route(tuple(names), tuple(a["direction"] for a in arcs), float(sum(a["weight"] for a in arcs)))
             try:
-                return plan_route(network, route, config.planner, depart_pos=config.depart_pos_m)
+                return plan_route(network, route, config.planner, depart_pos=depart_pos)
             except CrossroadsError:
                 pass  # its route has a turn the ego cannot plan: the planner's own choice below
-    return plan(network, roads[taken.edges[0]], roads[taken.edges[-1]], config.planner, depart_pos=config.depart_pos_m)
+    return plan(network, roads[taken.edges[0]], roads[taken.edges[-1]], config.planner, depart_pos=depart_pos)
 
 
 def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
@@ -690,10 +729,15 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
             raise run.interrupt
         try:
             t = sim.simulation.getTime()
+            fleet = out.fleet = _share_fleet(run, sim) if run.fleet_plan is not None else None
+            if fleet is not None:
+                fleet.add_due()
             if run.depart_s is not None:  # SUMO and the user's demand run on until the ego's time
                 while t < run.depart_s - 1e-6:  # added at its time, SUMO inserts it in the next step
                     sim.simulationStep()
                     out.steps += 1
+                    if fleet is not None:
+                        fleet.step()
                     t = sim.simulation.getTime()
             out.ego = EgoVehicle(sim, EGO_ID, run.plan.edges, run.driver, body=config.vehicle,
                                  speed=SpeedParams(set_speed_mps=config.speed_mps),
@@ -702,11 +746,18 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
             tracking = not config.gui  # with the gui: the path drawn, the view follows the ego once it is in
             if config.gui:
                 show_path(sim, f"{EGO_ID}__path", run.plan.path)
+            t0_ego = t
             t_end = t + run.max_time_s
+            if fleet is not None:
+                fleet.add(out.ego)
+                t_end = max(t_end, _fleet_end_s(run))
             while t < t_end:
                 sim.simulationStep()
                 out.steps += 1
-                if not out.ego.step():
+                if fleet is None:
+                    if not out.ego.step():
+                        break
+                elif not fleet.step():
                     break
                 if driver.controller.last_status == _OSQP_SIGINT:  # OSQP caught a Ctrl-C during its solve
                     raise interrupt()
@@ -714,7 +765,10 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
                     track(sim, EGO_ID)
                     tracking = True
                 t = sim.simulation.getTime()
-                bar.update(t, out.ego.state.s, out.ego.v)
+                if not out.ego.arrived and out.ego.stuck is None:
+                    bar.update(t, out.ego.state.s, out.ego.v)
+                    if fleet is not None and t >= t0_ego + run.max_time_s:  # the main ego's own limit
+                        fleet.end(out.ego)
         except errors as exc:
             raise SimulationError(f"SUMO error at t={_safe_time(sim):.2f} s: {exc}") from None
     except KeyboardInterrupt as exc:
@@ -735,6 +789,34 @@ def drive_run(run: StartedRun, progress: bool | None = None) -> DriveOutcome:
             out.error = out.error or SimulationError(str(exc))
     out.wall_loop_s = time.perf_counter() - run.wall_started
     return out
+
+
+def _share_fleet(run: StartedRun, sim) -> EgoFleet:
+    """The fleet of a run with an ego share: its planned vehicles added at their depart times."""
+    fleet = EgoFleet(sim)
+    config, network = run.config, run.network
+    for d, p in run.fleet_plan.planned:
+        fleet.add_at(d.depart_s, d.veh_id,
+                     lambda d=d, p=p: make_ego(sim, d, p, network, config, lambda p_, n_, t_: run_speed_profile(config, p_, n_, t_)))
+    return fleet
+
+
+def _fleet_end_s(run: StartedRun) -> float:
+    """The run's end with an ego share: the last egos' departure plus 3x their path's length at
+    the set speed and 120 s (the main ego's limit is its own), or the config's max time."""
+    if run.config.max_time_s is not None:
+        return -math.inf
+    planned = run.fleet_plan.planned
+    return max((d.depart_s + 3.0 * p.path.length / run.config.speed_mps + 120.0 for d, p in planned), default=-math.inf)
+
+
+def _fleet_rows(run: StartedRun, drive: DriveOutcome) -> list[dict]:
+    """egos.csv's rows: the share's egos (not the main one)."""
+    counts: dict[str, int] = {}
+    for c in read_collision_rows(run.out_dir / COLLISION_FILE):
+        for who in {c.get("collider"), c.get("victim")}:
+            counts[who] = counts.get(who, 0) + 1
+    return [ego_row(e, counts.get(e.veh_id, 0)) for e in drive.fleet.egos if e is not drive.ego]
 
 
 def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | None]:
@@ -767,6 +849,13 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
             stop_foes={k: sorted(v) for k, v in sorted(ego.stop_foes.items())},
             stuck=ego.stuck,
         )
+    if drive.fleet is not None:
+        run.fleet_rows = _fleet_rows(run, drive)
+        ids = {e.veh_id for e in drive.fleet.egos} | {EGO_ID}
+        any_ego = sum(1 for c in read_collision_rows(run.out_dir / COLLISION_FILE)
+                      if c.get("collider") in ids or c.get("victim") in ids)
+        tracking["fleet"] = fleet_totals(run.fleet_rows, run.fleet_plan, drive.fleet.refused, any_ego,
+                                         tracking.get("max_abs_lateral_error_m"))
     metrics = RunMetrics(
         reached_destination=bool(ego is not None and ego.arrived),
         interrupted=drive.interrupted,
@@ -804,6 +893,8 @@ def write_outputs(run: StartedRun, metrics: RunMetrics, cols: dict | None, figur
     _check_sumo_output(run.out_dir / TRIPINFO_FILE, "</tripinfos>")
     if (run.out_dir / SSM_FILE).exists():
         _check_sumo_output(run.out_dir / SSM_FILE, "</SSMLog>")
+    if run.fleet_rows is not None:
+        write_egos_csv(run.out_dir / EGOS_FILE, run.fleet_rows)
     if cols is not None and cols["t"].size:
         _write_trajectory(run.out_dir / "trajectory.csv", cols)
         if run.config.figures and figures:
