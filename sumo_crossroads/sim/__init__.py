@@ -4,6 +4,7 @@ simulation step inside a user's own libsumo / traci loop."""
 from .attach import attach_ego, network_of, simulation
 from .driver import MpcDriver
 from .ego import Driver, EgoState, EgoVehicle, PathFollower
+from .fleet import EgoFleet
 from .placement import from_front_bumper, sumo_angle, to_front_bumper, yaw
 from .safety import LongitudinalSafety, SpeedParams
 from .speed_profile import SpeedProfile, speed_profile
@@ -12,6 +13,7 @@ from .traffic import background_traffic, read_background
 
 __all__ = [
     "Driver",
+    "EgoFleet",
     "EgoState",
     "EgoVehicle",
     "LongitudinalSafety",

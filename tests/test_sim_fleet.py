@@ -1,0 +1,131 @@
+"""Mixed traffic on real SUMO: EgoFleet of one drives exactly as EgoVehicle.step(), the stacked
+(batched) MPC drives as the single-ego code within rounding, egos follow egos (SUMO's leader
+query sees an ego placed by moveToXY), and `run --ego-share` under a user's sumocfg with
+--take-over: a share of its vehicles driven by egos, egos.csv and the fleet's totals."""
+
+from __future__ import annotations
+
+import csv
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+import sumo_crossroads
+from sumo_crossroads.cli import main
+from sumo_crossroads.network import fig1_net_path
+from sumo_crossroads.sim import EgoFleet
+from sumo_crossroads.sim.mixed import FLEET_TYPE
+
+from test_cli_run import _exit_code, _one_error_line
+from test_sim_attach import _assert_tracked
+from test_sim_scenario import PAPER_MAX_ERROR_M
+from test_sim_user_scenario import _long_trip, demand, scenario, trips  # noqa: F401 - the fixture
+
+SUMO_ARGS = ["-n", str(fig1_net_path()), "--step-length", "0.05", "--no-step-log", "--lateral-resolution", "0.8"]
+
+
+def _drive_r11_r15(step_with: str) -> dict:
+    """r11 -> r15 alone on Fig. 1, stepped by EgoVehicle.step ("single"), a fleet of one
+    ("fleet") or a fleet of one forced through the stacked MPC ("batched")."""
+    with sumo_crossroads.simulation(SUMO_ARGS) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "r11", "r15")
+        fleet = None
+        if step_with != "single":
+            fleet = EgoFleet(sim, batch_min=1 if step_with == "batched" else 4)
+            fleet.add(ego)
+        for _ in range(10_000):
+            sim.simulationStep()
+            if not (ego.step() if fleet is None else fleet.step()):
+                break
+    _assert_tracked(ego)
+    return ego.trajectory() | {"solves": ego.driver.controllers[0].solves,
+                               "rate": ego.driver.max_steering_rate_rad_s}
+
+
+def test_a_fleet_of_one_drives_as_the_single_ego_and_the_batch_within_rounding():
+    single, fleet, batched = (_drive_r11_r15(w) for w in ("single", "fleet", "batched"))
+    for key in ("t", "x", "y", "theta", "s", "v", "phi"):
+        assert np.array_equal(single[key], fleet[key]), key  # the same code: identical
+        assert single[key].shape == batched[key].shape, key
+    for key, tol in (("x", 1e-5), ("y", 1e-5), ("theta", 1e-6), ("s", 1e-5), ("phi", 1e-6), ("v", 1e-6)):
+        assert np.max(np.abs(single[key] - batched[key])) <= tol, key
+    assert single["solves"] == fleet["solves"] == batched["solves"]
+    assert batched["rate"] == pytest.approx(single["rate"], abs=1e-4)
+
+
+def test_egos_follow_egos_through_the_junctions(tmp_path):
+    """Three egos on r11 -> r15, the first at 1.5 m/s and the others at 4 m/s behind it: the
+    followers catch up and follow the ego ahead (SUMO's getLeader names it), nobody collides."""
+    col = tmp_path / "col.xml"
+    with sumo_crossroads.simulation([*SUMO_ARGS, "--collision-output", str(col)]) as sim:
+        fleet = EgoFleet(sim, batch_min=1)
+        fleet.add(sumo_crossroads.attach_ego(sim, "lead", "r11", "r15", speed=1.5))
+        for k, t in enumerate((4.0, 8.0)):
+            fleet.add_at(t, f"f{k}", lambda k=k: sumo_crossroads.attach_ego(sim, f"f{k}", "r11", "r15", speed=4.0))
+        followed: dict[str, set] = {"f0": set(), "f1": set()}
+        gaps = []
+        for _ in range(20_000):
+            sim.simulationStep()
+            if not fleet.step():
+                break
+            for ego in fleet.active:
+                if ego.veh_id in followed and ego.departed and ego.safety.reason == "leader":
+                    followed[ego.veh_id].add(ego.safety.foe)
+            ids = sim.vehicle.getIDList()
+            if "f0" in ids:
+                leader = sim.vehicle.getLeader("f0", 50.0)
+                if leader and leader[0] == "lead":
+                    gaps.append(leader[1])
+    assert len(fleet.egos) == 3 and not fleet.refused
+    for ego in fleet.egos:
+        _assert_tracked(ego)
+    assert "lead" in followed["f0"] and "f0" in followed["f1"]
+    assert gaps and min(gaps) > 0.0
+    assert col.read_text().count("<collision ") == 0
+    # the followers arrive behind the leader, held to its pace
+    arrival = {e.veh_id: e.t_arrived for e in fleet.egos}
+    assert arrival["lead"] < arrival["f0"] < arrival["f1"]
+
+
+def test_ego_share_under_a_users_config_with_take_over(scenario, tmp_path, capsys):  # noqa: F811
+    routes = demand(scenario / "demand.rou.xml")
+    veh = _long_trip(routes)
+    out = tmp_path / "mixed"
+    assert main(["run", "-c", str(scenario / "scn.sumocfg"), "--take-over", veh, "--ego-share", "0.5",
+                 "--out", str(out), "--quiet", "--no-figures"]) == 0
+    assert "egos:" in capsys.readouterr().out
+    m = json.loads((out / "metrics.json").read_text())
+    fleet = m["fleet"]
+    assert m["reached_destination"] and m["collisions_ego"] == 0
+    assert fleet["chosen"] == round(0.5 * (len(routes) - 1))  # the taken-over vehicle is the main ego
+    assert fleet["egos"] + fleet["left_to_sumo"] == fleet["chosen"] and fleet["egos"] >= 1
+    with open(out / "egos.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == fleet["egos"] and veh not in {r["id"] for r in rows}
+    assert fleet["arrived"] == sum(r["arrived"] == "True" for r in rows) == fleet["egos"]
+    assert fleet["collisions_any_ego"] == 0
+    for r in rows:
+        assert r["route"].split() == routes[r["id"]][1]  # its own route
+        assert float(r["max_abs_lateral_error_m"]) <= PAPER_MAX_ERROR_M
+        assert float(r["rms_lateral_error_m"]) <= float(r["max_abs_lateral_error_m"])
+        assert float(r["travel_time_s"]) > 0
+    assert fleet["worst_max_abs_lateral_error_m"] == pytest.approx(
+        max([float(r["max_abs_lateral_error_m"]) for r in rows] + [m["max_abs_lateral_error_m"]]), abs=1e-6)
+    done = trips(out)
+    assert set(done) == (set(routes) - {veh}) | {"ego"}  # every vehicle once: egos keep their ids
+    for r in rows:  # an ego's trip is its own vType's, departing at the vehicle's time
+        assert done[r["id"]]["vType"] == FLEET_TYPE
+        assert float(done[r["id"]]["depart"]) == pytest.approx(routes[r["id"]][0], abs=2.0 + 1e-9)
+    others = set(routes) - {veh} - {r["id"] for r in rows}
+    assert all(done[v]["vType"] != FLEET_TYPE for v in others)
+    root = ET.parse(out / "collisions.xml").getroot()
+    assert not root.findall("collision")
+
+
+@pytest.mark.parametrize("value", ["1.5", "-0.1", "x", "nan"])
+def test_bad_ego_share_is_one_error_line(value, tmp_path, capsys):
+    assert _exit_code(["run", "r11", "r15", "--ego-share", value, "--out", str(tmp_path / "x")]) == 2
+    assert "--ego-share" in _one_error_line(capsys)
+    assert not (tmp_path / "x").exists()
