@@ -56,6 +56,7 @@ class EgoFleet:
         self._pending: list[tuple[float, int, str, Callable[[], EgoVehicle]]] = []
         self._errors = traci_errors(sim)
         self._batch = _MpcBatch()
+        self._view = _StepView(sim)
 
     def __len__(self) -> int:
         return len(self.egos)
@@ -65,6 +66,7 @@ class EgoFleet:
             raise ValueError(f"ego {ego.veh_id!r} belongs to another simulation")
         self.egos.append(ego)
         self.active.append(ego)
+        ego.sim = ego.safety.sim = self._view  # SUMO's answers shared within each step
         return ego
 
     def add_at(self, depart_s: float, veh_id: str, make: Callable[[], EgoVehicle]) -> None:
@@ -108,6 +110,30 @@ class EgoFleet:
             raise SimulationError(f"SUMO connection lost stepping the fleet: {exc}") from None
         driving: list[EgoVehicle] = []
         still: list[EgoVehicle] = []
+        self._view.begin()
+        try:
+            self._prepare(t, driving, still)
+        finally:
+            self._view.close()
+        self.active = still
+        if driving:
+            if self.batched:
+                self._batch.drive(driving, self.batch_min)
+            else:
+                for ego in driving:
+                    ego.state = ego.driver.step(ego.state, ego.v, ego.dt)
+            for ego in driving:  # placements back to back
+                try:
+                    ego._place(ego.state, t)
+                except self._errors as exc:
+                    if not ego.handle_error(exc, t):
+                        self.active.remove(ego)
+        self._add_due(t)  # added now, SUMO inserts them in its next step
+        return len(self.active) + len(self._pending)
+
+    def _prepare(self, t: float, driving: list, still: list) -> None:
+        """Each active ego's prepare_step: `driving` gets those whose drivers step now, `still`
+        those still in the fleet after it."""
         for ego in self.active:
             if ego.arrived:
                 continue
@@ -125,21 +151,80 @@ class EgoFleet:
                 still.append(ego)
             elif ego.arrived:
                 ego.t_arrived = t
-        self.active = still
-        if driving:
-            if self.batched:
-                self._batch.drive(driving, self.batch_min)
-            else:
-                for ego in driving:
-                    ego.state = ego.driver.step(ego.state, ego.v, ego.dt)
-            for ego in driving:
-                try:
-                    ego._place(ego.state, t)
-                except self._errors as exc:
-                    if not ego.handle_error(exc, t):
-                        self.active.remove(ego)
-        self._add_due(t)  # added now, SUMO inserts them in its next step
-        return len(self.active) + len(self._pending)
+
+
+# getters whose answers the egos' safety layers share within a step (SUMO's state does not change
+# between two simulation steps: the egos' placements take effect in the next one)
+_VEHICLE_GETTERS = ("getSpeed", "getLanePosition", "getLength", "getDecel", "getLaneID", "getLateralLanePosition",
+                    "getWidth")
+_LANE_GETTERS = ("getLastStepVehicleIDs", "getLastStepVehicleNumber", "getLinks", "getLength", "getWidth")
+_SIMULATION_GETTERS = ("getDepartedIDList", "getArrivedIDList")
+
+
+class _Domain:
+    """A TraCI domain (vehicle, lane, simulation) whose getters in `cached` answer from a cache
+    while the view is open; everything else goes straight to SUMO."""
+
+    def __init__(self, view: _StepView, domain, cached: tuple[str, ...]):
+        self._domain = domain
+        for name in cached:
+            setattr(self, name, self._memo(view, getattr(domain, name)))
+
+    @staticmethod
+    def _memo(view, real):
+        cache = view._caches.setdefault(id(real), {})
+
+        def get(*args):
+            if not view.open:
+                return real(*args)
+            try:
+                return cache[args]
+            except KeyError:
+                value = cache[args] = real(*args)
+                return value
+
+        return get
+
+    def __getattr__(self, name):
+        return getattr(self._domain, name)
+
+
+class _StepView:
+    """The simulation as the fleet's egos see it while the fleet prepares their step: the getters
+    many egos ask (a foe's speed and lane position, a lane's vehicles, the departed list) are
+    asked once, and removals of arrived or stuck egos wait until `close()` (before any
+    placement), so that every ego of the step sees the same state."""
+
+    def __init__(self, sim):
+        self._sim = sim
+        self._caches: dict[int, dict] = {}
+        self.open = False
+        self._removals: list[tuple] = []
+        self.vehicle = _Domain(self, sim.vehicle, _VEHICLE_GETTERS)
+        self.vehicle.remove = self._remove
+        self.lane = _Domain(self, sim.lane, _LANE_GETTERS)
+        self.simulation = _Domain(self, sim.simulation, _SIMULATION_GETTERS)
+
+    def _remove(self, *args):
+        if self.open:
+            self._removals.append(args)
+        else:
+            self._sim.vehicle.remove(*args)
+
+    def begin(self) -> None:
+        self.open = True
+
+    def close(self) -> None:
+        """End the shared view: forget the answers, carry out the removals."""
+        self.open = False
+        for cache in self._caches.values():
+            cache.clear()
+        removals, self._removals = self._removals, []
+        for args in removals:
+            self._sim.vehicle.remove(*args)
+
+    def __getattr__(self, name):
+        return getattr(self._sim, name)
 
 
 def _stackable(driver) -> bool:
@@ -159,73 +244,74 @@ class _MpcBatch:
     gathers the N horizon rows of every ego from it with one index."""
 
     def __init__(self):
-        self._rows = np.zeros((0, _WIDTH))  # the rows of every driver, stacked
+        self._rows = np.empty((0, _WIDTH))  # the rows of every stacked driver
         self._used = 0
-        self._slot: dict[int, tuple] = {}  # id(driver) -> (driver, row offset, inv_ds, max_pos)
+        # id(driver) -> (driver, its controller, row offset, inv_ds, max_pos, ds, group key or None)
+        self._slot: dict[int, tuple] = {}
 
-    def _register(self, driver: MpcDriver) -> tuple:
+    def _classify(self, driver) -> tuple:
+        """The driver's slot: its rows copied into the stack when it is stackable."""
+        if not _stackable(driver):
+            slot = (driver, getattr(driver, "controllers", (None,))[0], 0, 0.0, 0.0, 0.0, None)
+            self._slot[id(driver)] = slot
+            return slot
         c = driver.controllers[0]
         ref = c.reference
-        tab = np.hstack([c.table, c.table_diff, ref.psi[:, None], ref.kappa[:, None]])
-        need = self._used + tab.shape[0]
+        n = c.table.shape[0]
+        need = self._used + n
         if need > self._rows.shape[0]:
-            grown = np.zeros((max(need, 2 * self._rows.shape[0], 4096), _WIDTH))
+            grown = np.empty((max(need, 2 * self._rows.shape[0], 1 << 16), _WIDTH))
             grown[:self._used] = self._rows[:self._used]
             self._rows = grown
-        self._rows[self._used:need] = tab
-        slot = (driver, self._used, c._inv_ds, c._max_pos, ref.ds)
+        rows = self._rows[self._used:need]
+        rows[:, :11], rows[:, 11:22], rows[:, 22], rows[:, 23] = c.table, c.table_diff, ref.psi, ref.kappa
+        m = c.mpc
+        key = (m.horizon, m.sampling_period_s, m.prediction_speed_floor_mps, m.min_speed_mps, m.q_diag, m.r,
+               m.weight_base, c.model.wheelbase_m, driver.periods_per_step)
+        slot = (driver, c, self._used, c._inv_ds, c._max_pos, ref.ds, key)
         self._used = need
         self._slot[id(driver)] = slot
         return slot
 
-    def _slots(self, egos):
-        out = []
-        for ego in egos:
-            slot = self._slot.get(id(ego.driver))
-            if slot is None or slot[0] is not ego.driver:
-                slot = self._register(ego.driver)
-            out.append(slot)
-        return out
-
     def forget(self, driver) -> None:
-        """Drop a driver that drives no more (its rows stay until the batch is rebuilt)."""
+        """Drop a driver that drives no more (its rows stay in the stack)."""
         self._slot.pop(id(driver), None)
 
     def drive(self, egos: list[EgoVehicle], batch_min: int = 1) -> None:
         """Step the drivers of `egos` by one simulation step each (ego.state updated); groups of
         fewer than `batch_min` stackable drivers step alone."""
-        stack, alone = [], []
+        alone = []
+        groups: dict[tuple, tuple[list, list]] = {}
         for ego in egos:
             d = ego.driver
-            if d._step_length != ego.dt:
-                d.set_step_length(ego.dt)
-            (stack if _stackable(d) else alone).append(ego)
-        groups: dict[tuple, list[EgoVehicle]] = {}
-        for ego in stack:
-            c = ego.driver.controllers[0]
-            m = c.mpc
-            key = (m.horizon, m.sampling_period_s, m.prediction_speed_floor_mps, m.min_speed_mps, m.q_diag, m.r,
-                   m.weight_base, c.model.wheelbase_m, ego.driver.periods_per_step)
-            groups.setdefault(key, []).append(ego)
-        for group in groups.values():
+            if getattr(d, "_step_length", ego.dt) != ego.dt:
+                d.set_step_length(ego.dt)  # may rebuild its controllers: classified anew below
+            slot = self._slot.get(id(d))
+            if slot is None or slot[0] is not d or slot[1] is not d.controllers[0]:
+                slot = self._classify(d)
+            if slot[6] is None:
+                alone.append(ego)
+            else:
+                group = groups.setdefault(slot[6], ([], []))
+                group[0].append(ego)
+                group[1].append(slot)
+        for group, slots in groups.values():
             if len(group) >= batch_min:
-                self._drive_group(group)
+                self._drive_group(group, slots)
             else:
                 alone += group
         for ego in alone:
             ego.state = ego.driver.step(ego.state, ego.v, ego.dt)
 
-    def _drive_group(self, egos: list[EgoVehicle]) -> None:
+    def _drive_group(self, egos: list[EgoVehicle], slots: list[tuple]) -> None:
         drivers = [e.driver for e in egos]
-        c0 = drivers[0].controllers[0]
+        c0 = slots[0][1]
         mpc, N = c0.mpc, c0._N
         T = mpc.sampling_period_s
-        slots = self._slots(egos)
         E = len(egos)
-        offset = np.array([s[1] for s in slots], dtype=np.intp)
-        inv_ds = np.array([s[2] for s in slots])
-        max_pos = np.array([s[3] for s in slots])
-        ds = np.array([s[4] for s in slots])
+        cols = list(zip(*slots))
+        offset = np.array(cols[2], dtype=np.intp)
+        inv_ds, max_pos, ds = np.array(cols[3]), np.array(cols[4]), np.array(cols[5])
         last_row = offset + np.rint(max_pos).astype(np.intp)
         length = np.array([d.length for d in drivers])
         v = np.array([e.v for e in egos])

@@ -17,6 +17,7 @@ _V_STOP = 1e-6  # m/s: slower than this is standing
 _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
 _FOE_STANDING_MPS = 0.1  # a foe slower than this, facing a link with priority, is not coming
 _TURNS = frozenset("lrLR")  # SUMO link directions of turns
+_STRADDLE_MARGIN_M = 0.2  # lateral clearance kept to a vehicle beside that reaches over into the ego's lane
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,8 @@ class LongitudinalSafety:
         self._prio_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
         self._lane_length: dict[str, float] = {}
         self._side_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
+        self._widths: dict[str, float] = {}  # vehicle widths (vType's, cached per vehicle)
+        self._lane_widths: dict[str, float] = {}
         self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
         self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
@@ -110,6 +113,10 @@ class LongitudinalSafety:
                 v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
                 if v_follow < v_next:
                     v_next, reason, foe = v_follow, "leader", lid
+        for lid, gap in self._straddling_leaders(lateral):  # beside, but reaching over into the ego's lane
+            v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
+            if v_follow < v_next:
+                v_next, reason, foe = v_follow, "leader", lid
         for _tls, _index, dist, state in vehicle.getNextTLS(ego):
             if dist > p.lookahead_m:
                 break
@@ -139,6 +146,44 @@ class LongitudinalSafety:
         self.reason, self.foe = reason, foe
         v_next = max(v_next, v - p.emergency_decel_mps2 * dt)
         return v_next if v_next > _V_STOP else 0.0
+
+    def _straddling_leaders(self, lateral: float) -> list[tuple[str, float]]:
+        """Leaders on the lanes beside the ego's (getNeighbors) whose body reaches into the ego's
+        width (plus _STRADDLE_MARGIN_M): a vehicle of SUMO's sublane model part way through a lane
+        change, which getLeader, looking along the ego's own lane only, does not name. `lateral`
+        is the ego's offset from its lane's centre."""
+        vehicle, ego = self.sim.vehicle, self.veh_id
+        out = []
+        lane = None
+        for mode in (2, 3):  # leaders on the right, on the left (the side is read from the lanes)
+            for lid, gap in vehicle.getNeighbors(ego, mode):
+                if lane is None:
+                    lane = vehicle.getLaneID(ego)
+                    edge, index = lane.rsplit("_", 1) if "_" in lane else (lane, "0")
+                    ego_half = 0.5 * self._width(ego)
+                    lane_half = 0.5 * self._lane_width(lane)
+                other_lane = vehicle.getLaneID(lid)
+                other_edge, other_index = other_lane.rsplit("_", 1) if "_" in other_lane else (other_lane, "0")
+                if other_edge != edge or other_index == index:
+                    continue  # on another road, or on the ego's lane (getLeader's)
+                side = 1 if int(other_index) > int(index) else -1  # lane indices grow to the left
+                # the centre of the other's body across the ego's lane, from the lane's centre
+                centre = side * (lane_half + 0.5 * self._lane_width(other_lane)) + vehicle.getLateralLanePosition(lid)
+                if abs(centre - lateral) < ego_half + 0.5 * self._width(lid) + _STRADDLE_MARGIN_M:
+                    out.append((lid, gap))
+        return out
+
+    def _width(self, veh_id: str) -> float:
+        width = self._widths.get(veh_id)
+        if width is None:
+            width = self._widths[veh_id] = self.sim.vehicle.getWidth(veh_id)
+        return width
+
+    def _lane_width(self, lane: str) -> float:
+        width = self._lane_widths.get(lane)
+        if width is None:
+            width = self._lane_widths[lane] = self.sim.lane.getWidth(lane) if lane else 0.0
+        return width
 
     def _target_lane(self, side: int, s: float | None = None) -> str:
         """The lane a change to `side` goes to: from the lane track at progress s where there is

@@ -1,0 +1,145 @@
+"""Mixed-traffic benchmark on the Fig. 1 network (libsumo, 0.05 s steps, sublane model):
+
+- fleet_step_us_per_ego: the fleet's own cost per ego per step (EgoFleet.step's wall time over
+  the egos it stepped; SUMO's simulationStep excluded) with 1, 10 and 100 egos driving at once.
+  The egos start together at seeded places on the map's roads (every 30 m of each lane, a
+  seeded choice) with seeded destinations, and the first `steps` steps are timed (all of them
+  are still driving then). 1 ego is the single-ego figure the batch compares against.
+- fleet_overhead_10pct_1000: wall time of a `run_scenario` run with 1000 background vehicles
+  (over 1000 s), 10% of them MPC egos (`ego_share` 0.1), over the same run with the same
+  vehicles all SUMO-driven (`ego_share` 0, the same number of steps); SUMO's start-up excluded.
+
+    python tools/bench_fleet.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import bench_sim  # noqa: E402
+from sumo_crossroads.errors import CrossroadsError
+from sumo_crossroads.network import fig1_net_path, load_network
+from sumo_crossroads.sim import EgoFleet, attach_ego, simulation
+from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+
+EGO_COUNTS = (1, 10, 100)
+SUMO_ARGS = ("--step-length", "0.05", "--no-step-log", "--lateral-resolution", "0.8", "--seed", "1")
+
+
+def _places(network, seed: int):
+    """Seeded (origin, lane, depart_pos, destination) candidates: every 30 m of each lane."""
+    rng = random.Random(seed)
+    roads = sorted(network.roads)
+    out = []
+    for r in roads:
+        edge = network.net.getEdge(network.road(r).edge_id)
+        for lane in range(edge.getLaneNumber()):
+            for pos in range(5, int(edge.getLength()) - 15, 30):
+                out.append((r, lane, float(pos)))
+    rng.shuffle(out)
+    return [(r, lane, pos, rng.choice(roads)) for r, lane, pos in out]
+
+
+def fleet_step_us(egos: int, steps: int = 400, seed: int = 1, batched: bool = True) -> dict:
+    """EgoFleet.step's wall time per ego and step with `egos` egos starting at once (see the
+    module doc); also the number stepped on average and the SUMO step's own time."""
+    network = load_network(fig1_net_path())
+    with simulation(["-n", str(fig1_net_path()), *SUMO_ARGS]) as sim:
+        fleet = EgoFleet(sim, batched=batched)
+        for origin, lane, pos, dest in _places(network, seed):
+            if len(fleet) == egos:
+                break
+            if dest == origin:
+                continue
+            try:
+                fleet.add(attach_ego(sim, f"e{len(fleet)}", origin, dest, depart_pos=pos, depart_lane=lane,
+                                     network=network))
+            except CrossroadsError:
+                continue
+        sim.simulationStep()
+        fleet.step()  # insertion: SUMO places them in this step
+        sumo_s = fleet_s = 0.0
+        stepped = 0
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            sim.simulationStep()
+            t1 = time.perf_counter()
+            n = sum(1 for e in fleet.active if e.departed)
+            fleet.step()
+            t2 = time.perf_counter()
+            sumo_s += t1 - t0
+            fleet_s += t2 - t1
+            stepped += n
+        departed = sum(1 for e in fleet.egos if e.departed)
+    return {"egos": len(fleet), "departed": departed, "us_per_ego_step": 1e6 * fleet_s / max(stepped, 1),
+            "mean_egos_stepped": stepped / steps, "sumo_step_us": 1e6 * sumo_s / steps,
+            "fleet_step_us": 1e6 * fleet_s / steps}
+
+
+def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 1000.0, share: float = 0.1,
+                        seed: int = 1) -> dict:
+    """Loop wall time of the mixed run over the same steps with SUMO driving every vehicle (the
+    same command line and background file; the main ego a SUMO vehicle on its plan, as in
+    bench_sim)."""
+    config = RunConfig(out_dir=str(tmp / "mixed"), traffic=vehicles, traffic_duration_s=duration_s, seed=seed,
+                       figures=False, ego_share=share)
+    result = run_scenario(config, progress=False)
+    mixed = result.metrics
+    steps = mixed["steps"]
+    plain_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain", steps)
+    return {"mixed_loop_s": mixed["wall_time_loop_s"], "plain_loop_s": plain_s,
+            "ratio": mixed["wall_time_loop_s"] / plain_s, "steps": steps, "fleet": mixed["fleet"],
+            "mixed_wall_s": mixed["wall_time_s"], "collisions_total": mixed["collisions_total"]}
+
+
+def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -> dict:
+    """Raw samples (one per repeat) of both figures; --quick: 3 repeats of the per-ego cost over
+    fewer steps and one overhead pair with 400 vehicles over 400 s (the full: 1000 over 1000 s)."""
+    repeats = repeats if repeats is not None else 3
+    steps = 200 if quick else 400
+    fleet_step_us(10, 20)  # warm-up
+    per_ego = {}
+    for n in EGO_COUNTS:
+        per_ego[str(n)] = []
+        for k in range(repeats):
+            log(f"fleet, {n} egos, run {k + 1}/{repeats}")
+            per_ego[str(n)].append(fleet_step_us(n, steps))
+    pairs = []
+    with tempfile.TemporaryDirectory(prefix="bench-fleet-") as tmp:
+        for k in range(1 if quick else 2):
+            log(f"fleet overhead, run {k + 1}")
+            pairs.append(overhead_10pct_1000(Path(tmp) / str(k), *((400, 400.0) if quick else ())))
+    return {"fleet_step": per_ego, "overhead": pairs, "overhead_vehicles": 400 if quick else 1000}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer steps, one overhead pair at 400 vehicles")
+    parser.add_argument("--egos", type=int, default=None, help="only the per-ego cost at this many egos")
+    parser.add_argument("--unbatched", action="store_true", help="with --egos: every driver alone")
+    args = parser.parse_args(argv)
+    if args.egos is not None:
+        print(fleet_step_us(args.egos, batched=not args.unbatched))
+        return 0
+    r = run(args.quick, log=lambda msg: print(f"[bench_fleet] {msg}", file=sys.stderr, flush=True))
+    for n, samples in r["fleet_step"].items():
+        us = [s["us_per_ego_step"] for s in samples]
+        print(f"{n:>4} egos: {statistics.median(us):.1f} us per ego per step ({min(us):.1f}-{max(us):.1f}), "
+              f"{samples[0]['mean_egos_stepped']:.0f} stepped on average, SUMO step {samples[0]['sumo_step_us']:.0f} us")
+    for p in r["overhead"]:
+        print(f"overhead ({r['overhead_vehicles']} vehicles, 10% egos): {p['ratio']:.3f} "
+              f"({p['mixed_loop_s']:.1f} s / {p['plain_loop_s']:.1f} s, {p['steps']} steps; "
+              f"{p['fleet']['egos']} egos, {p['fleet']['arrived']} arrived)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
