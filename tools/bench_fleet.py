@@ -31,6 +31,7 @@ from sumo_crossroads.sim import EgoFleet, attach_ego, simulation
 from sumo_crossroads.sim.scenario import RunConfig, run_scenario
 
 EGO_COUNTS = (1, 10, 100)
+CLOCK = time.perf_counter
 SUMO_ARGS = ("--step-length", "0.05", "--no-step-log", "--lateral-resolution", "0.8", "--seed", "1")
 
 
@@ -64,17 +65,18 @@ def fleet_step_us(egos: int, steps: int = 400, seed: int = 1, batched: bool = Tr
                                      network=network))
             except CrossroadsError:
                 continue
-        sim.simulationStep()
-        fleet.step()  # insertion: SUMO places them in this step
+        for _ in range(2):  # SUMO inserts them; then their first step copies their reference tables into the batch
+            sim.simulationStep()
+            fleet.step()
         sumo_s = fleet_s = 0.0
         stepped = 0
         for _ in range(steps):
-            t0 = time.perf_counter()
+            t0 = CLOCK()
             sim.simulationStep()
-            t1 = time.perf_counter()
+            t1 = CLOCK()
             n = sum(1 for e in fleet.active if e.departed)
             fleet.step()
-            t2 = time.perf_counter()
+            t2 = CLOCK()
             sumo_s += t1 - t0
             fleet_s += t2 - t1
             stepped += n

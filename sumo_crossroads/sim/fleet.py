@@ -110,6 +110,18 @@ class EgoFleet:
             raise SimulationError(f"SUMO connection lost stepping the fleet: {exc}") from None
         driving: list[EgoVehicle] = []
         still: list[EgoVehicle] = []
+        # SUMO's removals before any query of this step: the egos ended in the last one, then the
+        # arrivals (a removal after queries of the same step has crashed libsumo 1.28 in its next
+        # step: a vehicle removed after the lanes cached their leaders)
+        self._view.remove_queued()
+        for ego in self.active:
+            if ego.departed and not ego.arrived and ego._t_placed != t and ego.state.s >= ego._s_arrive:
+                try:
+                    ego.prepare_step(t)
+                except self._errors as exc:
+                    ego.handle_error(exc, t)
+                if ego.arrived:
+                    ego.t_arrived = t
         self._view.begin()
         try:
             self._prepare(t, driving, still)
@@ -159,6 +171,7 @@ _VEHICLE_GETTERS = ("getSpeed", "getLanePosition", "getLength", "getDecel", "get
                     "getWidth")
 _LANE_GETTERS = ("getLastStepVehicleIDs", "getLastStepVehicleNumber", "getLinks", "getLength", "getWidth")
 _SIMULATION_GETTERS = ("getDepartedIDList", "getArrivedIDList")
+_MISSING = object()
 
 
 class _Domain:
@@ -173,27 +186,29 @@ class _Domain:
     @staticmethod
     def _memo(view, real):
         cache = view._caches.setdefault(id(real), {})
+        lookup = cache.get
 
         def get(*args):
             if not view.open:
                 return real(*args)
-            try:
-                return cache[args]
-            except KeyError:
+            value = lookup(args, _MISSING)
+            if value is _MISSING:
                 value = cache[args] = real(*args)
-                return value
+            return value
 
         return get
 
-    def __getattr__(self, name):
-        return getattr(self._domain, name)
+    def __getattr__(self, name):  # not cached: SUMO's own, bound here once
+        value = getattr(self._domain, name)
+        setattr(self, name, value)
+        return value
 
 
 class _StepView:
     """The simulation as the fleet's egos see it while the fleet prepares their step: the getters
     many egos ask (a foe's speed and lane position, a lane's vehicles, the departed list) are
-    asked once, and removals of arrived or stuck egos wait until `close()` (before any
-    placement), so that every ego of the step sees the same state."""
+    asked once, and a removal asked meanwhile (an ego ended as stuck) waits for
+    `remove_queued()`, which the fleet calls at the start of its next step, before any query."""
 
     def __init__(self, sim):
         self._sim = sim
@@ -215,13 +230,20 @@ class _StepView:
         self.open = True
 
     def close(self) -> None:
-        """End the shared view: forget the answers, carry out the removals."""
+        """End the shared view: forget the answers (the removals asked meanwhile wait for
+        `remove_queued`)."""
         self.open = False
         for cache in self._caches.values():
             cache.clear()
+
+    def remove_queued(self) -> None:
+        """Carry out the removals asked while the view was open."""
         removals, self._removals = self._removals, []
         for args in removals:
-            self._sim.vehicle.remove(*args)
+            try:
+                self._sim.vehicle.remove(*args)
+            except traci_errors(self._sim):
+                pass  # SUMO removed it meanwhile
 
     def __getattr__(self, name):
         return getattr(self._sim, name)
