@@ -13,6 +13,7 @@ _LAZY = {
     "attach_ego": ".sim.attach",
     "simulation": ".sim.attach",
     "EgoVehicle": ".sim.ego",
+    "EgoFleet": ".sim.fleet",
     "MpcDriver": ".sim.driver",
     "RunConfig": ".sim.scenario",
     "run_scenario": ".sim.scenario",

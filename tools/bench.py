@@ -31,6 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_control  # noqa: E402
+import bench_fleet  # noqa: E402
 import bench_geometry  # noqa: E402
 import bench_planning  # noqa: E402
 import bench_routing  # noqa: E402
@@ -68,6 +69,19 @@ ROWS = {
                                    "run_scenario loop wall time, SUMO start-up excluded"),
     "scenario_sumo_start_s": ("SUMO start-up", "s", None, "excluded from the line above"),
     "scenario_steps": ("r11 -> r15 steps", "", None, "simulation steps of 0.05 s"),
+    "fleet_step_us_per_ego_1": ("fleet step per ego, 1 ego", "us", None,
+                                "tools/bench_fleet.py: EgoFleet.step per ego and step, SUMO's step excluded; the single ego"),
+    "fleet_step_us_per_ego_10": ("fleet step per ego, 10 egos", "us", None, "10 egos starting at once at seeded places"),
+    "fleet_step_us_per_ego_100": ("fleet step per ego, 100 egos", "us", None, "100 egos starting at once (dense traffic)"),
+    "fleet_step_us_per_ego_1_among_100": ("fleet step per ego, 1 ego among 99", "us", None,
+                                          "the single ego in the same traffic: 99 SUMO-driven vehicles at the other places"),
+    "fleet_batch_ratio_100": ("fleet per-ego cost, 100 egos / 1 ego", "x", ("<=", 0.4),
+                              "fleet_step_us_per_ego 100 over 1 (per pair of runs)"),
+    "fleet_batch_ratio_100_same_traffic": ("the same over 1 ego among 99", "x", None,
+                                           "fleet_step_us_per_ego 100 over 1 among 99 (per pair of runs)"),
+    "fleet_overhead_10pct_1000": ("mixed traffic overhead, 10% egos", "x", ("<=", 1.3),
+                                  "loop wall time, 1000 background vehicles over 1000 s (--quick: 300 over 300 s), 10% "
+                                  "MPC egos, over the same steps all SUMO-driven"),
     "sweep_runs_per_min_1w": ("sweep throughput, 1 worker", "runs/min", None,
                               "tools/bench_sweep.py: 12 Fig. 1 runs at 3 m/s, 0-50 background vehicles (--quick: 4, 0-20)"),
     "sweep_runs_per_min_2w": ("sweep throughput, 2 workers", "runs/min", None, "the same sweep"),
@@ -205,6 +219,8 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
     ctl = timed("control", bench_controller, quick, repeats, log)
     log("co-simulation (SUMO)")
     sim = timed("cosim", bench_sim.run, quick)
+    log("mixed traffic (EgoFleet)")
+    flt = timed("fleet", bench_fleet.run, quick, None, log)
     log("sweep (process pool, Dask)")
     swp = timed("sweep", bench_sweep.run, quick, log, not quick)
 
@@ -223,6 +239,15 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
         "scenario_no_traffic_wall_s": sim["cosim"]["0"]["ego_loop_s"],
         "scenario_sumo_start_s": sim["cosim"]["0"]["sumo_start_s"],
         "scenario_steps": sim["cosim"]["0"]["steps"],
+        "fleet_step_us_per_ego_1": [r["us_per_ego_step"] for r in flt["fleet_step"]["1"]],
+        "fleet_step_us_per_ego_10": [r["us_per_ego_step"] for r in flt["fleet_step"]["10"]],
+        "fleet_step_us_per_ego_100": [r["us_per_ego_step"] for r in flt["fleet_step"]["100"]],
+        "fleet_step_us_per_ego_1_among_100": [r["us_per_ego_step"] for r in flt["fleet_step"]["1_among_100"]],
+        "fleet_batch_ratio_100": [a["us_per_ego_step"] / b["us_per_ego_step"]
+                                  for a, b in zip(flt["fleet_step"]["100"], flt["fleet_step"]["1"])],
+        "fleet_batch_ratio_100_same_traffic": [a["us_per_ego_step"] / b["us_per_ego_step"] for a, b in
+                                               zip(flt["fleet_step"]["100"], flt["fleet_step"]["1_among_100"])],
+        "fleet_overhead_10pct_1000": [r["ratio"] for r in flt["overhead"]],
         "sweep_runs_per_min_1w": [swp["runs_per_min_1_worker"]],
         "sweep_runs_per_min_2w": [swp["runs_per_min_2_workers"]],
         "sweep_speedup_2w": [swp["speedup_2_workers"]],
@@ -238,6 +263,13 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
         out[key] = spread[key]["median"]
     out["scenario_steps"] = int(out["scenario_steps"])
     out["sweep"] = swp
+    out["fleet_step_us_per_ego"] = {n: statistics.median(r["us_per_ego_step"] for r in runs)
+                                    for n, runs in flt["fleet_step"].items()}
+    out["fleet"] = {"per_ego": flt["fleet_step"], "overhead": flt["overhead"], "steps": flt["steps"],
+                    "overhead_vehicles": flt["overhead_vehicles"], "overhead_duration_s": flt["overhead_duration_s"]}
+    if quick:
+        out["notes"].append(f"quick: fleet_overhead_10pct_1000 measured with {flt['overhead_vehicles']} background "
+                            f"vehicles over {flt['overhead_duration_s']:.0f} s (one pair), not 1000")
     out["notes"] += [f"sweep: {n}" for n in swp.get("notes", [])]
     if not ctl["has_cvxpy"]:
         out["notes"].append("cvxpy is not importable: cvxpy_step_us and controller_speedup_vs_cvxpy are null "

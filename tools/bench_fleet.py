@@ -4,10 +4,14 @@
   the egos it stepped; SUMO's simulationStep excluded) with 1, 10 and 100 egos driving at once.
   The egos start together at seeded places on the map's roads (every 30 m of each lane, a
   seeded choice) with seeded destinations, and the first `steps` steps are timed (all of them
-  are still driving then). 1 ego is the single-ego figure the batch compares against.
-- fleet_overhead_10pct_1000: wall time of a `run_scenario` run with 1000 background vehicles
-  (over 1000 s), 10% of them MPC egos (`ego_share` 0.1), over the same run with the same
-  vehicles all SUMO-driven (`ego_share` 0, the same number of steps); SUMO's start-up excluded.
+  are still driving then). 1 ego is the single-ego figure the batch compares against; "1 among
+  100" is one ego at the first of the same 100 places, the other 99 vehicles SUMO-driven on the
+  same routes (the single ego in the traffic the 100 egos drive in).
+- fleet_overhead_10pct_1000: loop wall time of a `run_scenario` run with 1000 background
+  vehicles (over 1000 s), 10% of them MPC egos (`ego_share` 0.1), over the same number of steps
+  with SUMO driving every vehicle (the same command line and background file, the main ego a
+  SUMO vehicle on its plan, as bench_sim's baseline); SUMO's start-up excluded, the egos'
+  set-up (driver, lane track, speed profile at their depart time) included.
 
     python tools/bench_fleet.py [--quick]
 """
@@ -49,22 +53,32 @@ def _places(network, seed: int):
     return [(r, lane, pos, rng.choice(roads)) for r, lane, pos in out]
 
 
-def fleet_step_us(egos: int, steps: int = 400, seed: int = 1, batched: bool = True) -> dict:
+def fleet_step_us(egos: int, steps: int = 400, seed: int = 1, batched: bool = True, vehicles: int | None = None) -> dict:
     """EgoFleet.step's wall time per ego and step with `egos` egos starting at once (see the
-    module doc); also the number stepped on average and the SUMO step's own time."""
+    module doc); also the number stepped on average and the SUMO step's own time. `vehicles`
+    (default `egos`): that many vehicles at the seeded places, the first `egos` of them MPC egos
+    and the others SUMO-driven on the same planned routes (the same traffic around the egos)."""
     network = load_network(fig1_net_path())
+    vehicles = egos if vehicles is None else vehicles
     with simulation(["-n", str(fig1_net_path()), *SUMO_ARGS]) as sim:
         fleet = EgoFleet(sim, batched=batched)
+        placed = 0
         for origin, lane, pos, dest in _places(network, seed):
-            if len(fleet) == egos:
+            if placed == vehicles:
                 break
             if dest == origin:
                 continue
             try:
-                fleet.add(attach_ego(sim, f"e{len(fleet)}", origin, dest, depart_pos=pos, depart_lane=lane,
-                                     network=network))
+                ego = attach_ego(sim, f"e{placed}", origin, dest, depart_pos=pos, depart_lane=lane, network=network)
             except CrossroadsError:
                 continue
+            placed += 1
+            if len(fleet) < egos:
+                fleet.add(ego)
+            else:  # SUMO drives it: the same vehicle, route and place, without the MPC
+                sim.vehicle.setSpeedMode(ego.veh_id, 31)
+                sim.vehicle.setSpeed(ego.veh_id, -1)
+                sim.vehicle.setMaxSpeed(ego.veh_id, ego.params.set_speed_mps)
         for _ in range(2):  # SUMO inserts them; then their first step copies their reference tables into the batch
             sim.simulationStep()
             fleet.step()
@@ -81,9 +95,10 @@ def fleet_step_us(egos: int, steps: int = 400, seed: int = 1, batched: bool = Tr
             fleet_s += t2 - t1
             stepped += n
         departed = sum(1 for e in fleet.egos if e.departed)
-    return {"egos": len(fleet), "departed": departed, "us_per_ego_step": 1e6 * fleet_s / max(stepped, 1),
-            "mean_egos_stepped": stepped / steps, "sumo_step_us": 1e6 * sumo_s / steps,
-            "fleet_step_us": 1e6 * fleet_s / steps}
+        in_sumo = len(sim.vehicle.getIDList())
+    return {"egos": len(fleet), "vehicles": placed, "departed": departed, "in_sumo_at_end": in_sumo,
+            "us_per_ego_step": 1e6 * fleet_s / max(stepped, 1), "mean_egos_stepped": stepped / steps,
+            "sumo_step_us": 1e6 * sumo_s / steps, "fleet_step_us": 1e6 * fleet_s / steps}
 
 
 def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 1000.0, share: float = 0.1,
@@ -103,28 +118,33 @@ def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 100
 
 
 def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -> dict:
-    """Raw samples (one per repeat) of both figures; --quick: 3 repeats of the per-ego cost over
-    fewer steps and one overhead pair with 400 vehicles over 400 s (the full: 1000 over 1000 s)."""
-    repeats = repeats if repeats is not None else 3
-    steps = 200 if quick else 400
+    """Raw samples (one per repeat) of the figures: the per-ego cost with 1, 10 and 100 egos
+    alone on the map, and of 1 ego among 99 SUMO-driven vehicles at the same places; the
+    overhead pairs. --quick: fewer steps and repeats, one overhead pair with 300 vehicles over
+    300 s (the full: 1000 over 1000 s, two pairs)."""
+    repeats = repeats if repeats is not None else (2 if quick else 3)
+    steps = 150 if quick else 400
     fleet_step_us(10, 20)  # warm-up
     per_ego = {}
-    for n in EGO_COUNTS:
-        per_ego[str(n)] = []
+    for n, vehicles in ((1, 1), (10, 10), (100, 100), (1, 100)):
+        key = str(n) if vehicles == n else f"{n}_among_{vehicles}"
+        per_ego[key] = []
         for k in range(repeats):
-            log(f"fleet, {n} egos, run {k + 1}/{repeats}")
-            per_ego[str(n)].append(fleet_step_us(n, steps))
+            log(f"fleet, {n} egos among {vehicles} vehicles, run {k + 1}/{repeats}")
+            per_ego[key].append(fleet_step_us(n, steps, vehicles=vehicles))
     pairs = []
+    vehicles, duration = (300, 300.0) if quick else (1000, 1000.0)
     with tempfile.TemporaryDirectory(prefix="bench-fleet-") as tmp:
         for k in range(1 if quick else 2):
-            log(f"fleet overhead, run {k + 1}")
-            pairs.append(overhead_10pct_1000(Path(tmp) / str(k), *((400, 400.0) if quick else ())))
-    return {"fleet_step": per_ego, "overhead": pairs, "overhead_vehicles": 400 if quick else 1000}
+            log(f"fleet overhead, {vehicles} vehicles, run {k + 1}")
+            pairs.append(overhead_10pct_1000(Path(tmp) / str(k), vehicles, duration))
+    return {"fleet_step": per_ego, "overhead": pairs, "overhead_vehicles": vehicles, "overhead_duration_s": duration,
+            "steps": steps}
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer steps, one overhead pair at 400 vehicles")
+    parser.add_argument("--quick", action="store_true", help="fewer steps, one overhead pair at 300 vehicles")
     parser.add_argument("--egos", type=int, default=None, help="only the per-ego cost at this many egos")
     parser.add_argument("--unbatched", action="store_true", help="with --egos: every driver alone")
     args = parser.parse_args(argv)
@@ -134,7 +154,7 @@ def main(argv=None) -> int:
     r = run(args.quick, log=lambda msg: print(f"[bench_fleet] {msg}", file=sys.stderr, flush=True))
     for n, samples in r["fleet_step"].items():
         us = [s["us_per_ego_step"] for s in samples]
-        print(f"{n:>4} egos: {statistics.median(us):.1f} us per ego per step ({min(us):.1f}-{max(us):.1f}), "
+        print(f"{n:>12} egos: {statistics.median(us):.1f} us per ego per step ({min(us):.1f}-{max(us):.1f}), "
               f"{samples[0]['mean_egos_stepped']:.0f} stepped on average, SUMO step {samples[0]['sumo_step_us']:.0f} us")
     for p in r["overhead"]:
         print(f"overhead ({r['overhead_vehicles']} vehicles, 10% egos): {p['ratio']:.3f} "

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import operator
 from collections.abc import Callable
 
 import numpy as np
@@ -32,6 +33,7 @@ BATCH_MIN = 4  # fewer stackable drivers than this step alone (numpy's overhead 
 _SOLVED_TOL = 1e-12  # the unconstrained minimum may lie this far outside a bound (rounding)
 _WIDTH = 24  # stacked row: MpcController.table (11), table_diff (11), the path's heading psi and kappa
 _NEWTON_STEPS = 3
+_STATE = operator.attrgetter("x", "y", "theta", "s", "phi")
 
 
 class EgoFleet:
@@ -270,11 +272,12 @@ class _MpcBatch:
         self._used = 0
         # id(driver) -> (driver, its controller, row offset, inv_ds, max_pos, ds, group key or None)
         self._slot: dict[int, tuple] = {}
+        self._const: dict[tuple, tuple] = {}  # group key -> its weights and index patterns
 
     def _classify(self, driver) -> tuple:
         """The driver's slot: its rows copied into the stack when it is stackable."""
         if not _stackable(driver):
-            slot = (driver, getattr(driver, "controllers", (None,))[0], 0, 0.0, 0.0, 0.0, None)
+            slot = (driver, getattr(driver, "controllers", (None,))[0], 0, 0.0, 0.0, 0.0, None, 0.0)
             self._slot[id(driver)] = slot
             return slot
         c = driver.controllers[0]
@@ -290,7 +293,7 @@ class _MpcBatch:
         m = c.mpc
         key = (m.horizon, m.sampling_period_s, m.prediction_speed_floor_mps, m.min_speed_mps, m.q_diag, m.r,
                m.weight_base, c.model.wheelbase_m, driver.periods_per_step)
-        slot = (driver, c, self._used, c._inv_ds, c._max_pos, ref.ds, key)
+        slot = (driver, c, self._used, c._inv_ds, c._max_pos, ref.ds, key, driver.length)
         self._used = need
         self._slot[id(driver)] = slot
         return slot
@@ -333,19 +336,18 @@ class _MpcBatch:
         E = len(egos)
         cols = list(zip(*slots))
         offset = np.array(cols[2], dtype=np.intp)
-        inv_ds, max_pos, ds = np.array(cols[3]), np.array(cols[4]), np.array(cols[5])
+        inv_ds, max_pos, ds, length = np.array(cols[3]), np.array(cols[4]), np.array(cols[5]), np.array(cols[7])
         last_row = offset + np.rint(max_pos).astype(np.intp)
-        length = np.array([d.length for d in drivers])
         v = np.array([e.v for e in egos])
-        st = np.array([(e.state.x, e.state.y, e.state.theta, e.state.s, e.state.phi) for e in egos])
-        x, y, theta, s, phi = st.T.copy()
+        x, y, theta, s, phi = np.array([_STATE(e.state) for e in egos]).T.copy()
         moving = np.ones(E, dtype=bool)  # False once the end of the path is reached within the step
-        wx, wy = np.array(c0._wx), np.array(c0._wy)
-        W0x, W0y, W0t = np.array(c0._W0x), np.array(c0._W0y), np.array(c0._W0t)
-        upper = np.triu(np.ones((N, N), dtype=bool))
-        csc_rows = np.array([l for l, _m, _ in c0._pairs], dtype=np.intp)
-        csc_cols = np.array([m for _l, m, _ in c0._pairs], dtype=np.intp)
-        eye = np.eye(N)
+        const = self._const.get(slots[0][6])
+        if const is None:  # the weights and index patterns of the group's controllers
+            const = self._const[slots[0][6]] = (
+                np.array(c0._wx), np.array(c0._wy), np.array(c0._W0x), np.array(c0._W0y), np.array(c0._W0t),
+                np.triu(np.ones((N, N), dtype=bool)), np.array([l for l, _m, _ in c0._pairs], dtype=np.intp),
+                np.array([m for _l, m, _ in c0._pairs], dtype=np.intp), np.eye(N))
+        wx, wy, W0x, W0y, W0t, upper, csc_rows, csc_cols, eye = const
         wheelbase = c0.model.wheelbase_m
         slow = np.abs(v) < mpc.min_speed_mps
         rate_max = np.zeros(E)
@@ -413,19 +415,18 @@ class _MpcBatch:
             rate_max = np.maximum(rate_max, np.abs(phi_new - phi) / T)
             phi = phi_new
             moving &= s < length - 1e-9
-        for k, ego in enumerate(egos):
-            d = ego.driver
-            if rate_max[k] > d.max_steering_rate_rad_s:
-                d.max_steering_rate_rad_s = float(rate_max[k])
-            p = float(phi[k])
+        for ego, d, xk, yk, thk, sk, p, rate, ok in zip(egos, drivers, x.tolist(), y.tolist(), theta.tolist(),
+                                                        s.tolist(), phi.tolist(), rate_max.tolist(), solved.tolist()):
+            if rate > d.max_steering_rate_rad_s:
+                d.max_steering_rate_rad_s = rate
             d._phi_last = p
             d.speed_mps = ego.v
-            if solved[k]:
+            if ok:
                 ctl = d.controllers[0]
                 ctl.phi_prev = p
                 ctl.solves += 1
                 ctl.last_status = _SOLVED
-            ego.state = EgoState(float(x[k]), float(y[k]), float(theta[k]), float(s[k]), p)
+            ego.state = EgoState(xk, yk, thk, sk, p)
 
     def _project(self, px, py, s, offset, last_row, ds):
         """Arc length of the nearest path point to (px, py) near s: Newton steps on the arc through

@@ -109,7 +109,7 @@ class LongitudinalSafety:
                 v_next, reason, foe = v_follow, "leader", lid
         lateral = vehicle.getLateralLanePosition(ego)
         if abs(lateral) > _LANE_CHANGE_OFFSET_M:  # drifting into a neighbour lane: mind its leaders too
-            for lid, gap in vehicle.getNeighbors(ego, 3 if lateral > 0 else 2):
+            for lid, gap in vehicle.getNeighbors(ego, 2 if lateral > 0 else 3):  # mode: +1 right, +2 leaders
                 v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
                 if v_follow < v_next:
                     v_next, reason, foe = v_follow, "leader", lid
@@ -155,7 +155,7 @@ class LongitudinalSafety:
         vehicle, ego = self.sim.vehicle, self.veh_id
         out = []
         lane = None
-        for mode in (2, 3):  # leaders on the right, on the left (the side is read from the lanes)
+        for mode in (2, 3):  # leaders on the left, on the right (the side is read from the lanes)
             for lid, gap in vehicle.getNeighbors(ego, mode):
                 if lane is None:
                     lane = vehicle.getLaneID(ego)
