@@ -131,7 +131,7 @@ def test_lane_track_follows_the_route_and_lies_on_its_lanes():
     network = load_network()
     p = plan(network, "r11", "r15")
     body = VehicleParams()
-    track = plan_lane_track(p, network, body)
+    track = plan_lane_track(p, network, body.front_bumper_offset_m)
     # the normal edges appear in route order, each junction's internal lanes between them
     normal = [e for e in track.edge_ids if not e.startswith(":")]
     assert [e for i, e in enumerate(normal) if i == 0 or e != normal[i - 1]] == list(p.edges)
@@ -247,7 +247,8 @@ def test_a_follower_sees_the_ego_through_a_left_turn(sims, tmp_path):
     network = _grid_two_lanes(tmp_path)
     p = plan(network, "C2C1", "D1D2")
     sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
-    ego = EgoVehicle(sim, "ego", p.edges, MpcDriver(p.path), lane_track=plan_lane_track(p, network, VehicleParams()))
+    driver = MpcDriver(p.path)
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
     sim.route.add("follow", list(p.edges))
     added, off_network = False, 0
     while True:
@@ -262,3 +263,106 @@ def test_a_follower_sees_the_ego_through_a_left_turn(sims, tmp_path):
     assert ego.arrived and added and off_network == 0
     close_sumo(sim)
     assert collisions(tmp_path) == []
+
+
+def test_a_first_edge_shorter_than_the_body_departs_at_its_end(sims, tmp_path):
+    """Departing on a 2 m edge (a roundabout's piece, say) the front bumper is already beyond
+    it: SUMO inserts the ego with its front at that edge's end, not at its start, so the first
+    placement does not jump it forward by the whole front offset ("implied speed" in sumo.log)."""
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    (tmp_path / "n.nod.xml").write_text(
+        '<nodes>\n  <node id="S" x="-60" y="0" type="priority"/>\n  <node id="A" x="0" y="0" type="priority"/>\n'
+        '  <node id="B" x="2" y="0" type="priority"/>\n  <node id="E" x="80" y="0" type="priority"/>\n</nodes>\n')
+    (tmp_path / "n.edg.xml").write_text(
+        '<edges>\n  <edge id="SA" from="S" to="A"/>\n  <edge id="AB" from="A" to="B"/>\n'
+        '  <edge id="BE" from="B" to="E"/>\n</edges>\n')
+    net_file = tmp_path / "short.net.xml"
+    subprocess.run([sumolib.checkBinary("netconvert"), "-n", str(tmp_path / "n.nod.xml"), "-e", str(tmp_path / "n.edg.xml"),
+                    "-o", str(net_file), "--no-turnarounds"], check=True, capture_output=True)
+    network = load_network(net_file)
+    p = plan(network, "AB", "BE")
+    length = network.net.getEdge("AB").getLength()
+    driver = MpcDriver(p.path, "bicycle")  # its front bumper 3.6 m ahead of the guiding point
+    assert driver.front_offset_m > length + 1.0
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
+    sim.simulationStep()
+    assert ego.step() and ego.departed
+    assert sim.vehicle.getRoadID("ego") == "AB" and sim.vehicle.getLanePosition("ego") > length - 0.5
+    steps = 0
+    while ego.step() and steps < 2000:
+        sim.simulationStep()
+        steps += 1
+    assert ego.arrived
+    close_sumo(sim)
+    sims.remove(sim)
+    assert "implied speed" not in (tmp_path / "sumo.log").read_text()
+    assert collisions(tmp_path) == []
+
+
+def test_the_ego_looks_behind_before_it_reverses(sims, tmp_path):
+    """sim.reversing on a dead end's three-point turn, with real SUMO cars placed around it: a car
+    within reach of what the ego's body still sweeps reversing blocks it, standing or coming
+    towards that area fast enough; the same car further off, or driving away, does not; nothing
+    is looked at before LOOK_AHEAD_M ahead of the cusp. (SUMO's followers do not expect their
+    leader to back towards them: a rear-end at a dead end in the evaluation.)"""
+    from sumo_crossroads.network import build_dead_end
+    from sumo_crossroads.sim.driver import MpcDriver
+    from sumo_crossroads.sim.reversing import LOOK_AHEAD_M, REVERSE_MARGIN_M, ReverseWatch
+
+    network = load_network(build_dead_end(tmp_path, lanes=1))
+    p = plan(network, "in", "out")
+    driver, body = MpcDriver(p.path), VehicleParams()
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    watch = ReverseWatch(sim, "ego", p.path, driver.front_offset_m, body.length_m, body.width_m,
+                         plan_lane_track(p, network, driver.front_offset_m))
+    s0, s1, _s, sweep, _lanes = watch.spans[0]
+    assert (s0, s1) == (pytest.approx(p.path.cusps[0]), pytest.approx(p.path.cusps[1]))
+    sim.route.add("back", ["side", "in", "out"])
+    sim.vehicle.add("car", "back", depart="now", departPos="0", departSpeed="0")
+    sim.simulationStep()
+    sim.vehicle.setSpeedMode("car", 0)
+    # the car on the street heading for the dead end (+x): where its front end (inset by half its
+    # width, the capsule's end) is this far from the rear bumper's sweep
+    lane_y = float(network.edge("in").getLane(0).getShape()[0][1])
+    xs = np.linspace(80.0, 100.0, 2001)
+    clear = np.array([np.hypot(sweep[:, 0] - (x - 0.9), sweep[:, 1] - lane_y).min() for x in xs]) - body.width_m
+    near = float(xs[np.flatnonzero(clear <= 0.5 * REVERSE_MARGIN_M)[0]])
+    far = float(xs[np.flatnonzero(clear <= REVERSE_MARGIN_M + 8.0)[0]])
+
+    def car_at(front_x: float, speed: float, angle: float = 90.0) -> str | None:
+        sim.vehicle.moveToXY("car", "in", 0, front_x, lane_y, angle, 2)
+        sim.vehicle.setSpeed("car", speed)
+        sim.simulationStep()
+        return watch.blocker(s0)
+
+    assert car_at(near, 0.0) == "car"
+    assert car_at(far, 0.0) is None
+    assert car_at(far, 12.0) == "car"  # coming up fast: there before the ego has backed up
+    assert car_at(far, 12.0, angle=270.0) is None  # driving away from it
+    assert car_at(near, 0.0) == "car" and watch.blocker(s0 - LOOK_AHEAD_M - 0.5) is None
+    assert watch.blocker(s1 + 0.1) is None  # past the reverse piece
+
+
+def test_the_ego_departs_close_before_a_junction_without_priority(sims, tmp_path):
+    """On SUMO's DRT example network the first lane of 172013798#0 is 4.1 m long and its left
+    turn has no priority: the ego's departure speed must be one SUMO's insertion accepts. SUMO
+    checks it with Krauss's stop speed (reaction time included) and refuses a faster one for good
+    ("unpriorised junction too close": the ego never departed)."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    network = load_network(sumo_example_networks() / "DRT" / "osm.net.xml")
+    p = plan(network, "172013798#0", "26991766#1")
+    assert p.lane_plan.roads[0].entry_lane == 1 and network.edge("172013798#0").getLane(1).getLength() < 5.0
+    driver = MpcDriver(p.path)
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
+    for _ in range(20):
+        sim.simulationStep()
+        ego.step()
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.departed and ego.insertion_delay_s <= 0.1
+    assert "will not be able to depart" not in (tmp_path / "sumo.log").read_text()

@@ -14,21 +14,24 @@ from traci import constants as tc
 from ..errors import SimulationError
 from ..control.vehicle import VehicleParams
 from .placement import front_bumper_scalar
+from .reversing import ReverseWatch
 from .safety import LongitudinalSafety, SpeedParams
 from .sumo import FCD_DEVICE_PARAM, traci_errors
 
 KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the exact position (2)
 TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
+REVERSE_STOP_BEFORE_M = 0.3  # waiting to reverse, the ego stops this far before the cusp
 STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reason)
-PROGRESS_M = 0.5
+PROGRESS_M = 0.5  # progress along the path that counts as moving on (stuck detection)
 STUCK_AT_LIGHT_FACTOR = 5.0  # waiting at a red light counts as stuck only after 5 x stuck_after_s
-DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end  # progress along the path that counts as moving on (stuck detection)
+DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end
 
 
 @dataclass(frozen=True, slots=True)
 class EgoState:
-    """Guiding point (mid rear axle) x, y [m], yaw theta [rad], progress s along the path [m],
-    steering phi [rad]."""
+    """Guiding point x, y [m] (the driver model's reference point: midway between the axles for
+    the paper's model, the middle of the rear axle otherwise), yaw theta [rad], progress s along
+    the path [m], steering phi [rad]."""
 
     x: float
     y: float
@@ -43,6 +46,8 @@ class Driver(Protocol):
 
     length: float  # path length [m]: the ego has arrived when its state's s reaches it
     lane_changes: tuple  # (s_start, s_end, side) of each lane change, side +1 left / -1 right; may be ()
+    # optional: front_offset_m, from the guiding point forward to the front bumper [m] (without
+    # it, the body's: the guiding point is the middle of the rear axle)
 
     def start(self) -> EgoState: ...
 
@@ -85,7 +90,8 @@ class EgoVehicle:
     sim.lanes_along.LaneTrack of the path) names the SUMO lane of every point of the path: the
     lane-change gap check then also sees the target lane of a change on a road not reached yet.
 
-    `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap),
+    `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap,
+    reverse: a vehicle within reach behind where a multi-point turn reverses, see sim.reversing),
     `stop_foes` the vehicles behind each. When the ego makes no progress for `stuck_after_s`
     (None: never; at a red light five times that), `step()` ends it: it is removed from SUMO and
     `stuck` says why ("deadlock" when the vehicle it waits for stands as well).
@@ -120,7 +126,8 @@ class EgoVehicle:
         self.driver = driver
         self.body = body
         self.params = speed
-        self.front_offset_m = float(body.front_bumper_offset_m)
+        # from the driver's guiding point (its model's reference point) to the front bumper
+        self.front_offset_m = float(getattr(driver, "front_offset_m", body.front_bumper_offset_m))
         self._s_arrive = max(float(driver.length) - self.front_offset_m, 0.0) - 1e-9
         self.dt = float(sim.simulation.getDeltaT())
         self._errors = traci_errors(sim)
@@ -141,6 +148,8 @@ class EgoVehicle:
         self._t_placed = math.nan
         self.lane_track = lane_track
         self.safety.lane_track = lane_track
+        self.reverse_watch = ReverseWatch(sim, veh_id, getattr(driver, "path", None), self.front_offset_m,
+                                          body.length_m, body.width_m, lane_track)
         self.stopped_s: dict[str, float] = {}
         self.stop_foes: dict[str, set[str]] = {}
         if stuck_after_s is not None and not (math.isfinite(stuck_after_s) and stuck_after_s > 0):
@@ -205,10 +214,16 @@ class EgoVehicle:
         start puts the front bumper on the first route edge."""
         if depart_lane is not None and depart_pos is not None:
             return int(depart_lane), float(depart_pos)
-        xf, yf, _angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
-        edge, pos, lane = self.sim.simulation.convertRoad(xf, yf, False, "passenger")
-        if edge != self.route_edges[0]:
-            lane, pos = 0, 0.0
+        track = self.lane_track
+        if track is not None and track.edge_ids[0] == self.route_edges[0]:
+            # the track's lane and position of the front at s = 0 (the end of a first edge
+            # shorter than the body when the front is beyond it)
+            lane, pos = track.lane_indices[0], track.lane_pos(self.state.s)
+        else:
+            xf, yf, _angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
+            edge, pos, lane = self.sim.simulation.convertRoad(xf, yf, False, "passenger")
+            if edge != self.route_edges[0]:
+                lane, pos = 0, 0.0
         lane = int(lane) if depart_lane is None else int(depart_lane)
         length = self.sim.lane.getLength(f"{self.route_edges[0]}_{lane}")
         pos = float(pos) if depart_pos is None else float(depart_pos)
@@ -235,8 +250,10 @@ class EgoVehicle:
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
         # SUMO refuses for good a departure too fast to stop before the end of the lane (an
         # unprioritised junction right ahead): depart no faster than that allows
-        to_end = sim.lane.getLength(f"{self.route_edges[0]}_{lane}") - pos
-        self.v = min(self.v, math.sqrt(2.0 * p.decel_mps2 * max(to_end - DEPART_STOP_MARGIN_M, 0.0)))
+        # (SUMO checks with its car-following model's stop speed: Krauss's, with the reaction time tau)
+        gap = max(sim.lane.getLength(f"{self.route_edges[0]}_{lane}") - pos - DEPART_STOP_MARGIN_M, 0.0)
+        b_tau = p.decel_mps2 * float(sim.vehicletype.getTau(type_id))
+        self.v = min(self.v, max(-b_tau + math.sqrt(b_tau * b_tau + 2.0 * p.decel_mps2 * gap), 0.0))
         sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departLane=str(lane),
                         departPos=repr(pos), departSpeed=repr(float(self.v)))
         sim.vehicle.setSpeedMode(self.veh_id, 0)
@@ -252,6 +269,24 @@ class EgoVehicle:
         s = state
         self._log.append((t, s.x, s.y, s.theta, s.s, v, s.phi))
         self._t_placed = t
+
+    def _look_behind(self) -> None:
+        """Before a reverse piece stop short of its cusp, and on one stop, while a vehicle is
+        within reach of the area the body still sweeps (sim.reversing): reason "reverse"."""
+        s = self.state.s
+        blocker = self.reverse_watch.blocker(s)
+        if blocker is None:
+            return
+        s0 = self.reverse_watch.span_at(s)[0]
+        p = self.params
+        if s < s0:  # still forward: stop before the cusp
+            v = math.sqrt(2.0 * p.decel_mps2 * max(s0 - s - REVERSE_STOP_BEFORE_M, 0.0))
+            v = max(v, self.v - p.emergency_decel_mps2 * self.dt)
+        else:
+            v = max(self.v - p.emergency_decel_mps2 * self.dt, 0.0)
+        if v < self.v:
+            self.v = v
+            self.safety.reason, self.safety.foe = "reverse", blocker
 
     def _count_stop(self, reason: str, foe: str, dt: float) -> None:
         self.stopped_s[reason] = self.stopped_s.get(reason, 0.0) + dt
@@ -314,6 +349,8 @@ class EgoVehicle:
             self.arrived = True
             return False
         self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
+        if self.reverse_watch.spans:
+            self._look_behind()
         if self.v < STANDING_MPS:
             self._count_stop(self.safety.reason, self.safety.foe, self.dt)
         if self._is_stuck(t):
