@@ -103,7 +103,7 @@ def make_ego(sim, vehicle: DemandVehicle, p: Plan, network, config, profile_of) 
     """The MPC ego that takes over `vehicle` on plan p (run config `config`: model, vehicle, MPC,
     speed; `profile_of(plan, network, track)` its speed profile)."""
     driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, p.lane_changes)
-    track = plan_lane_track(p, network, config.vehicle)
+    track = plan_lane_track(p, network, driver.front_offset_m)
     profile = profile_of(p, network, track)
     ego = EgoVehicle(sim, vehicle.veh_id, p.edges, driver, body=config.vehicle,
                      speed=SpeedParams(set_speed_mps=config.speed_mps), lane_track=track,
