@@ -227,8 +227,6 @@ class MpcController:
         if mpc.actuator is not None:
             self._setup_lagged()
         self.table, self.table_diff = tab, dtab  # the packed columns (TABLE_COLUMNS) and their steps to the next sample
-        self._rows = list(map(tuple, tab.tolist()))
-        self._drows = list(map(tuple, dtab.tolist()))
         self._inv_ds = 1.0 / ref.ds
         self._max_pos = (ref.s.size - 1) * (1.0 - 1e-12)
         self._T = mpc.sampling_period_s
@@ -253,6 +251,17 @@ class MpcController:
         self.failed_solves = 0
         self.solves = 0
         self.last_status: int | None = None
+
+    def __getattr__(self, name):
+        # the table as rows of Python floats for the per-step scalar math, built on first use (a
+        # controller stepped by sim.fleet's batch never needs them: tens of thousands of tuples,
+        # which slow every later garbage collection)
+        table = self.__dict__.get("table")
+        if name not in ("_rows", "_drows") or table is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        self._rows = list(map(tuple, table.tolist()))
+        self._drows = list(map(tuple, self.table_diff.tolist()))
+        return self.__dict__[name]
 
     def _build(self, state, s, v):
         """Upper triangle of H / (2R) (CSC order), f / (2R), l, u, phi_ref at j = 0..N-1 (lists),
