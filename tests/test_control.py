@@ -346,3 +346,23 @@ def test_progress_past_the_path_end_holds_the_end_reference(turn_path, name):
     np.testing.assert_allclose(past.H, end.H, rtol=1e-9)
     np.testing.assert_allclose(past.f, end.f, atol=1e-12)
     assert math.isfinite(ctl.step((x, y, th), turn_path.length + 0.5, 3.0))
+
+
+@pytest.mark.parametrize("rate", [None, 0.5])
+def test_public_osqp_api_fallback_steers_as_the_extension_call(turn_path, rate):
+    """`OSQP._solver` is private: without it the controller goes through OSQP's public update /
+    solve, and steers the same closed loop (to the solver's tolerance)."""
+    mpc = MpcParams(steering_rate_limit_rad_s=rate)
+    fast, public = MpcController(turn_path, mpc=mpc), MpcController(turn_path, mpc=mpc)
+    assert fast._qp.low is not None  # the extension's solver object is there to be bypassed
+    public._qp.low = None
+    state, s, phis = np.array([0.3, -0.4, 0.35]), 0.0, []
+    for _ in range(300):
+        a = fast.step(tuple(state), s, 3.0)
+        b = public.step(tuple(state), s, 3.0)
+        assert b == pytest.approx(a, abs=1e-6)
+        phis.append(a)
+        state = rk4_step(fast.model, state, a, 3.0, mpc.sampling_period_s)
+        s, _e = turn_path.project(state[:2], s_hint=s)
+    assert public.failed_solves == fast.failed_solves == 0 and public.solves == 300
+    assert np.ptp(phis) > 0.05  # it steered: the comparison covers the turns, not only a straight

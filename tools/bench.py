@@ -79,6 +79,10 @@ ROWS = {
                               "fleet_step_us_per_ego 100 over 1 (per pair of runs)"),
     "fleet_batch_ratio_100_same_traffic": ("the same over 1 ego among 99", "x", None,
                                            "fleet_step_us_per_ego 100 over 1 among 99 (per pair of runs)"),
+    "fleet_batch_ratio_100_cpu": ("the same in CPU time", "x", None,
+                                  "thread CPU time instead of wall time (robust to other load on the machine)"),
+    "fleet_overhead_10pct_1000_cpu": ("mixed traffic overhead in CPU time", "x", None,
+                                      "process CPU time of both runs (libsumo in-process; planning included)"),
     "fleet_overhead_10pct_1000": ("mixed traffic overhead, 10% egos", "x", ("<=", 1.3),
                                   "loop wall time, 1000 background vehicles over 1000 s (--quick: 300 over 300 s), 10% "
                                   "MPC egos, over the same steps all SUMO-driven"),
@@ -247,7 +251,10 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
                                   for a, b in zip(flt["fleet_step"]["100"], flt["fleet_step"]["1"])],
         "fleet_batch_ratio_100_same_traffic": [a["us_per_ego_step"] / b["us_per_ego_step"] for a, b in
                                                zip(flt["fleet_step"]["100"], flt["fleet_step"]["1_among_100"])],
+        "fleet_batch_ratio_100_cpu": [a["cpu_us_per_ego_step"] / b["cpu_us_per_ego_step"]
+                                      for a, b in zip(flt["fleet_step"]["100"], flt["fleet_step"]["1"])],
         "fleet_overhead_10pct_1000": [r["ratio"] for r in flt["overhead"]],
+        "fleet_overhead_10pct_1000_cpu": [r["cpu_ratio"] for r in flt["overhead"]],
         "sweep_runs_per_min_1w": [swp["runs_per_min_1_worker"]],
         "sweep_runs_per_min_2w": [swp["runs_per_min_2_workers"]],
         "sweep_speedup_2w": [swp["speedup_2_workers"]],

@@ -35,7 +35,6 @@ from sumo_crossroads.sim import EgoFleet, attach_ego, simulation
 from sumo_crossroads.sim.scenario import RunConfig, run_scenario
 
 EGO_COUNTS = (1, 10, 100)
-CLOCK = time.perf_counter
 SUMO_ARGS = ("--step-length", "0.05", "--no-step-log", "--lateral-resolution", "0.8", "--seed", "1")
 
 
@@ -82,22 +81,27 @@ def fleet_step_us(egos: int, steps: int = 400, seed: int = 1, batched: bool = Tr
         for _ in range(2):  # SUMO inserts them; then their first step copies their reference tables into the batch
             sim.simulationStep()
             fleet.step()
-        sumo_s = fleet_s = 0.0
+        sumo_s = fleet_s = fleet_cpu_s = 0.0
         stepped = 0
+        wall, cpu = time.perf_counter, time.thread_time
         for _ in range(steps):
-            t0 = CLOCK()
+            t0 = wall()
             sim.simulationStep()
-            t1 = CLOCK()
+            t1 = wall()
             n = sum(1 for e in fleet.active if e.departed)
+            c1 = cpu()
             fleet.step()
-            t2 = CLOCK()
+            c2 = cpu()
+            t2 = wall()
             sumo_s += t1 - t0
             fleet_s += t2 - t1
+            fleet_cpu_s += c2 - c1
             stepped += n
         departed = sum(1 for e in fleet.egos if e.departed)
         in_sumo = len(sim.vehicle.getIDList())
     return {"egos": len(fleet), "vehicles": placed, "departed": departed, "in_sumo_at_end": in_sumo,
-            "us_per_ego_step": 1e6 * fleet_s / max(stepped, 1), "mean_egos_stepped": stepped / steps,
+            "us_per_ego_step": 1e6 * fleet_s / max(stepped, 1), "cpu_us_per_ego_step": 1e6 * fleet_cpu_s / max(stepped, 1),
+            "mean_egos_stepped": stepped / steps,
             "sumo_step_us": 1e6 * sumo_s / steps, "fleet_step_us": 1e6 * fleet_s / steps}
 
 
@@ -108,12 +112,17 @@ def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 100
     bench_sim)."""
     config = RunConfig(out_dir=str(tmp / "mixed"), traffic=vehicles, traffic_duration_s=duration_s, seed=seed,
                        figures=False, ego_share=share)
+    c0 = time.process_time()
     result = run_scenario(config, progress=False)
+    mixed_cpu_s = time.process_time() - c0  # this process: planning, SUMO (libsumo) and the loop
     mixed = result.metrics
     steps = mixed["steps"]
+    c0 = time.process_time()
     plain_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain", steps)
+    plain_cpu_s = time.process_time() - c0
     return {"mixed_loop_s": mixed["wall_time_loop_s"], "plain_loop_s": plain_s,
-            "ratio": mixed["wall_time_loop_s"] / plain_s, "steps": steps, "fleet": mixed["fleet"],
+            "ratio": mixed["wall_time_loop_s"] / plain_s, "cpu_ratio": mixed_cpu_s / plain_cpu_s,
+            "mixed_cpu_s": mixed_cpu_s, "plain_cpu_s": plain_cpu_s, "steps": steps, "fleet": mixed["fleet"],
             "mixed_wall_s": mixed["wall_time_s"], "collisions_total": mixed["collisions_total"]}
 
 
@@ -154,10 +163,12 @@ def main(argv=None) -> int:
     r = run(args.quick, log=lambda msg: print(f"[bench_fleet] {msg}", file=sys.stderr, flush=True))
     for n, samples in r["fleet_step"].items():
         us = [s["us_per_ego_step"] for s in samples]
-        print(f"{n:>12} egos: {statistics.median(us):.1f} us per ego per step ({min(us):.1f}-{max(us):.1f}), "
+        cpu = [s["cpu_us_per_ego_step"] for s in samples]
+        print(f"{n:>12} egos: {statistics.median(us):.1f} us per ego per step ({min(us):.1f}-{max(us):.1f}; CPU "
+              f"{statistics.median(cpu):.1f}, {min(cpu):.1f}-{max(cpu):.1f}), "
               f"{samples[0]['mean_egos_stepped']:.0f} stepped on average, SUMO step {samples[0]['sumo_step_us']:.0f} us")
     for p in r["overhead"]:
-        print(f"overhead ({r['overhead_vehicles']} vehicles, 10% egos): {p['ratio']:.3f} "
+        print(f"overhead ({r['overhead_vehicles']} vehicles, 10% egos): {p['ratio']:.3f} (CPU {p['cpu_ratio']:.3f}) "
               f"({p['mixed_loop_s']:.1f} s / {p['plain_loop_s']:.1f} s, {p['steps']} steps; "
               f"{p['fleet']['egos']} egos, {p['fleet']['arrived']} arrived)")
     return 0

@@ -18,6 +18,16 @@ _TWO_PI = 2.0 * math.pi
 # Jacobians' columns divided by v T (Eq. 14-15) and the steering bounds on u~ = phi - phi_ref
 TABLE_COLUMNS = ("x_ref", "y_ref", "theta_ref", "phi_ref", "jtheta_x", "jtheta_y", "jphi_x", "jphi_y",
                  "jphi_theta", "du_min", "du_max")
+_COLUMNS = tuple(range(len(TABLE_COLUMNS)))  # their indices, unpacked into named locals where the step reads them
+
+# The QP of one step (condensed, Eq. 16): the variables are the N steering deviations
+#     U = (u~(k), ..., u~(k+N-1)),  u~(j) = phi(j) - phi_ref(j)
+# (with the actuator model: the commanded steering's deviation from the feedforward u_ref(j));
+# the predicted errors X = (x~(k+1), ..., x~(k+N)), x~ = (e_x, e_y, e_theta), are
+# X = Abar x~(k) + Bbar U and do not appear as variables. Objective 1/2 U'HU + f'U with
+# H = 2 (Bbar' Qbar Bbar + Rbar), f = 2 Bbar' Qbar Abar x~(k), both divided by 2R; constraints
+# l <= C U <= u with C = I (|u~| <= du_max and the steering limit, the table's du_min / du_max),
+# stacked with the successive differences of the commands when steering_rate_limit_rad_s is set.
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 
 
@@ -267,6 +277,7 @@ class MpcController:
         """Upper triangle of H / (2R) (CSC order), f / (2R), l, u, phi_ref at j = 0..N-1 (lists),
         predicted at max(|v|, the prediction speed floor) with the sign of v (v < 0: reverse; the
         progress along the reference still grows)."""
+        X_REF, Y_REF, THETA_REF, PHI_REF, JT_X, JT_Y, JP_X, JP_Y, JP_T, DU_MIN, DU_MAX = _COLUMNS
         N, speed_T = self._N, max(abs(v), self._v_floor) * self._T
         vT = math.copysign(speed_T, v)
         p = min(s * self._inv_ds, self._max_pos) if s > 0.0 else 0.0  # Path.project may pass the end
@@ -276,8 +287,8 @@ class MpcController:
         w = p - i
         r, d = rows[i], drows[i]
         x, y, theta = state
-        ex, ey = x - (r[0] + w * d[0]), y - (r[1] + w * d[1])
-        et = math.remainder(theta - (r[2] + w * d[2]), _TWO_PI)
+        ex, ey = x - (r[X_REF] + w * d[X_REF]), y - (r[Y_REF] + w * d[Y_REF])
+        et = math.remainder(theta - (r[THETA_REF] + w * d[THETA_REF]), _TWO_PI)
         ax, ay, be, cxs, cys, lb, ub, phi_ref = [], [], [], [], [], [], [], []
         cx = cy = 0.0
         for j in range(N):
@@ -288,17 +299,17 @@ class MpcController:
                 i = int(p)
                 w = p - i
                 r, d = rows[i], drows[i]
-            b_t = vT * (r[8] + w * d[8])
-            cx += vT * (r[4] + w * d[4])  # Abar: products of A_j add up their third columns
-            cy += vT * (r[5] + w * d[5])
-            ax.append(vT * (r[6] + w * d[6]) - cx * b_t)  # Bbar[j, l] = B_l + (c_j - c_l) b_t,l, l <= j
-            ay.append(vT * (r[7] + w * d[7]) - cy * b_t)
+            b_t = vT * (r[JP_T] + w * d[JP_T])
+            cx += vT * (r[JT_X] + w * d[JT_X])  # Abar: products of A_j add up their third columns
+            cy += vT * (r[JT_Y] + w * d[JT_Y])
+            ax.append(vT * (r[JP_X] + w * d[JP_X]) - cx * b_t)  # Bbar[j, l] = B_l + (c_j - c_l) b_t,l, l <= j
+            ay.append(vT * (r[JP_Y] + w * d[JP_Y]) - cy * b_t)
             be.append(b_t)
             cxs.append(cx)
             cys.append(cy)
-            phi_ref.append(r[3] + w * d[3])
-            lb.append(r[9] + w * d[9])
-            ub.append(r[10] + w * d[10])
+            phi_ref.append(r[PHI_REF] + w * d[PHI_REF])
+            lb.append(r[DU_MIN] + w * d[DU_MIN])
+            ub.append(r[DU_MAX] + w * d[DU_MAX])
         wx, wy, W0x, W0y, W0t = self._wx, self._wy, self._W0x, self._W0y, self._W0t
         Px, Py, Q, f = [0.0] * N, [0.0] * N, [0.0] * N, [0.0] * N
         s1x = s2x = s1y = s2y = 0.0
@@ -346,6 +357,7 @@ class MpcController:
         Returns u_ref where `_build` returns phi_ref. The reference is read on floats as in
         `_build`; M = [Bbar | Abar x~(k)] is built with numpy from the structure of A_j, and
         M' Qbar M holds H and f."""
+        X_REF, Y_REF, THETA_REF, PHI_REF, JT_X, JT_Y, JP_X, JP_Y, JP_T, DU_MIN, DU_MAX = _COLUMNS
         N, speed_T = self._N, max(abs(v), self._v_floor) * self._T
         vT = math.copysign(speed_T, v)
         p = min(s * self._inv_ds, self._max_pos) if s > 0.0 else 0.0  # Path.project may pass the end
@@ -359,10 +371,10 @@ class MpcController:
             i = int(q)
             w = q - i
             r, d = rows[i], drows[i]
-            phi_ref.append(r[3] + w * d[3])
+            phi_ref.append(r[PHI_REF] + w * d[PHI_REF])
             if j == 0:
-                ex, ey = x - (r[0] + w * d[0]), y - (r[1] + w * d[1])
-                et = math.remainder(theta - (r[2] + w * d[2]), _TWO_PI)
+                ex, ey = x - (r[X_REF] + w * d[X_REF]), y - (r[Y_REF] + w * d[Y_REF])
+                et = math.remainder(theta - (r[THETA_REF] + w * d[THETA_REF]), _TWO_PI)
             else:
                 lead = (phi_ref[j] - phi_ref[j - 1]) * inv_a
                 u_ref.append(phi_ref[j - 1] + lead)
@@ -370,13 +382,13 @@ class MpcController:
                 ub.append(ub_j - lead)
             if j == N:
                 break
-            lb_j, ub_j = r[9] + w * d[9], r[10] + w * d[10]
-            b_t = vT * (r[8] + w * d[8])
-            cx += vT * (r[4] + w * d[4])  # c_j: sums of the third columns of A_0..A_j (Eq. 14)
-            cy += vT * (r[5] + w * d[5])
+            lb_j, ub_j = r[DU_MIN] + w * d[DU_MIN], r[DU_MAX] + w * d[DU_MAX]
+            b_t = vT * (r[JP_T] + w * d[JP_T])
+            cx += vT * (r[JT_X] + w * d[JT_X])  # c_j: sums of the third columns of A_0..A_j (Eq. 14)
+            cy += vT * (r[JT_Y] + w * d[JT_Y])
             # Bbar3[j, l] = B_l + (c_j - c_l) b_t,l (l <= j) for the wheels' angle as the input;
             # the free response of the 3 states is x~(k) + c_j etheta
-            cols.append((vT * (r[6] + w * d[6]) - cx * b_t, vT * (r[7] + w * d[7]) - cy * b_t, 0.0,
+            cols.append((vT * (r[JP_X] + w * d[JP_X]) - cx * b_t, vT * (r[JP_Y] + w * d[JP_Y]) - cy * b_t, 0.0,
                          cx, cy, 1.0, b_t, ex + cx * et, ey + cy * et, et))
         phi0 = phi_actual if phi_actual is not None else self.phi_prev if self.phi_prev is not None else phi_ref[0]
         dphi0 = phi0 - phi_ref[0]
