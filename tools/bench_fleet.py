@@ -129,10 +129,10 @@ def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 100
 def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -> dict:
     """Raw samples (one per repeat) of the figures: the per-ego cost with 1, 10 and 100 egos
     alone on the map, and of 1 ego among 99 SUMO-driven vehicles at the same places; the
-    overhead pairs. --quick: fewer steps and repeats, one overhead pair with 300 vehicles over
-    300 s (the full: 1000 over 1000 s, two pairs)."""
-    repeats = repeats if repeats is not None else (2 if quick else 3)
-    steps = 150 if quick else 400
+    overhead pairs. --quick: one run of 100 steps each, one overhead pair with 100 vehicles over
+    60 s (the full: three runs of 400 steps, two pairs with 1000 vehicles over 1000 s)."""
+    repeats = repeats if repeats is not None else (1 if quick else 3)
+    steps = 100 if quick else 400
     fleet_step_us(10, 20)  # warm-up
     per_ego = {}
     for n, vehicles in ((1, 1), (10, 10), (100, 100), (1, 100)):
@@ -142,7 +142,7 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
             log(f"fleet, {n} egos among {vehicles} vehicles, run {k + 1}/{repeats}")
             per_ego[key].append(fleet_step_us(n, steps, vehicles=vehicles))
     pairs = []
-    vehicles, duration = (300, 300.0) if quick else (1000, 1000.0)
+    vehicles, duration = (100, 60.0) if quick else (1000, 1000.0)
     with tempfile.TemporaryDirectory(prefix="bench-fleet-") as tmp:
         for k in range(1 if quick else 2):
             log(f"fleet overhead, {vehicles} vehicles, run {k + 1}")
@@ -153,7 +153,7 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer steps, one overhead pair at 300 vehicles")
+    parser.add_argument("--quick", action="store_true", help="one run of 100 steps each, one overhead pair at 100 vehicles over 60 s")
     parser.add_argument("--egos", type=int, default=None, help="only the per-ego cost at this many egos")
     parser.add_argument("--unbatched", action="store_true", help="with --egos: every driver alone")
     args = parser.parse_args(argv)
