@@ -169,8 +169,8 @@ class EgoFleet:
 
 # getters whose answers the egos' safety layers share within a step (SUMO's state does not change
 # between two simulation steps: the egos' placements take effect in the next one)
-_VEHICLE_GETTERS = ("getSpeed", "getLanePosition", "getLength", "getDecel", "getMinGap", "getLaneID", "getLateralLanePosition",
-                    "getWidth")
+_VEHICLE_GETTERS = ("getSpeed", "getLanePosition", "getLength", "getDecel", "getMinGap", "getLaneID",
+                    "getLateralLanePosition", "getWidth")
 _LANE_GETTERS = ("getLastStepVehicleIDs", "getLastStepVehicleNumber", "getLinks", "getLength", "getWidth")
 _SIMULATION_GETTERS = ("getDepartedIDList", "getArrivedIDList")
 _MISSING = object()
