@@ -129,3 +129,27 @@ def test_bad_ego_share_is_one_error_line(value, tmp_path, capsys):
     assert _exit_code(["run", "r11", "r15", "--ego-share", value, "--out", str(tmp_path / "x")]) == 2
     assert "--ego-share" in _one_error_line(capsys)
     assert not (tmp_path / "x").exists()
+
+
+def test_a_vehicle_whose_route_cannot_be_planned_is_left_to_sumo_and_counted(tmp_path):
+    """The share's choice is seeded; a vehicle the planner refuses stays in SUMO's demand."""
+    from pathlib import Path
+
+    from sumo_crossroads.network import load_network
+    from sumo_crossroads.sim.demand import DemandVehicle
+    from sumo_crossroads.sim.mixed import choose, plan_fleet
+    from sumo_crossroads.sim.scenario import RunConfig, _plan_ego
+
+    routes = tmp_path / "d.rou.xml"
+    routes.write_text('<routes>\n' + "".join(
+        f'  <vehicle id="v{k}" depart="{k}"><route edges="r11 r32 r5 r10 r15"/></vehicle>\n' for k in range(10))
+        + '  <flow id="f" begin="0" end="10" number="3" from="r11" to="r15"/>\n</routes>\n')
+    picked = choose([routes], 0.3, seed=5)
+    assert len(picked) == 3 and picked == choose([routes], 0.3, seed=5)  # seeded; the flow is not a candidate
+    assert [d.depart_s for d in picked] == sorted(d.depart_s for d in picked)
+    network, config = load_network(fig1_net_path()), RunConfig()
+    bad = DemandVehicle("nowhere", ("r11", "no_such_edge"), 3.0, True, Path(routes))
+    fleet_plan = plan_fleet([*picked, bad], lambda d: _plan_ego(config, network, d, depart_pos=None))
+    assert [d.veh_id for d, _p in fleet_plan.planned] == [d.veh_id for d in picked]
+    assert list(fleet_plan.unplanned) == ["nowhere"] and "no_such_edge" in fleet_plan.unplanned["nowhere"]
+    assert fleet_plan.chosen == 4
