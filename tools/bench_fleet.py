@@ -130,7 +130,7 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
     """Raw samples (one per repeat) of the figures: the per-ego cost with 1, 10 and 100 egos
     alone on the map, and of 1 ego among 99 SUMO-driven vehicles at the same places; the
     overhead pairs. --quick: one run of 100 steps each, one overhead pair with 100 vehicles over
-    60 s (the full: three runs of 400 steps, two pairs with 1000 vehicles over 1000 s)."""
+    60 s (the full: three runs of 400 steps, one pair with 1000 vehicles over 1000 s)."""
     repeats = repeats if repeats is not None else (1 if quick else 3)
     steps = 100 if quick else 400
     fleet_step_us(10, 20)  # warm-up
@@ -144,7 +144,7 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
     pairs = []
     vehicles, duration = (100, 60.0) if quick else (1000, 1000.0)
     with tempfile.TemporaryDirectory(prefix="bench-fleet-") as tmp:
-        for k in range(1 if quick else 2):
+        for k in range(1):  # one pair: the full one takes minutes (about 26,000 steps)
             log(f"fleet overhead, {vehicles} vehicles, run {k + 1}")
             pairs.append(overhead_10pct_1000(Path(tmp) / str(k), vehicles, duration))
     return {"fleet_step": per_ego, "overhead": pairs, "overhead_vehicles": vehicles, "overhead_duration_s": duration,
