@@ -223,13 +223,14 @@ class LongitudinalSafety:
                 back = front - vehicle.getLength(other)
                 v_other = vehicle.getSpeed(other)
                 if front <= ego_front - self.length_m:  # behind
-                    # SUMO's secure gap is net of the follower's minGap (SUMO counts a gap below it a collision)
-                    secure = vehicle.getSecureGap(other, v_other, v, p.decel_mps2, ego) + vehicle.getMinGap(other)
-                    if ego_front - self.length_m - front < secure + _LANE_CHANGE_MARGIN_M:
+                    # SUMO's secure gap is net of the follower's minGap, and SUMO counts a gap below the
+                    # minGap as a collision: the minGap instead of the margin where it is larger
+                    secure = vehicle.getSecureGap(other, v_other, v, p.decel_mps2, ego)
+                    if ego_front - self.length_m - front < secure + max(vehicle.getMinGap(other), _LANE_CHANGE_MARGIN_M):
                         return other
                 elif back >= ego_front:  # ahead
-                    secure = vehicle.getSecureGap(ego, v, v_other, vehicle.getDecel(other), other) + p.min_gap_m
-                    if back - ego_front < secure + _LANE_CHANGE_MARGIN_M:
+                    secure = vehicle.getSecureGap(ego, v, v_other, vehicle.getDecel(other), other)
+                    if back - ego_front < secure + max(p.min_gap_m, _LANE_CHANGE_MARGIN_M):
                         return other
                 else:
                     return other  # beside
