@@ -8,7 +8,8 @@
   100" is one ego at the first of the same 100 places, the other 99 vehicles SUMO-driven on the
   same routes (the single ego in the traffic the 100 egos drive in).
 - fleet_overhead_10pct_1000: loop wall time of a `run_scenario` run with 1000 background
-  vehicles (over 1000 s), 10% of them MPC egos (`ego_share` 0.1), over the same number of steps
+  vehicles (over 500 s, on bench.py's 8 x 8 grid: Fig. 1 holds about 900), 10% of them MPC
+  egos (`ego_share` 0.1), over the same number of steps
   with SUMO driving every vehicle (the same command line and background file, the main ego a
   SUMO vehicle on its plan, as bench_sim's baseline); SUMO's start-up excluded, the egos'
   set-up (driver, lane track, speed profile at their depart time) included.
@@ -35,6 +36,7 @@ from sumo_crossroads.sim import EgoFleet, attach_ego, simulation
 from sumo_crossroads.sim.scenario import RunConfig, run_scenario
 
 EGO_COUNTS = (1, 10, 100)
+OVERHEAD_GRID = 8
 SUMO_ARGS = ("--step-length", "0.05", "--no-step-log", "--lateral-resolution", "0.8", "--seed", "1")
 
 
@@ -105,13 +107,33 @@ def fleet_step_us(egos: int, steps: int = 400, seed: int = 1, batched: bool = Tr
             "sumo_step_us": 1e6 * sumo_s / steps, "fleet_step_us": 1e6 * fleet_s / steps}
 
 
-def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 1000.0, share: float = 0.1,
+def overhead_network(size: int = OVERHEAD_GRID) -> tuple[Path, str, str]:
+    """The overhead run's network (Fig. 1 holds about 900 vehicles: the cached size x size grid of
+    bench.py) and the main ego's origin and destination on it (the first pair of roads, 3 apart in
+    sorted order, that plans)."""
+    from bench import cached_grid
+    from sumo_crossroads.planning import plan
+
+    net_file, _built = cached_grid(size)
+    network = load_network(net_file)
+    roads = sorted(network.roads)
+    for a, b in zip(roads, roads[3 * size:]):
+        try:
+            plan(network, a, b)
+        except CrossroadsError:
+            continue
+        return net_file, a, b
+    raise CrossroadsError(f"no plannable route on {net_file}")
+
+
+def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, share: float = 0.1,
                         seed: int = 1) -> dict:
     """Loop wall time of the mixed run over the same steps with SUMO driving every vehicle (the
     same command line and background file; the main ego a SUMO vehicle on its plan, as in
-    bench_sim)."""
-    config = RunConfig(out_dir=str(tmp / "mixed"), traffic=vehicles, traffic_duration_s=duration_s, seed=seed,
-                       figures=False, ego_share=share)
+    bench_sim), on the 8 x 8 grid of bench.py (two-lane roads; it holds about 3,200 vehicles)."""
+    net_file, origin, destination = overhead_network()
+    config = RunConfig(out_dir=str(tmp / "mixed"), net=str(net_file), origin=origin, destination=destination,
+                       traffic=vehicles, traffic_duration_s=duration_s, seed=seed, figures=False, ego_share=share)
     c0 = time.process_time()
     result = run_scenario(config, progress=False)
     mixed_cpu_s = time.process_time() - c0  # this process: planning, SUMO (libsumo) and the loop
@@ -130,7 +152,7 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
     """Raw samples (one per repeat) of the figures: the per-ego cost with 1, 10 and 100 egos
     alone on the map, and of 1 ego among 99 SUMO-driven vehicles at the same places; the
     overhead pairs. --quick: one run of 100 steps each, one overhead pair with 100 vehicles over
-    60 s (the full: three runs of 400 steps, one pair with 1000 vehicles over 1000 s)."""
+    60 s (the full: three runs of 400 steps, one pair with 1000 vehicles over 500 s)."""
     repeats = repeats if repeats is not None else (1 if quick else 3)
     steps = 100 if quick else 400
     fleet_step_us(10, 20)  # warm-up
@@ -142,9 +164,9 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
             log(f"fleet, {n} egos among {vehicles} vehicles, run {k + 1}/{repeats}")
             per_ego[key].append(fleet_step_us(n, steps, vehicles=vehicles))
     pairs = []
-    vehicles, duration = (100, 60.0) if quick else (1000, 1000.0)
+    vehicles, duration = (100, 60.0) if quick else (1000, 500.0)
     with tempfile.TemporaryDirectory(prefix="bench-fleet-") as tmp:
-        for k in range(1):  # one pair: the full one takes minutes (about 26,000 steps)
+        for k in range(1):  # one pair: the full one takes minutes (about 16,000 steps)
             log(f"fleet overhead, {vehicles} vehicles, run {k + 1}")
             pairs.append(overhead_10pct_1000(Path(tmp) / str(k), vehicles, duration))
     return {"fleet_step": per_ego, "overhead": pairs, "overhead_vehicles": vehicles, "overhead_duration_s": duration,
