@@ -84,8 +84,8 @@ ROWS = {
     "fleet_overhead_10pct_1000_cpu": ("mixed traffic overhead in CPU time", "x", None,
                                       "process CPU time of both runs (libsumo in-process; planning included)"),
     "fleet_overhead_10pct_1000": ("mixed traffic overhead, 10% egos", "x", ("<=", 1.3),
-                                  "loop wall time, 1000 background vehicles over 500 s on an 8x8 grid (--quick: 100 over 60 s), 10% "
-                                  "MPC egos, over the same steps all SUMO-driven"),
+                                  "loop wall time, 1000 background vehicles over 500 s on an 8x8 grid (--quick: 100 "
+                                  "over 60 s), 10% MPC egos, over the same steps all SUMO-driven"),
     "sweep_runs_per_min_1w": ("sweep throughput, 1 worker", "runs/min", None,
                               "tools/bench_sweep.py: 12 Fig. 1 runs at 3 m/s, 0-50 background vehicles (--quick: 4, 0-20)"),
     "sweep_runs_per_min_2w": ("sweep throughput, 2 workers", "runs/min", None, "the same sweep"),
