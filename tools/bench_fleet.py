@@ -163,12 +163,15 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
         for k in range(repeats):
             log(f"fleet, {n} egos among {vehicles} vehicles, run {k + 1}/{repeats}")
             per_ego[key].append(fleet_step_us(n, steps, vehicles=vehicles))
+            log(f"  {per_ego[key][-1]['us_per_ego_step']:.1f} us per ego per step "
+                f"(CPU {per_ego[key][-1]['cpu_us_per_ego_step']:.1f} us)")
     pairs = []
     vehicles, duration = (100, 60.0) if quick else (1000, 500.0)
     with tempfile.TemporaryDirectory(prefix="bench-fleet-") as tmp:
         for k in range(1):  # one pair: the full one takes minutes (about 16,000 steps)
             log(f"fleet overhead, {vehicles} vehicles, run {k + 1}")
             pairs.append(overhead_10pct_1000(Path(tmp) / str(k), vehicles, duration))
+            log(f"  ratio {pairs[-1]['ratio']:.3f} (CPU {pairs[-1]['cpu_ratio']:.3f})")
     return {"fleet_step": per_ego, "overhead": pairs, "overhead_vehicles": vehicles, "overhead_duration_s": duration,
             "steps": steps}
 
