@@ -180,10 +180,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one run of 100 steps each, one overhead pair at 100 vehicles over 60 s")
     parser.add_argument("--egos", type=int, default=None, help="only the per-ego cost at this many egos")
+    parser.add_argument("--vehicles", type=int, default=None,
+                        help="with --egos: this many vehicles at the places, the ones beyond the egos SUMO-driven")
     parser.add_argument("--unbatched", action="store_true", help="with --egos: every driver alone")
     args = parser.parse_args(argv)
     if args.egos is not None:
-        print(fleet_step_us(args.egos, batched=not args.unbatched))
+        print(fleet_step_us(args.egos, batched=not args.unbatched, vehicles=args.vehicles))
         return 0
     r = run(args.quick, log=lambda msg: print(f"[bench_fleet] {msg}", file=sys.stderr, flush=True))
     for n, samples in r["fleet_step"].items():
