@@ -7,6 +7,7 @@ collisions.xml, the background route file and the figures). The `run` and `demo`
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -569,7 +570,7 @@ class DriveOutcome:
     interrupted: bool = False
     error: CrossroadsError | None = None
     interrupt: KeyboardInterrupt | None = None  # re-raised by run_scenario (its signal sets the exit status)
-    fleet: EgoFleet | None = None  # with ego_share > 0: every ego, the main one first
+    fleet: EgoFleet | None = None  # with ego_share > 0: every ego, the main one included
 
 
 def run_speed_profile(config: RunConfig, p: Plan, network: RoadNetwork, track: LaneTrack) -> SpeedProfile:
@@ -797,7 +798,7 @@ def _share_fleet(run: StartedRun, sim) -> EgoFleet:
     config, network = run.config, run.network
     for d, p in run.fleet_plan.planned:
         fleet.add_at(d.depart_s, d.veh_id,
-                     lambda d=d, p=p: make_ego(sim, d, p, network, config, lambda p_, n_, t_: run_speed_profile(config, p_, n_, t_)))
+                     lambda d=d, p=p: make_ego(sim, d, p, network, config, functools.partial(run_speed_profile, config)))
     return fleet
 
 
