@@ -225,11 +225,31 @@ def test_reference_is_indexed_by_progress(turn_path):
     x, y, psi, kappa = turn_path.evaluate(s)
     rx, ry, th, phi, k, ps = ref.at(s)
     assert np.max(np.hypot(rx - x, ry - y)) < 1e-4
-    np.testing.assert_allclose(phi, np.arcsin(k * VEHICLE.wheelbase_m / 2), atol=1e-5)  # interpolated
     np.testing.assert_allclose(th, ps - phi, atol=1e-12)  # theta_ref = psi - phi_ref under Eq. 8
     ctl = MpcController(ref, VEHICLE, MpcParams(min_speed_mps=0.0, prediction_speed_floor_mps=0.0), "paper")
     qp = ctl.qp((x[500], y[500], th[500]), s[500], 1e-9)
     assert np.ptp(qp.phi_ref) < 1e-9
+
+
+@pytest.mark.parametrize("gear", [1, -1])
+@pytest.mark.parametrize("name", MODELS)
+def test_reference_is_a_trajectory_of_the_model(turn_path, name, gear):
+    """theta_ref' = gear curvature(phi_ref) along s (the model's own heading rate), the guiding
+    point's direction of motion theta_ref + slip(phi_ref) is the path's tangent, and on the arc
+    phi_ref settles to the model's steering for the curvature (forward a lag behind it,
+    reversing a lead ahead of it)."""
+    model = vehicle_model(name)
+    ref = Reference.from_path(turn_path, model, 0.05, gear)
+    rate = np.gradient(ref.theta_ref, ref.s)
+    np.testing.assert_allclose(rate[1:-1], gear * model.curvature(ref.phi_ref)[1:-1], atol=2e-3)
+    np.testing.assert_allclose(ref.theta_ref + model.slip(ref.phi_ref), ref.psi, atol=1e-12)
+    steady = model.steering(gear * ref.kappa)
+    on_arc = np.abs(np.gradient(ref.kappa, ref.s)) < 1e-9
+    far = np.array([np.min(np.abs(ref.s[i] - ref.s[~on_arc])) > 8.0 if (~on_arc).any() else True
+                    for i in range(ref.s.size)])
+    assert far.any()
+    np.testing.assert_allclose(ref.phi_ref[on_arc & far], steady[on_arc & far], atol=1e-3)
+    assert np.all(np.abs(ref.phi_ref) <= np.max(np.abs(steady)) + 1e-9)
 
 
 @pytest.mark.parametrize("name", MODELS)

@@ -14,7 +14,9 @@ class Reference:
     """A dense uniform sampling of the path (built once) with the chosen model's reference.
 
     Arrays over s = 0, ds, ..., length: path pose (x, y, psi unwrapped), kappa, and the reference
-    state theta_ref = psi - slip(phi_ref) with phi_ref from the model's own curvature relation.
+    state theta_ref = psi - slip(phi_ref) with phi_ref the model's steering under which the
+    guiding point follows the path exactly (`path_steering`: under Eq. 8 a lag behind the
+    curvature forward, a lead reversing), so that the reference is a trajectory of the model.
     Lookups interpolate linearly and clamp s to [0, length].
     """
 
@@ -37,7 +39,7 @@ class Reference:
         """From a path sampled at uniformly spaced s starting at 0 (psi may wrap; it is unwrapped).
         psi is the vehicle's heading and kappa = d psi / ds along the driven arc length; `gear` -1
         for a piece driven in reverse, where the model's steering for kappa is that of -kappa
-        (theta' = kappa |v| with v < 0)."""
+        (theta' = kappa |v| with v < 0); phi_ref from the model's `path_steering`."""
         if gear not in (1, -1):
             raise ValueError(f"gear must be +1 or -1, got {gear!r}")
         s = np.asarray(s, dtype=float)
@@ -48,10 +50,11 @@ class Reference:
             raise ControlError("reference samples must be uniformly spaced in s")
         kappa = np.asarray(kappa, dtype=float)
         with np.errstate(invalid="ignore"):
-            phi_ref = np.asarray(model.steering(gear * kappa), dtype=float)
-        if not np.all(np.isfinite(phi_ref)):
+            steady = np.asarray(model.steering(gear * kappa), dtype=float)
+        if not np.all(np.isfinite(steady)):
             raise ControlError(f"the path's curvature (max |kappa| {np.max(np.abs(kappa)):.4g}) has no "
                                f"steering angle in the {model.name} model")
+        phi_ref = np.asarray(model.path_steering(kappa, ds, gear), dtype=float)
         psi = np.unwrap(np.asarray(psi, dtype=float))
         return cls(model.name, float(ds), s, np.asarray(x, dtype=float), np.asarray(y, dtype=float),
                    psi, kappa, phi_ref, psi - model.slip(phi_ref))

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import lfilter, lfiltic
 
 from ..errors import ControlError
 
@@ -85,6 +86,28 @@ class PaperModel:
         """Angle from the heading theta to the guiding point's direction of motion."""
         return phi
 
+    def path_steering(self, kappa, ds: float, gear: int = 1):
+        """The steering along a path sampled every ds m (curvature kappa along the driven arc
+        length) under which the guiding point follows it exactly: with the direction of motion
+        theta + phi (plus pi reversing) along the path's tangent, d(phi)/ds = kappa - gear 2 sin(phi) / D.
+        That is a lag behind asin(gear kappa D / 2) over D / 2 m driving forward (integrated from
+        the steady steering at the start) and a lead reversing (the same equation is unstable
+        forward in s; integrated backward from the steady steering at the end). Trapezoidal steps
+        of the linear part, the small rest sin(phi) - phi iterated."""
+        kappa = np.asarray(kappa, dtype=float)
+        a = 2.0 / self.wheelbase_m
+        k = kappa if gear > 0 else kappa[::-1]  # reversing: s backward and phi -> -phi
+        phi = np.arcsin(np.clip(k / a, -1.0, 1.0))
+        h = 0.5 * a * ds
+        b, c = np.array([0.5 * ds, 0.5 * ds]) / (1.0 + h), np.array([1.0, -(1.0 - h) / (1.0 + h)])
+        for _ in range(3):  # d(phi)/ds + a phi = k - a (sin(phi) - phi)
+            f = k - a * (np.sin(phi) - phi)
+            phi0 = float(np.arcsin(np.clip(k[0] / a, -1.0, 1.0)))
+            zi = lfiltic(b, c, [phi0], [f[0]])
+            phi = lfilter(b, c, f, zi=zi)[0]
+            phi[0] = phi0
+        return phi if gear > 0 else -phi[::-1]
+
     def jac_theta(self, theta, phi):
         a = theta + phi
         return -np.sin(a), np.cos(a)  # Eq. 14 column 3, divided by v T
@@ -116,6 +139,11 @@ class BicycleModel:
 
     def slip(self, phi):
         return np.zeros_like(np.asarray(phi, dtype=float))
+
+    def path_steering(self, kappa, ds: float, gear: int = 1):
+        """The steering along a path sampled every ds m that follows it exactly: Eq. 11 of
+        gear * kappa (theta' = kappa |v| with v < 0 reversing)."""
+        return self.steering(gear * np.asarray(kappa, dtype=float))
 
     def jac_theta(self, theta, phi):
         return -np.sin(theta), np.cos(theta)
