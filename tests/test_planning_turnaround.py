@@ -125,3 +125,24 @@ def test_plan_json_has_gears(dead_ends, tmp_path, capsys):
 def test_turnaround_refused_with_numbers_when_nothing_fits(dead_ends):
     with pytest.raises(PlanningError, match=r"junction J1: turnaround from road in to road out does not fit: .*m"):
         plan(dead_ends[1], "in", "out", PlannerParams(kappa_max=0.08))
+
+
+def test_turnaround_across_a_median_is_a_multi_point_turn_in_the_junction():
+    """SUMO's fokr_bs demo: the divided roads end at the map's edge, a median between the two
+    directions (lane centre lines 4.4 m apart, a U-turn needs 10.7 m); the turnaround is a
+    three-point turn that crosses the median beyond the lanes' ends, where the connection's
+    internal lane runs, and stays on the lanes and in the junction everywhere else."""
+    from sumo_crossroads.network import sumo_example_networks
+
+    net = load_network(sumo_example_networks() / "fokr_bs_demo" / "fokr_bs.net.xml.gz")
+    p = plan(net, "1.16", "-1")
+    (m,) = _maneuver(p, "multi_point_turn")
+    assert m.junction == "4.begin" and (m.from_road, m.to_road) == ("4", "-4")
+    check_plan(net, p, heading_tol=0.05, on_lane_tol=0.05)
+    assert isinstance(p.path, GearedPath) and p.path.gears.count(-1) == 1
+    lane_end = np.asarray(net.edge("4").getLanes()[-1].getShape(), float)[-1, :2]
+    _, x, y, _, _ = p.path.sample(0.1)
+    u = np.asarray(net.edge("4").getLanes()[-1].getShape(), float)[-1, :2] - \
+        np.asarray(net.edge("4").getLanes()[-1].getShape(), float)[-2, :2]
+    along = (np.c_[x, y] - lane_end) @ (u / np.hypot(*u))
+    assert along.max() > 0.0  # it reaches beyond the lane's end, into the junction

@@ -157,6 +157,42 @@ def three_point_turn(pose: Pose, lateral: float, eps: float, band: tuple[float, 
         raise GeometryError(
             f"three-point turn does not fit between {lo:.2f} m and {hi:.2f} m of the start line "
             f"(target line at {w:.2f} m) with kappa_max = {kappa_max:g} 1/m and max_sharpness = {max_sharpness:g} 1/m^2")
+    return _build_three_point(pose, sign, prm, settle, e, kappa_max, max_sharpness)
+
+
+def three_point_turn_options(lateral: float, eps: float, band: tuple[float, float], kappa_max: float,
+                             max_sharpness: float, settle_m: tuple[float, ...] = (0.0, SETTLE_M[1])):
+    """The parameters of the three-point turns (as three_point_turn, onto the line `lateral` m to
+    the left within `band`) that fit, the most compact along the start heading first: the first
+    turn's deflection from pi/2 down, its xc at the least the bounds allow, the lines before the
+    cusps shortest first. Each item is an opaque option for `three_point_turn_from`."""
+    sign = 1.0 if lateral >= 0 else -1.0
+    w, e = abs(lateral), sign * eps
+    lo, hi = (band[0], band[1]) if sign > 0 else (-band[1], -band[0])
+    if not lo < 0.0 < hi or not lo < w < hi:
+        return
+    for d in np.linspace(0.5 * math.pi - 0.04, 0.12, _GRID):
+        d = float(d)
+        d2, d3 = math.pi - 2.0 * d, d + e
+        if not (0.0 < d3 < math.pi and d2 > 0.0):
+            continue
+        m1 = max(_xc_min(d / 2, kappa_max, max_sharpness), _xc_min(d3 / 2, kappa_max, max_sharpness))
+        m2 = _xc_min(d2 / 2, kappa_max, max_sharpness)
+        a, b = 2.0 * math.sin(d / 2), 2.0 * math.sin((d - e) / 2)
+        xc1 = max(m1, (2.0 * m2 + w) / (a + b)) * _MARGIN
+        for settle in settle_m:
+            if xc1 * a + settle * math.sin(d) > hi or w - xc1 * b < lo:
+                continue
+            yield (sign, _ThreePoint(d, xc1, 0.5 * (xc1 * (a + b) - w), 0.0), settle, e)
+
+
+def three_point_turn_from(pose: Pose, option, kappa_max: float, max_sharpness: float) -> GearedPath:
+    """The three-point turn from `pose` of an option of `three_point_turn_options`."""
+    sign, prm, settle, e = option
+    return _build_three_point(pose, sign, prm, settle, e, kappa_max, max_sharpness)
+
+
+def _build_three_point(pose, sign, prm: _ThreePoint, settle, e, kappa_max, max_sharpness) -> GearedPath:
     d = prm.d
     start = Pose(0.0, 0.0, 0.0)
     p1 = _with_line(turn(start, d, prm.xc1, kappa_max, max_sharpness), settle)
@@ -188,4 +224,4 @@ def _with_line(path: Path, line: float) -> Path:
     return Path(path.start_pose, list(path.primitives) + [Line(line)]) if line > 0.0 else path
 
 
-__all__ = ["three_point_turn", "u_turn", "u_turn_width"]
+__all__ = ["three_point_turn", "three_point_turn_from", "three_point_turn_options", "u_turn", "u_turn_width"]

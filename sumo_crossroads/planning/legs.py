@@ -25,7 +25,7 @@ from ..geometry.gears import GearedPath
 from ..geometry.turnaround import u_turn_width
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
-from .turnaround import Turnaround, band, plan_turnaround
+from .turnaround import Turnaround, band, plan_median_turnaround, plan_turnaround
 
 _DEDUP_M = 0.05  # points of a lane shape closer than this are one point
 _SIMPLIFY_M = 0.02  # Douglas-Peucker tolerance (SUMO writes coordinates to 0.01 m)
@@ -304,8 +304,8 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams,
         legs.append(c)
         add_joint(c, b, c.point(c.raw_end, 0), "s_curve", None, junction)
 
-    def turn_around(a: Leg, b: Leg, junction: str) -> None:
-        shape = plan_turnaround(network, a, b, junction, a.road, b.road, params)
+    def turn_around(a: Leg, b: Leg, junction: str, shape=None) -> None:
+        shape = shape or plan_turnaround(network, a, b, junction, a.road, b.road, params)
         a.t1, b.t0 = a.raw_end, b.raw_start
         joints.append(Joint(shape.kind, _wrap(b.angle - a.angle), None, junction, shape.back, shape.back,
                             shape.ahead, shape))
@@ -320,7 +320,16 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams,
                             jl.direction == "t" and band(network, legs[-1], leg, legs[-1].road, leg.road) is None):
                         shape = via_shape(network, jl)  # along the internal lane (a turnaround across a median)
                     if jl.direction == "t" and shape is not None:
-                        check_median_u_turn(legs[-1], leg, jl, params)
+                        try:
+                            check_median_u_turn(legs[-1], leg, jl, params)
+                        except PlanningAt as exc:  # no U-turn along the internal lane: a multi-point turn
+                            try:
+                                turn_around(legs[-1], leg, jl.junction, plan_median_turnaround(
+                                    network, legs[-1], leg, jl, params))
+                            except PlanningAt as more:
+                                raise PlanningAt(f"{exc}; {str(more).split(': ', 1)[1]}", None, jl.junction) from None
+                            legs.append(leg)
+                            continue
                     if jl.direction == "t" and shape is None:
                         turn_around(legs[-1], leg, jl.junction)
                     elif shape is not None and len(shape) >= 2:

@@ -6,6 +6,7 @@ The maneuver ends before the incoming lane's end, so it stays on the two roads."
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,8 +14,8 @@ import numpy as np
 from ..errors import GeometryError, PlanningAt
 from ..geometry import Line, Path, Pose
 from ..geometry.gears import GearedPath, vehicle_pose
-from ..geometry.turnaround import three_point_turn, u_turn
-from .corridor import MEDIAN_GAP_M
+from ..geometry.turnaround import three_point_turn, three_point_turn_from, three_point_turn_options, u_turn
+from .corridor import CHECK_DS_M, MEDIAN_GAP_M, corridor, inside
 
 _END_MARGIN_M = 0.1  # the maneuver stays this far before the incoming lane's end
 _BAND_MARGIN_M = 0.05  # and this far inside the outer lane edges
@@ -124,33 +125,120 @@ def plan_turnaround(network, a, b, junction: str, road_a: str, road_b: str, para
                      + "; ".join(reasons), None, junction)
 
 
-def _fit(kind, a, b, A, B0, w0, eps, band, params) -> Turnaround:
+def plan_median_turnaround(network, a, b, jl, params) -> Turnaround:
+    """The turnaround from leg a to leg b across a median (the lanes of the two roads do not
+    touch): a U-turn or a three-point turn within the lateral extent of both roads' lanes, placed
+    where all of it stays on the lanes or in the junction (its polygon and the connection's
+    internal lane, where the median can be crossed beyond the lanes' ends): the most compact
+    three-point turns are tried first, each slid along the road from before a's lane end to
+    beyond it. Raises PlanningAt (junction) with the reasons when nothing fits."""
+    key = (jl, params, float(a.raw_end), float(b.raw_start))
+    cache = _MEDIAN_CACHE.setdefault(network, {})
+    if key not in cache:
+        try:
+            cache[key] = _median_turnaround(network, a, b, jl, params)
+        except PlanningAt as exc:
+            cache[key] = exc
+    out = cache[key]
+    if isinstance(out, PlanningAt):
+        raise out
+    return out
+
+
+_MEDIAN_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _median_turnaround(network, a, b, jl, params) -> Turnaround:
+    junction, road_a, road_b = jl.junction, jl.from_road, jl.to_road
+    eps = math.remainder(b.angle - a.angle - math.pi, 2.0 * math.pi)
+    if abs(eps) > 0.2:
+        raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b}: the roads are "
+                         f"{math.degrees(abs(eps)):.0f} degrees off antiparallel", None, junction)
+    A = a.point(a.raw_end, -1)
+    B0 = b.point(b.raw_start, 0)
+    w0 = float((B0 - A) @ a.n)
+    lo = hi = 0.0
+    for road, end in ((road_a, -1), (road_b, 0)):
+        for lane in network.edge(road).getLanes():
+            off = float((np.asarray(lane.getShape(), float)[end, :2] - A) @ a.n)
+            lo, hi = min(lo, off - 0.5 * lane.getWidth()), max(hi, off + 0.5 * lane.getWidth())
+    lanes_band = (lo + _BAND_MARGIN_M, hi - _BAND_MARGIN_M)
+    polygons, strips = corridor(network, (road_a, road_b), (jl,))
+    corr = polygons, [(sh, r - _INSIDE_M) for sh, r in strips]  # a margin for the path sampled elsewhere
+    reasons = []
+    try:
+        return _fit("u_turn", a, b, A, B0, w0, eps, lanes_band, params, corr)
+    except GeometryError as exc:
+        reasons.append(str(exc))
+    # the deepest the junction reaches beyond a's lane end (its polygon, the internal lanes' strips)
+    polygons, strips = corr
+    depth = max([float(((pg - A) @ a.u).max()) for pg in polygons]
+                + [float(((sh - A) @ a.u).max()) + r for sh, r in strips], default=0.0)
     origin = Pose(float(A[0]), float(A[1]), a.angle)
-    probe = _shape_at(kind, origin, w0, eps, band, params)
+    for option in three_point_turn_options(w0, eps, lanes_band, params.kappa_max, params.max_sharpness):
+        probe = three_point_turn_from(origin, option, params.kappa_max, params.max_sharpness)
+        _, x, y, _, _ = probe.sample(CHECK_DS_M)
+        pts = np.c_[x, y]
+        along = (pts - A) @ a.u
+        top = float(along.max())
+        for back in np.arange(top + _END_MARGIN_M, top - depth, -_SLIDE_STEP_M):
+            if inside(corr, pts - back * a.u).all():
+                try:
+                    return _fit("multi_point_turn", a, b, A, B0, w0, eps, lanes_band, params, corr,
+                                backs=(float(back),), probe=probe)
+                except GeometryError:
+                    continue
+    reasons.append(f"no three-point turn within {lanes_band[0]:.2f} m and {lanes_band[1]:.2f} m of road {road_a}'s "
+                   f"lane line stays on the lanes and in the junction (which reaches {depth:.2f} m beyond the "
+                   f"lane's end) with kappa_max = {params.kappa_max:g} 1/m and max_sharpness = "
+                   f"{params.max_sharpness:g} 1/m^2")
+    raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b} across a median does not "
+                     "fit: " + "; ".join(reasons), None, junction)
+
+
+_INSIDE_M = 0.03  # a turnaround across a median stays this far inside the lanes' and internal lanes' strips
+_SLIDE_STEP_M = 0.25  # placements of a turnaround across a median tried this far apart along the road
+_SLIDE_MAX_M = 12.0  # and up to this far beyond the lane's end
+
+
+def _fit(kind, a, b, A, B0, w0, eps, band, params, corr=None, backs=None, probe=None) -> Turnaround:
+    """The turnaround of `kind` (like `probe` if given) ending before a's lane end; with a
+    corridor `corr`, the first placement (`backs`: m before a's lane end; default from there on,
+    moving along a past the lane's end) whose points are all in it."""
+    origin = Pose(float(A[0]), float(A[1]), a.angle)
+    probe = probe or _shape_at(kind, origin, w0, eps, band, params)
     lo, hi = _extent(probe, origin)
-    back = hi + _END_MARGIN_M  # start this far before a's lane end
+    back0 = hi + _END_MARGIN_M  # start this far before a's lane end
     behind = max(0.0, -lo)  # the maneuver reaches this far behind its start
-    q = A - back * a.u
-    start = Pose(float(q[0]), float(q[1]), a.angle)
+    if backs is None:
+        backs = [back0] if corr is None else list(back0 - np.arange(0.0, back0 + _SLIDE_MAX_M, _SLIDE_STEP_M))
+    for back in backs:
+        q = A - back * a.u
+        start = Pose(float(q[0]), float(q[1]), a.angle)
 
-    def miss(w: float):
-        shape = _shape_at(kind, start, w, eps, band, params, probe if kind != "u_turn" else None)
+        def miss(w: float):
+            shape = _shape_at(kind, start, w, eps, band, params, probe if kind != "u_turn" else None)
+            e = shape.end_pose
+            return shape, float((np.array([e.x, e.y]) - B0) @ b.n)
+
+        # the end lands on b's line: its offset from b's line is nearly affine in the lateral target (secant)
+        w1, (shape, f1) = w0, miss(w0)
+        w2, f2 = w0 + 1e-3, miss(w0 + 1e-3)[1]
+        for _ in range(6):
+            if abs(f1) <= 1e-9 or f1 == f2:
+                break
+            w1, w2, f2 = w1 - f1 * (w2 - w1) / (f2 - f1), w1, f1
+            shape, f1 = miss(w1)
+        if abs(f1) > 1e-6:
+            raise GeometryError(f"{kind}: the end misses the far lane by {f1:.3g} m")
+        if corr is not None:
+            _, x, y, _, _ = shape.sample(CHECK_DS_M)
+            if not inside(corr, np.c_[x, y]).all():
+                continue
         e = shape.end_pose
-        return shape, float((np.array([e.x, e.y]) - B0) @ b.n)
-
-    # the end lands on b's line: its offset from b's line is nearly affine in the lateral target (secant)
-    w1, (shape, f1) = w0, miss(w0)
-    w2, f2 = w0 + 1e-3, miss(w0 + 1e-3)[1]
-    for _ in range(6):
-        if abs(f1) <= 1e-9 or f1 == f2:
-            break
-        w1, w2, f2 = w1 - f1 * (w2 - w1) / (f2 - f1), w1, f1
-        shape, f1 = miss(w1)
-    if abs(f1) > 1e-6:
-        raise GeometryError(f"{kind}: the end misses the far lane by {f1:.3g} m")
-    e = shape.end_pose
-    ahead = b.along(np.array([e.x, e.y])) - b.raw_start
-    return Turnaround(kind, _prefix(shape, behind), back + behind, ahead)
+        ahead = b.along(np.array([e.x, e.y])) - b.raw_start
+        return Turnaround(kind, _prefix(shape, behind), back + behind, ahead)
+    raise GeometryError(f"{kind}: leaves the lanes and the junction wherever it is placed along road {a.road}")
 
 
-__all__ = ["Turnaround", "band", "median_gap", "plan_turnaround"]
+__all__ = ["Turnaround", "band", "median_gap", "plan_median_turnaround", "plan_turnaround"]
