@@ -102,7 +102,7 @@ def _connections(network: RoadNetwork, a: str, b: str, vclass: str) -> list:
     return usable
 
 
-def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None) -> LanePlan:
+def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None, wide=frozenset()) -> LanePlan:
     roads, junctions = [], []
     entry = depart_lane
     for k, (a, b) in enumerate(zip(route.roads, route.roads[1:])):
@@ -118,10 +118,15 @@ def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None)
             from_lane, to_lane = min(drivable_lanes(network, a, vclass)), min(drivable_lanes(network, b, vclass))
             if into and k in into:
                 to_lane = into[k]
+        junction = network.edge(a).getToNode().getID()
+        if junction in wide and direction in _RIGHT + _LEFT:
+            pick = max if direction in _RIGHT else min
+            from_lane, to_lane = pick(drivable_lanes(network, a, vclass)), pick(drivable_lanes(network, b, vclass))
+            if into and k in into:
+                to_lane = into[k]
         if entry is None:
             entry = from_lane
         roads.append(RoadLanes(a, entry, from_lane))
-        junction = network.edge(a).getToNode().getID()
         junctions.append(JunctionLanes(junction, a, b, from_lane, to_lane, c.getDirection()))
         entry = to_lane
     last = route.roads[-1]
@@ -145,11 +150,14 @@ def _check_drivable(network: RoadNetwork, plan: LanePlan, vclass: str) -> None:
 
 
 def lane_plan(network: RoadNetwork, route: Route, depart_lane: int | None = None, vclass: str = "passenger",
-              into: dict[int, int] | None = None) -> LanePlan:
+              into: dict[int, int] | None = None, wide: frozenset = frozenset()) -> LanePlan:
     """The lane plan of `route`. `depart_lane` (SUMO index on the departure road) defaults to the
     lane the first maneuver needs; a straight first junction then takes the lane needing the
     fewest lane changes later. `into` {k: lane}: at junction k enter road k + 1 on that lane
-    (so lane changes are made on road k, before). Raises PlanningError."""
+    (so lane changes are made on road k, before). `wide`: junction ids where a right or left turn
+    is taken wide, from the drivable lane farthest from the turn's inside onto the farthest one
+    (more room for kappa_max than SUMO's connection gives; lane changes before and after).
+    Raises PlanningError."""
     first = route.roads[0]
     lanes0 = drivable_lanes(network, first, vclass)
     if not lanes0:
@@ -162,14 +170,14 @@ def lane_plan(network: RoadNetwork, route: Route, depart_lane: int | None = None
             raise PlanningError(f"departure lane {depart_lane} of road {first} is closed to vehicle class {vclass!r}")
     conns = [_connections(network, a, b, vclass) for a, b in zip(route.roads, route.roads[1:])]
     if depart_lane is not None or not conns or route.turns[0] in _RIGHT + _LEFT + ("t",):
-        return _forward(network, route, depart_lane, vclass, conns, into)
+        return _forward(network, route, depart_lane, vclass, conns, into, wide)
     candidates = sorted({c.getFromLane().getIndex() for c in conns[0]})
     best = None
     for lane in candidates:
         try:
-            plan = _forward(network, route, lane, vclass, conns, into)
+            plan = _forward(network, route, lane, vclass, conns, into, wide)
         except PlanningError:
             continue
         if best is None or plan.num_lane_changes < best.num_lane_changes:
             best = plan
-    return best if best is not None else _forward(network, route, candidates[0], vclass, conns, into)
+    return best if best is not None else _forward(network, route, candidates[0], vclass, conns, into, wide)

@@ -125,40 +125,48 @@ def plan_route(
     """The Plan of a given route (see `plan`); `check=False` skips the corridor check. Where a
     junction's turn does not fit (too short, or leaving the corridor), or a road is too short
     for the turns at its ends, the legs there follow the junctions' internal lanes instead (up
-    to _VIA_ROUNDS times); the first failure is reported when that does not help either. `via`:
+    to _VIA_ROUNDS times); where a turn leaves its lanes that way too it is taken wide, from and
+    onto the lanes farthest from its inside (lanes.lane_plan's `wide`, at up to _WIDE_ROUNDS
+    junctions); the first failure is reported when that does not help either. `via`:
     junction ids where the legs follow the internal lanes from the start."""
     if not isinstance(params, PlannerParams):
         raise TypeError(f"params must be a PlannerParams, got {type(params).__name__}")
-    via = frozenset(via)
+    via, wide = frozenset(via), frozenset()
     first = None
-    for _ in range(_VIA_ROUNDS + 1):
+    for _ in range(_VIA_ROUNDS + _WIDE_ROUNDS + 1):
         try:
-            p = _plan_route(network, route, params, depart_pos, depart_lane, check, via)
+            p = _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide)
         except PlanningAt as exc:
             first = first or exc
             more = _via_junctions(network, route, exc) - via
-            if not more:
+            if more:
+                via |= more
+                continue
+            # a turn that leaves its lanes along the internal lane too: taken wide, lane to lane
+            if exc.junction is None or exc.junction in wide or len(wide) == _WIDE_ROUNDS:
                 break
-            via |= more
+            wide |= {exc.junction}
+            via -= {exc.junction}
         else:
-            return _along_internal_lanes(p, network, route, params, depart_pos, depart_lane, check, via)
+            return _along_internal_lanes(p, network, route, params, depart_pos, depart_lane, check, via, wide)
     raise first
 
 
-def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_lane, check, via) -> Plan:
+def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_lane, check, via, wide) -> Plan:
     """`p`, or where its path crosses a junction more than params.max_via_deviation_m from the
     connection's internal lane (a wide left turn, a skewed junction), the plan that follows the
     internal lanes there, when that can be planned."""
-    far = junctions_off_their_lanes(network, p.path, p.maneuvers, params.max_via_deviation_m) - via
+    far = junctions_off_their_lanes(network, p.path, p.maneuvers, params.max_via_deviation_m) - via - wide
     if not far:
         return p
     try:
-        return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far)
+        return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far, wide)
     except PlanningError:  # the internal lane cannot be followed there: the corner plan stands
         return p
 
 
 _VIA_ROUNDS = 2
+_WIDE_ROUNDS = 2  # junctions where a turn may be taken wide (lanes farthest from its inside)
 
 
 def _via_junctions(network: RoadNetwork, route: Route, exc: PlanningAt) -> frozenset:
@@ -176,11 +184,11 @@ def _via_junctions(network: RoadNetwork, route: Route, exc: PlanningAt) -> froze
     return frozenset(out)
 
 
-def _plan_route(network, route, params, depart_pos, depart_lane, check, via) -> Plan:
+def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide=frozenset()) -> Plan:
     pos = 0.0 if depart_pos is None else depart_pos
     into: dict[int, int] = {}  # junction k -> lane entered on road k + 1 (lane changes moved to road k)
     while True:
-        lanes = lane_plan(network, route, depart_lane, params.vclass, into)
+        lanes = lane_plan(network, route, depart_lane, params.vclass, into, wide)
         try:
             legs, joints = build_legs(network, lanes, params, via)
             kept = _depart(legs, network, route.roads[0], lanes.roads[0].entry_lane, pos)
@@ -195,7 +203,7 @@ def _plan_route(network, route, params, depart_pos, depart_lane, check, via) -> 
                 raise PlanningAt(str(exc), exc.road) from None
             into[k - 1] = lanes.roads[k].exit_lane
             try:
-                lane_plan(network, route, depart_lane, params.vclass, into)
+                lane_plan(network, route, depart_lane, params.vclass, into, wide)
             except PlanningError:  # the lane needed does not continue from the road before
                 raise PlanningAt(str(exc), exc.road) from None
     edges = tuple(network.road(r).edge_id for r in route.roads)
