@@ -190,13 +190,14 @@ def test_lane_change_moves_before_a_road_too_short_for_it(networks):
     assert "253109040" not in changes and before.road in changes
 
 
-def test_reroute_around_a_turn_that_cannot_stay_on_the_lanes(networks):
-    """spider 5 x 3: the shortest route's 126 degree turn at B4 cannot be driven within kappa_max
-    on the lanes; plan() takes the shortest route avoiding it, or raises with reroutes=0."""
+def test_reroute_around_a_turn_that_cannot_stay_on_the_lanes(tmp_path):
+    """spider 5 x 3 with one lane per road: the shortest route's 126 degree turn at B4 cannot be
+    driven within kappa_max on the lanes (nor taken wide, there being one lane); plan() takes the
+    shortest route avoiding it, or raises with reroutes=0."""
     from sumo_crossroads.network import shortest_route
     from sumo_crossroads.planning import PlannerParams
 
-    network = networks["spider 5 arms"]
+    network = load_network(build_spider(tmp_path, 5, 3, lanes=1))
     shortest = shortest_route(network, "A1B4", "A1B5")
     with pytest.raises(PlanningError, match="leaves the lanes .* junction B4"):
         plan(network, "A1B4", "A1B5", PlannerParams(reroutes=0))
