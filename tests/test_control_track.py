@@ -31,6 +31,13 @@ def test_r11_r15_at_3_mps_within_0_4_m(runs, path, name):
     assert r.s[-1] > path.length - 0.2 and r.t.size * 0.05 == pytest.approx(path.length / 3.0, rel=0.01)
 
 
+def test_papers_model_tracks_its_own_trajectory_reference(runs):
+    """Under Eq. 8 the reference is a trajectory of the model (phi_ref lags the curvature over
+    D / 2 m), so the only error left is the transient: r11 -> r15 within 5 cm (with the steady
+    steering of each sample as the reference it was 0.13 m)."""
+    assert runs["paper"].max_abs_error <= 0.05
+
+
 @pytest.mark.parametrize("name", MODELS)
 def test_bounds_hold_at_every_step(runs, name):
     r = runs[name]
