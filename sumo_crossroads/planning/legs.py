@@ -381,8 +381,9 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
             return fit_turns(legs, joints, params)
         except _ShortLeg as short:
             i = short.index
-            if any(j.turnaround is not None for j in joints[max(i - 1, 0):i + 1]):
-                raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
+            around = [j for j in joints[max(i - 1, 0):i + 1] if j.turnaround is not None]
+            if around:  # the turnaround leaves the road too short: located at its junction (a reroute avoids it)
+                raise PlanningAt(str(short), None, around[0].junction) from None
             if legs[i].num_lane_changes:
                 raise LaneChangeRoomError(str(short), legs[i].road) from None
             if i == 0 and len(legs) > 1 and joints[0].kind == "smoothing":
