@@ -93,6 +93,19 @@ def test_dead_end_plan_is_tracked_on_every_piece(dead_ends, lanes, model):
         assert abs(r.v[-1]) <= 0.5
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "Eq. 8 moves the guiding point along theta + phi: following the path exactly, the heading lags "
+    "the path by phi_ref driving forward and leads it reversing, so at the forward-to-reverse cusp "
+    "of the one-lane three-point turn the heading the forward piece arrives with and the one the "
+    "reverse piece needs differ by 0.22-0.25 rad (every three-point turn that fits the 6.3 m band), "
+    "and the steering, at its limit on both turns next to the cusp, cannot close that gap within "
+    "0.2 m (the reverse piece is tracked 0.9 m off; the rear-axle bicycle 0.06 m)"))
+def test_one_lane_three_point_turn_under_the_papers_model_within_tolerance(dead_ends):
+    p = plan(dead_ends[1], "in", "out")
+    results = track_geared(p.path, 3.0, "paper")
+    assert max(r.max_abs_error for r in results) <= TRACK_TOL_M
+
+
 def test_reverse_needs_the_longer_horizon_under_the_papers_model():
     """The paper's model reversing has a right-half-plane zero: N = 5 diverges, N = 10 holds."""
     line = Path.line(Pose(0.0, 0.0, 0.0), 30.0)
@@ -125,3 +138,24 @@ def test_plan_json_has_gears(dead_ends, tmp_path, capsys):
 def test_turnaround_refused_with_numbers_when_nothing_fits(dead_ends):
     with pytest.raises(PlanningError, match=r"junction J1: turnaround from road in to road out does not fit: .*m"):
         plan(dead_ends[1], "in", "out", PlannerParams(kappa_max=0.08))
+
+
+def test_turnaround_across_a_median_is_a_multi_point_turn_in_the_junction():
+    """SUMO's fokr_bs demo: the divided roads end at the map's edge, a median between the two
+    directions (lane centre lines 4.4 m apart, a U-turn needs 10.7 m); the turnaround is a
+    three-point turn that crosses the median beyond the lanes' ends, where the connection's
+    internal lane runs, and stays on the lanes and in the junction everywhere else."""
+    from sumo_crossroads.network import sumo_example_networks
+
+    net = load_network(sumo_example_networks() / "fokr_bs_demo" / "fokr_bs.net.xml.gz")
+    p = plan(net, "1.16", "-1")
+    (m,) = _maneuver(p, "multi_point_turn")
+    assert m.junction == "4.begin" and (m.from_road, m.to_road) == ("4", "-4")
+    check_plan(net, p, heading_tol=0.05, on_lane_tol=0.05)
+    assert isinstance(p.path, GearedPath) and p.path.gears.count(-1) == 1
+    lane_end = np.asarray(net.edge("4").getLanes()[-1].getShape(), float)[-1, :2]
+    _, x, y, _, _ = p.path.sample(0.1)
+    u = np.asarray(net.edge("4").getLanes()[-1].getShape(), float)[-1, :2] - \
+        np.asarray(net.edge("4").getLanes()[-1].getShape(), float)[-2, :2]
+    along = (np.c_[x, y] - lane_end) @ (u / np.hypot(*u))
+    assert along.max() > 0.0  # it reaches beyond the lane's end, into the junction
