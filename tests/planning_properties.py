@@ -91,10 +91,11 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
         for conn in network.edge(j.from_road).getOutgoing().get(
                 network.edge(j.to_road), []):
             via = conn.getViaLaneID()
-            if via:
+            while via:  # every internal lane of the connection (a left turn's waiting point splits it)
                 lane = net.getLane(via)
                 d, _ = distance_to_polyline(pts, _polyline(lane))
                 inside |= d <= 0.5 * lane.getWidth() + 0.05
+                via = next((o.getViaLaneID() for o in lane.getOutgoing() if o.getViaLaneID()), "")
     assert inside.all(), f"samples off the route's lanes and junctions at s = {s[~inside][:5]} ..."
     # straight parts on a road: heading along the driven lane where the lane is straight
     for m in plan.maneuvers:
