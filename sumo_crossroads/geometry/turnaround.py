@@ -102,6 +102,19 @@ class _ThreePoint:
     slack: float  # m of room left in the band / the bounds
 
 
+def _turn_bounds(d: float, e: float, kappa_max: float, max_sharpness: float):
+    """For a first turn of d rad: (d2, d3, m1, m2, a, b): the reverse turn pi - 2 d and the last
+    turn d + e, the least xc of the forward turns (m1) and of the reverse one (m2), and the
+    lateral rise per unit xc of the first turn (a = 2 sin(d/2)) and of the last (b); None when
+    the turns do not exist."""
+    d2, d3 = math.pi - 2.0 * d, d + e
+    if not (0.0 < d3 < math.pi and d2 > 0.0):
+        return None
+    m1 = max(_xc_min(d / 2, kappa_max, max_sharpness), _xc_min(d3 / 2, kappa_max, max_sharpness))
+    m2 = _xc_min(d2 / 2, kappa_max, max_sharpness)
+    return d2, d3, m1, m2, 2.0 * math.sin(d / 2), 2.0 * math.sin((d - e) / 2)
+
+
 def _three_point_params(w: float, e: float, lo: float, hi: float, kappa_max: float,
                         max_sharpness: float, settle: float) -> _ThreePoint | None:
     """d and the xc's: forward turn d (xc1) and a line of `settle` m, reverse turn pi - 2 d (xc2)
@@ -111,12 +124,10 @@ def _three_point_params(w: float, e: float, lo: float, hi: float, kappa_max: flo
     best = None
     for d in np.linspace(0.12, 0.5 * math.pi - 0.04, _GRID):
         d = float(d)
-        d2, d3 = math.pi - 2.0 * d, d + e
-        if not (0.0 < d3 < math.pi and d2 > 0.0):
+        bounds = _turn_bounds(d, e, kappa_max, max_sharpness)
+        if bounds is None:
             continue
-        m1 = max(_xc_min(d / 2, kappa_max, max_sharpness), _xc_min(d3 / 2, kappa_max, max_sharpness))
-        m2 = _xc_min(d2 / 2, kappa_max, max_sharpness)
-        a, b = 2.0 * math.sin(d / 2), 2.0 * math.sin((d - e) / 2)
+        d2, d3, m1, m2, a, b = bounds
         lower = max(m1, (2.0 * m2 + w) / (a + b))
         upper = min((hi - settle * math.sin(d)) / a, (w - lo) / b)
         if upper <= lower:
@@ -173,12 +184,10 @@ def three_point_turn_options(lateral: float, eps: float, band: tuple[float, floa
         return
     for d in np.linspace(0.5 * math.pi - 0.04, 0.12, _GRID):
         d = float(d)
-        d2, d3 = math.pi - 2.0 * d, d + e
-        if not (0.0 < d3 < math.pi and d2 > 0.0):
+        bounds = _turn_bounds(d, e, kappa_max, max_sharpness)
+        if bounds is None:
             continue
-        m1 = max(_xc_min(d / 2, kappa_max, max_sharpness), _xc_min(d3 / 2, kappa_max, max_sharpness))
-        m2 = _xc_min(d2 / 2, kappa_max, max_sharpness)
-        a, b = 2.0 * math.sin(d / 2), 2.0 * math.sin((d - e) / 2)
+        d2, d3, m1, m2, a, b = bounds
         xc1 = max(m1, (2.0 * m2 + w) / (a + b)) * _MARGIN
         for settle in settle_m:
             if xc1 * a + settle * math.sin(d) > hi or w - xc1 * b < lo:

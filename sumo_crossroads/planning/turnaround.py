@@ -100,17 +100,23 @@ def _prefix(shape, line: float):
     return lead
 
 
-def plan_turnaround(network, a, b, junction: str, road_a: str, road_b: str, params) -> Turnaround:
-    """The turnaround from leg a (ending at its lane's end) to leg b (starting at its lane's
-    start): a U-turn where it fits, else a three-point turn. Raises PlanningAt (junction) with the
-    widths when neither fits."""
+def _ends(a, b, junction: str, road_a: str, road_b: str):
+    """(eps, A, B0, w0): how far leg b is off antiparallel to leg a [rad], a's end and b's start
+    points and b's start across a's direction [m]; PlanningAt (junction) beyond 0.2 rad."""
     eps = math.remainder(b.angle - a.angle - math.pi, 2.0 * math.pi)
     if abs(eps) > 0.2:
         raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b}: the roads are "
                          f"{math.degrees(abs(eps)):.0f} degrees off antiparallel", None, junction)
     A = a.point(a.raw_end, -1)
     B0 = b.point(b.raw_start, 0)
-    w0 = float((B0 - A) @ a.n)
+    return eps, A, B0, float((B0 - A) @ a.n)
+
+
+def plan_turnaround(network, a, b, junction: str, road_a: str, road_b: str, params) -> Turnaround:
+    """The turnaround from leg a (ending at its lane's end) to leg b (starting at its lane's
+    start): a U-turn where it fits, else a three-point turn. Raises PlanningAt (junction) with the
+    widths when neither fits."""
+    eps, A, B0, w0 = _ends(a, b, junction, road_a, road_b)
     lanes_band = band(network, a, b, road_a, road_b)
     if lanes_band is None:
         raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b}: a median separates "
@@ -150,13 +156,7 @@ _MEDIAN_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 def _median_turnaround(network, a, b, jl, params) -> Turnaround:
     junction, road_a, road_b = jl.junction, jl.from_road, jl.to_road
-    eps = math.remainder(b.angle - a.angle - math.pi, 2.0 * math.pi)
-    if abs(eps) > 0.2:
-        raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b}: the roads are "
-                         f"{math.degrees(abs(eps)):.0f} degrees off antiparallel", None, junction)
-    A = a.point(a.raw_end, -1)
-    B0 = b.point(b.raw_start, 0)
-    w0 = float((B0 - A) @ a.n)
+    eps, A, B0, w0 = _ends(a, b, junction, road_a, road_b)
     lo = hi = 0.0
     for road, end in ((road_a, -1), (road_b, 0)):
         for lane in network.edge(road).getLanes():
