@@ -120,10 +120,12 @@ def _forward(network, route, depart_lane, vclass, conns_per_junction, into=None,
                 to_lane = into[k]
         junction = network.edge(a).getToNode().getID()
         if junction in wide and direction in _RIGHT + _LEFT:
+            # from and onto the lanes farthest from the turn's inside that SUMO connects: a turn
+            # from a lane without a connection is not allowed there, and SUMO, which maps the ego
+            # onto its lanes, holds it at that lane's end (seen on a spider: a minGap collision)
             pick = max if direction in _RIGHT else min
-            from_lane, to_lane = pick(drivable_lanes(network, a, vclass)), pick(drivable_lanes(network, b, vclass))
-            if into and k in into:
-                to_lane = into[k]
+            c = pick(conns, key=lambda c: (c.getFromLane().getIndex(), c.getToLane().getIndex()))
+            from_lane, to_lane = c.getFromLane().getIndex(), c.getToLane().getIndex()
         if entry is None:
             entry = from_lane
         roads.append(RoadLanes(a, entry, from_lane))
@@ -155,8 +157,8 @@ def lane_plan(network: RoadNetwork, route: Route, depart_lane: int | None = None
     lane the first maneuver needs; a straight first junction then takes the lane needing the
     fewest lane changes later. `into` {k: lane}: at junction k enter road k + 1 on that lane
     (so lane changes are made on road k, before). `wide`: junction ids where a right or left turn
-    is taken wide, from the drivable lane farthest from the turn's inside onto the farthest one
-    (more room for kappa_max than SUMO's connection gives; lane changes before and after).
+    is taken wide, on SUMO's connection farthest from the turn's inside (more room for kappa_max
+    than the connection chosen by the lane rule; lane changes before and after).
     Raises PlanningError."""
     first = route.roads[0]
     lanes0 = drivable_lanes(network, first, vclass)

@@ -125,8 +125,8 @@ def plan_route(
     """The Plan of a given route (see `plan`); `check=False` skips the corridor check. Where a
     junction's turn does not fit (too short, or leaving the corridor), or a road is too short
     for the turns at its ends, the legs there follow the junctions' internal lanes instead (up
-    to _VIA_ROUNDS times); where a turn leaves its lanes that way too it is taken wide, from and
-    onto the lanes farthest from its inside (lanes.lane_plan's `wide`, at up to _WIDE_ROUNDS
+    to _VIA_ROUNDS times); where a turn leaves its lanes that way too it is taken wide, on SUMO's
+    connection farthest from its inside (lanes.lane_plan's `wide`, at up to _WIDE_ROUNDS
     junctions); the first failure is reported when that does not help either. `via`:
     junction ids where the legs follow the internal lanes from the start."""
     if not isinstance(params, PlannerParams):
