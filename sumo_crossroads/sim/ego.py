@@ -248,6 +248,7 @@ class EgoVehicle:
         route_id = f"{self.veh_id}__route"
         self._junctions = tuple(sim.edge.getToJunction(e) for e in self.route_edges)
         self._window_end = self._route_window(0)
+        self._window_from = 0  # the route index the window was last computed from
         sim.route.add(route_id, list(self.route_edges[:self._window_end]))
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
         # SUMO refuses for good a departure too fast to stop before the end of the lane (an
@@ -276,6 +277,9 @@ class EgoVehicle:
         """Give SUMO more of the route once the ego has passed the first visit of a junction it
         goes through again (SUMO keeps the edges passed)."""
         i = self.sim.vehicle.getRouteIndex(self.veh_id)
+        if i == self._window_from:
+            return
+        self._window_from = i
         end = self._route_window(max(i, 0))
         if end > self._window_end:
             self.sim.vehicle.setRoute(self.veh_id, list(self.route_edges[i:end]))
@@ -297,10 +301,13 @@ class EgoVehicle:
         """Before a reverse piece stop short of its cusp, and on one stop, while a vehicle is
         within reach of the area the body still sweeps (sim.reversing): reason "reverse"."""
         s = self.state.s
-        blocker = self.reverse_watch.blocker(s)
+        span = self.reverse_watch.span_at(s)
+        if span is None:
+            return
+        blocker = self.reverse_watch.blocker(s, span)
         if blocker is None:
             return
-        s0 = self.reverse_watch.span_at(s)[0]
+        s0 = span[0]
         p = self.params
         if s < s0:  # still forward: stop before the cusp
             v = math.sqrt(2.0 * p.decel_mps2 * max(s0 - s - REVERSE_STOP_BEFORE_M, 0.0))

@@ -64,10 +64,11 @@ class ReverseWatch:
                 return span
         return None
 
-    def blocker(self, s: float) -> str | None:
+    def blocker(self, s: float, span=None) -> str | None:
         """The id of a vehicle within reach of the area the ego's body still sweeps reversing
-        from progress s (see the module doc), or None."""
-        span = self.span_at(s)
+        from progress s (see the module doc), or None; `span` is span_at(s) when the caller has it."""
+        if span is None:
+            span = self.span_at(s)
         if span is None:
             return None
         s0, s1, ss, points, lanes = span

@@ -689,11 +689,16 @@ def _plan_share(config: RunConfig, network: RoadNetwork, routes: list, taken: De
     return fleet_plan
 
 
-def _plan_ego(config: RunConfig, network: RoadNetwork, taken: DemandVehicle | None, **depart) -> Plan:
+_CONFIG_DEPART_POS = object()  # _plan_ego: the config's depart_pos_m
+
+
+def _plan_ego(config: RunConfig, network: RoadNetwork, taken: DemandVehicle | None,
+              depart_pos=_CONFIG_DEPART_POS) -> Plan:
     """The ego's plan: from origin to destination, or along the route of the vehicle it takes
     over (the shortest route between its ends when that route is a trip or cannot be planned).
-    `depart_pos` overrides the config's depart_pos_m."""
-    depart_pos = depart.get("depart_pos", config.depart_pos_m)
+    `depart_pos` (m, None: the planner's choice) overrides the config's depart_pos_m."""
+    if depart_pos is _CONFIG_DEPART_POS:
+        depart_pos = config.depart_pos_m
     if taken is None:
         return plan(network, config.origin, config.destination, config.planner, depart_pos=depart_pos)
     roads = {network.road(r).edge_id: r for r in network.graph.nodes}
