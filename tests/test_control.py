@@ -252,6 +252,35 @@ def test_reference_is_a_trajectory_of_the_model(turn_path, name, gear):
     assert np.all(np.abs(ref.phi_ref) <= np.max(np.abs(steady)) + 1e-9)
 
 
+@pytest.mark.parametrize("gear", [1, -1])
+@pytest.mark.parametrize("name", MODELS)
+def test_rear_axle_reference_is_a_trajectory_of_the_model(turn_path, name, gear):
+    """Reference.following_rear_axle (a multi-point turn's pieces): driving the model open loop
+    (RK4 in time, |v| = 1 m/s, so progress = time) with the reference's phi_ref, the rear axle
+    stays on the path and the yaw is the path's heading (plus pi reversing), the guiding point
+    is the model's offset ahead of the rear axle, and path_s <-> s round-trip."""
+    model = vehicle_model(name)
+    ref = Reference.following_rear_axle(turn_path, model, 0.05, gear)
+    a = model.guiding_point_ahead_of_rear_axle_m()
+    assert ref.axle_offset_m == a and ref.to_path_s(ref.length) == pytest.approx(turn_path.length)
+    dt, state = 0.005, np.array([ref.x[0], ref.y[0], ref.theta_ref[0]])
+    worst_off = worst_yaw = 0.0
+    for k in range(int(ref.length / dt)):
+        phi = float(np.interp(k * dt + 0.5 * dt, ref.s, ref.phi_ref))
+        state = rk4_step(model, state, phi, float(gear), dt)
+        rear = state[:2] - a * np.array([math.cos(state[2]), math.sin(state[2])])
+        sp, off = turn_path.project(rear, s_hint=ref.to_path_s((k + 1) * dt))
+        heading = turn_path.evaluate(sp)[2] + (math.pi if gear < 0 else 0.0)
+        worst_off = max(worst_off, abs(off))
+        worst_yaw = max(worst_yaw, abs(math.remainder(state[2] - heading, 2 * math.pi)))
+    assert worst_off < 5e-3 and worst_yaw < 2e-3, (worst_off, worst_yaw)
+    for s in (0.0, 3.3, 17.0, ref.length - 0.01):
+        assert ref.from_path_s(ref.to_path_s(s)) == pytest.approx(s, abs=1e-9)
+        x, y, th, *_ = ref.at(s)
+        px, py, pth, _ = turn_path.evaluate(ref.to_path_s(s))
+        assert math.hypot(x - a * math.cos(th) - px, y - a * math.sin(th) - py) < 1e-3
+
+
 @pytest.mark.parametrize("name", MODELS)
 def test_slow_vehicle_is_predicted_at_the_floor_speed(turn_path, name):
     """Below prediction_speed_floor_mps the QP is the one at the floor speed (a horizon over the

@@ -79,7 +79,8 @@ def test_turnaround_geometry_ends_on_the_far_line_with_g2_pieces():
         three_point_turn(start, 1.0, 0.0, (-0.5, 1.5), 0.2, 0.3)
 
 
-@pytest.mark.parametrize("lanes, model", [(3, "paper"), (3, "bicycle"), (2, "paper"), (2, "bicycle"), (1, "bicycle")])
+@pytest.mark.parametrize("lanes, model", [(3, "paper"), (3, "bicycle"), (2, "paper"), (2, "bicycle"), (1, "paper"),
+                                          (1, "bicycle")])
 def test_dead_end_plan_is_tracked_on_every_piece(dead_ends, lanes, model):
     p = plan(dead_ends[lanes], "in", "out")
     results = track_geared(p.path, 3.0, model)
@@ -91,19 +92,6 @@ def test_dead_end_plan_is_tracked_on_every_piece(dead_ends, lanes, model):
         assert r.max_abs_error <= TRACK_TOL_M, (gear, r.max_abs_error)
     for r in results[:-1]:  # a standstill at each cusp: braking to a creep at the piece's end
         assert abs(r.v[-1]) <= 0.5
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "Eq. 8 moves the guiding point along theta + phi: following the path exactly, the heading lags "
-    "the path by phi_ref driving forward and leads it reversing, so at the forward-to-reverse cusp "
-    "of the one-lane three-point turn the heading the forward piece arrives with and the one the "
-    "reverse piece needs differ by 0.22-0.25 rad (every three-point turn that fits the 6.3 m band), "
-    "and the steering, at its limit on both turns next to the cusp, cannot close that gap within "
-    "0.2 m (the reverse piece is tracked 0.9 m off; the rear-axle bicycle 0.06 m)"))
-def test_one_lane_three_point_turn_under_the_papers_model_within_tolerance(dead_ends):
-    p = plan(dead_ends[1], "in", "out")
-    results = track_geared(p.path, 3.0, "paper")
-    assert max(r.max_abs_error for r in results) <= TRACK_TOL_M
 
 
 def test_reverse_needs_the_longer_horizon_under_the_papers_model():

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sumo_crossroads.control import VehicleParams
 from sumo_crossroads.geometry import GearedPath
 from sumo_crossroads.network import build_dead_end, load_network
 from sumo_crossroads.planning import plan
@@ -30,8 +31,8 @@ def test_driver_drives_the_pieces_and_stops_at_each_cusp(k_turn, model):
         if state.s >= driver.length - 1e-9:
             break
         state = driver.step(state, 3.0, dt)
-        log.append((state.s, state.x, state.y, driver.speed_mps))
-    s, x, y, v = np.array(log).T
+        log.append((state.s, state.x, state.y, state.theta, driver.speed_mps))
+    s, x, y, theta, v = np.array(log).T
     assert s[-1] >= driver.length - 1e-9
     for s_c in k_turn.cusps:  # each cusp reached, with a step standing still there
         at = np.flatnonzero(np.isclose(s, s_c))
@@ -40,7 +41,11 @@ def test_driver_drives_the_pieces_and_stops_at_each_cusp(k_turn, model):
     moving = v != 0.0
     assert np.all(np.sign(v[moving]) == gear[moving])
     px, py = k_turn.evaluate(np.minimum(s, k_turn.length))[:2]
-    assert np.max(np.hypot(x - px, y - py)) <= 0.25  # along-track and lateral, from the driven progress
+    a = driver.axle_offset_m  # the rear axle follows a multi-point turn: D / 2 behind Eq. 8's point
+    assert a == (0.0 if model == "bicycle" else pytest.approx(VehicleParams().wheelbase_m / 2))
+    rx, ry = x - a * np.cos(theta), y - a * np.sin(theta)
+    assert np.max(np.hypot(rx - px, ry - py)) <= 0.25  # along-track and lateral, from the driven progress
+    assert np.max(np.abs(driver.lateral_offsets(x, y, theta, s))) <= 0.1
     assert driver.failed_solves == 0
 
 

@@ -195,7 +195,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--net", help="a .net.xml (or .net.xml.gz)")
     ap.add_argument("--networks", action="store_true", help="the evaluation set (SUMO's examples, netgenerate)")
-    ap.add_argument("pair", nargs="*", help="FROM TO (or use --random)")
+    ap.add_argument("pair", nargs="*", help="FROM TO [FROM TO ...] (or use --random)")
     ap.add_argument("--random", type=int, default=0, help="this many seeded random routable pairs")
     ap.add_argument("--route-seed", type=int, default=7)
     ap.add_argument("--traffic", type=int, default=80)
@@ -212,7 +212,8 @@ def main(argv=None) -> int:
     nets = evaluation_networks(Path(args.out) / "networks") if args.networks else [args.net]
     jobs = []
     for k, net in enumerate(nets):
-        pairs = [tuple(args.pair)] if args.pair else random_pairs(net, args.random, args.route_seed)
+        pairs = (list(zip(args.pair[::2], args.pair[1::2])) if len(args.pair) % 2 == 0 else [tuple(args.pair)]
+                 ) if args.pair else random_pairs(net, args.random, args.route_seed)
         if not pairs or any(len(p) != 2 for p in pairs):
             print("error: give FROM TO or --random N", file=sys.stderr)
             return 2

@@ -57,8 +57,20 @@ def advance(ctl: MpcController, path, state, s: float, v: float,
         state = rk4_step(ctl.model, state, phi, v, T)
     else:
         state, phi_actual = rk4_step(ctl.model, state, phi, v, T, actuator, phi_actual)
-    s, e = path.project(state[:2], s_hint=s)
+    s, e = progress(ctl.reference, path, state, s)
     return phi, state, phi_actual, s, e
+
+
+def progress(ref, path, state, s_hint: float) -> tuple[float, float]:
+    """(s, offset): the progress along `ref` of a vehicle in `state` (x, y, theta of its guiding
+    point) and the signed lateral offset from `path` (left positive) of its point that follows the
+    path (the guiding point itself, or the rear axle of a Reference.following_rear_axle), by
+    Path.project hinted with s_hint."""
+    if not ref.axle_offset_m:
+        return path.project(state[:2], s_hint=s_hint)
+    point = ref.path_point(float(state[0]), float(state[1]), float(state[2]))
+    path_s, e = path.project(point, s_hint=ref.to_path_s(float(s_hint)))
+    return ref.from_path_s(path_s), e
 
 
 def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str = "paper",
@@ -99,8 +111,8 @@ def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str
         state = np.array(initial_state, dtype=float)[:3]
     phi_act = phi0 if actuator is not None else None
     rec = {k: [] for k in ("t", "x", "y", "theta", "phi", "phi_actual", "v", "s", "e")}
-    s, end = 0.0, path.length
-    s, e = path.project(state[:2], s_hint=s)
+    s, end = 0.0, ref.length
+    s, e = progress(ref, path, state, s)
     reached = False
     for k in range(n_max):
         t = k * T
@@ -150,19 +162,39 @@ def track_geared(path, speed: float = 3.0, model: str = "paper", vehicle: Vehicl
     """Drive a GearedPath (or a Path) piece by piece: each piece with its own controller (reverse
     pieces at negative speed), braking to a stop at each cusp (stopping_speed), the next piece
     starting from the state where the previous one ended. One TrackResult per piece (s local to
-    the piece)."""
+    the piece's reference). A GearedPath's pieces are followed by the rear axle
+    (`geared_reference`)."""
+    from .reference import Reference
+    from .vehicle import vehicle_model
+
     pieces = path.pieces if hasattr(path, "pieces") else ((path, 1),)
+    m = vehicle_model(model, vehicle)
     results, state = [], None
     for k, (piece, gear) in enumerate(pieces):
         last = k == len(pieces) - 1
-        v = speed if last else stopping_speed(speed, piece.length, decel_mps2)
-        r = track(piece, v, model, vehicle, mpc if gear > 0 else reverse_mpc(mpc), gear=gear, initial_state=state,
-                  **kwargs)
+        mpc_k = mpc if gear > 0 else reverse_mpc(mpc)
+        ref = (geared_reference(piece, m, mpc_k.reference_ds_m, gear) if len(pieces) > 1
+               else Reference.from_path(piece, m, mpc_k.reference_ds_m, gear))
+        ctl = MpcController(ref, vehicle, mpc_k, model, kwargs.get("strict", False))
+        v = speed if last else stopping_speed(speed, ref.length, decel_mps2)
+        r = track(piece, v, model, vehicle, mpc_k, gear=gear, initial_state=state, controller=ctl, **kwargs)
         results.append(r)
         if not r.reached_end or r.x.size == 0:
             break
         state = r.final_state
     return results
+
+
+def geared_reference(piece, model, ds: float, gear: int):
+    """The reference of one piece of a multi-point turn (a GearedPath): the rear axle follows the
+    piece (Reference.following_rear_axle). At a cusp the wheels turn at a standstill, so the yaw
+    the vehicle arrives with must be the one the next piece starts with: that holds for the rear
+    axle's path (the yaw is its heading), not for the path of Eq. 8's guiding point between the
+    axles (its yaw lags the path driving forward and leads it reversing: 0.22-0.25 rad apart at
+    the cusp of a three-point turn in a 6.3 m street, which no steering closes standing still)."""
+    from .reference import Reference
+
+    return Reference.following_rear_axle(piece, model, ds, gear)
 
 
 def r11_r15_like_path(kappa_max: float = 0.2, xc: float = 5.0):

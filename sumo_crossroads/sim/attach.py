@@ -94,7 +94,7 @@ def attach_ego(sim, veh_id: str, origin: str, destination: str, *, speed: float 
         network = network_of(sim)
     p = plan(network, origin, destination, planner, depart_pos=depart_pos, depart_lane=depart_lane)
     driver = MpcDriver(p.path, model, vehicle, mpc, actuator, p.lane_changes)
-    track = plan_lane_track(p, network, driver.front_offset_m)
+    track = plan_lane_track(p, network, driver.path_front_offset_m)
     params = SpeedParams(set_speed_mps=float(speed))
     profile = plan_speed_profile(p, network, track, params, model=model, vehicle=vehicle,
                                  lateral_accel_mps2=lateral_accel, actuator=actuator)

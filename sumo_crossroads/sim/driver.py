@@ -10,6 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..control import ActuatorParams, MpcController, MpcParams, Reference, VehicleParams, advance, reverse_mpc
+from ..control.track import geared_reference
 from ..control.vehicle import front_offset_m, vehicle_model
 from .ego import EgoState
 
@@ -49,6 +50,8 @@ class MpcDriver:
         self.front_offset_m = front_offset_m(vehicle_model(model, vehicle), vehicle)  # guiding point -> front bumper
         self._period0 = mpc.sampling_period_s  # the controller's own period T
         self.controllers = self._controllers(mpc)
+        self.axle_offset_m = float(self.controllers[0].reference.axle_offset_m)
+        self.path_front_offset_m = self.front_offset_m + self.axle_offset_m  # the path's point -> front bumper
         self.actuator = actuator
         self.phi_actual: float | None = None
         self.piece = 0
@@ -61,10 +64,16 @@ class MpcDriver:
     def _controllers(self, mpc: MpcParams) -> tuple[MpcController, ...]:
         model, vehicle, strict = self._build
         m = vehicle_model(model, vehicle)
-        return tuple(
-            MpcController(piece if gear > 0 else Reference.from_path(piece, m, mpc.reference_ds_m, gear),
-                          vehicle, mpc if gear > 0 else reverse_mpc(mpc), model, strict)
-            for piece, gear in self.pieces)
+        geared = len(self.pieces) > 1
+        out = []
+        for piece, gear in self.pieces:
+            mpc_k = mpc if gear > 0 else reverse_mpc(mpc)
+            if geared:
+                ref = geared_reference(piece, m, mpc_k.reference_ds_m, gear)
+            else:
+                ref = piece if gear > 0 else Reference.from_path(piece, m, mpc_k.reference_ds_m, gear)
+            out.append(MpcController(ref, vehicle, mpc_k, model, strict))
+        return tuple(out)
 
     def set_step_length(self, dt: float) -> int:
         """Run k controller periods per step of dt seconds (k >= 1, dt / k the period nearest T
@@ -101,9 +110,22 @@ class MpcDriver:
         for i, c in enumerate(self.controllers):
             m = k == i
             if m.any():
-                for o, a in zip(out, c.reference.at(s[m] - self.offsets[i])):
+                ref = c.reference
+                local = s[m] - self.offsets[i]
+                if ref.path_s is not None:
+                    local = np.interp(local, ref.path_s, ref.s)
+                for o, a in zip(out, ref.at(local)):
                     o[m] = a
         return tuple(out)
+
+    def lateral_offsets(self, x, y, theta, s) -> np.ndarray:
+        """The signed lateral offset (left positive) from the path of the point that follows it
+        (the guiding point, or the rear axle on a multi-point turn) for states (x, y, theta of the
+        guiding point) at progress s along a run (arrays)."""
+        a = self.axle_offset_m
+        x, y, theta = (np.asarray(v, dtype=float) for v in (x, y, theta))
+        points = np.column_stack([x - a * np.cos(theta), y - a * np.sin(theta)])
+        return np.asarray(self.path.project(points, s_hint=np.asarray(s, dtype=float))[1], dtype=float)
 
     @property
     def sampling_period_s(self) -> float:
@@ -158,9 +180,12 @@ class MpcDriver:
                 phi = self.phi_actual
             return EgoState(state.x, state.y, state.theta, self._offsets[k + 1], phi)
         signed = gear * self._speed(v, s_local)
+        ctl = self.controller
+        ref = ctl.reference
         phi, xyz, self.phi_actual, s, _offset = advance(
-            self.controller, piece, np.array((state.x, state.y, state.theta)), s_local, signed,
+            ctl, piece, np.array((state.x, state.y, state.theta)), ref.from_path_s(s_local), signed,
             self.actuator, self.phi_actual)
+        s = ref.to_path_s(s)
         if not last:
             s = min(s, self._lengths[k])
         self.speed_mps = signed

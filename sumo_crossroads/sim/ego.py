@@ -47,7 +47,8 @@ class Driver(Protocol):
     length: float  # path length [m]: the ego has arrived when its state's s reaches it
     lane_changes: tuple  # (s_start, s_end, side) of each lane change, side +1 left / -1 right; may be ()
     # optional: front_offset_m, from the guiding point forward to the front bumper [m] (without
-    # it, the body's: the guiding point is the middle of the rear axle)
+    # it, the body's: the guiding point is the middle of the rear axle), and path_front_offset_m,
+    # from the point that follows the path to it (without it, front_offset_m)
 
     def start(self) -> EgoState: ...
 
@@ -128,7 +129,10 @@ class EgoVehicle:
         self.params = speed
         # from the driver's guiding point (its model's reference point) to the front bumper
         self.front_offset_m = float(getattr(driver, "front_offset_m", body.front_bumper_offset_m))
-        self._s_arrive = max(float(driver.length) - self.front_offset_m, 0.0) - 1e-9
+        # from the path's point at the ego's progress s to the front bumper (the rear axle's on a
+        # multi-point turn: MpcDriver.path_front_offset_m)
+        self.path_front_offset_m = float(getattr(driver, "path_front_offset_m", self.front_offset_m))
+        self._s_arrive = max(float(driver.length) - self.path_front_offset_m, 0.0) - 1e-9
         self.dt = float(sim.simulation.getDeltaT())
         self._errors = traci_errors(sim)
         self.safety = LongitudinalSafety(sim, veh_id, speed, body.length_m)
@@ -148,7 +152,7 @@ class EgoVehicle:
         self._t_placed = math.nan
         self.lane_track = lane_track
         self.safety.lane_track = lane_track
-        self.reverse_watch = ReverseWatch(sim, veh_id, getattr(driver, "path", None), self.front_offset_m,
+        self.reverse_watch = ReverseWatch(sim, veh_id, getattr(driver, "path", None), self.path_front_offset_m,
                                           body.length_m, body.width_m, lane_track)
         self.stopped_s: dict[str, float] = {}
         self.stop_foes: dict[str, set[str]] = {}
@@ -203,7 +207,7 @@ class EgoVehicle:
         for s, expected, where in ((min(1.0, 0.25 * length), edges[0], "start"),
                                    (length - min(5.0, 0.25 * length), edges[-1], "end")):
             x, y, theta, _kappa = (float(a[0]) for a in path.evaluate(np.array([s])))
-            xf, yf, _angle = front_bumper_scalar(x, y, theta, self.front_offset_m)
+            xf, yf, _angle = front_bumper_scalar(x, y, theta, self.path_front_offset_m)
             edge = sim.simulation.convertRoad(xf, yf, False, "passenger")[0]
             if edge != expected:
                 raise SimulationError(f"ego {self.veh_id!r} refused: its path does not {where} on route edge {expected} "

@@ -154,6 +154,6 @@ def _prefix_argmin(values: np.ndarray) -> np.ndarray:
 
 def plan_lane_track(p, network, front_offset_m: float) -> LaneTrack:
     """The LaneTrack of a planning.Plan on its RoadNetwork, for a front bumper front_offset_m
-    ahead of the guiding point (the driver's `front_offset_m`)."""
+    ahead of the path's point (the driver's `path_front_offset_m`)."""
     return lane_track(network.net, p.edges, p.path, float(front_offset_m),
                       [r.exit_lane for r in p.lane_plan.roads])

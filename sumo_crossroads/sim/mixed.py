@@ -103,7 +103,7 @@ def make_ego(sim, vehicle: DemandVehicle, p: Plan, network, config, profile_of) 
     """The MPC ego that takes over `vehicle` on plan p (run config `config`: model, vehicle, MPC,
     speed; `profile_of(plan, network, track)` its speed profile)."""
     driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, p.lane_changes)
-    track = plan_lane_track(p, network, driver.front_offset_m)
+    track = plan_lane_track(p, network, driver.path_front_offset_m)
     profile = profile_of(p, network, track)
     ego = EgoVehicle(sim, vehicle.veh_id, p.edges, driver, body=config.vehicle,
                      speed=SpeedParams(set_speed_mps=config.speed_mps), lane_track=track,
@@ -114,8 +114,8 @@ def make_ego(sim, vehicle: DemandVehicle, p: Plan, network, config, profile_of) 
 
 
 def ego_row(ego: EgoVehicle, collisions: int) -> dict:
-    """egos.csv's row of one ego: its tracking (Path.project of the placed guiding points onto its
-    path), collisions, travel time (departure to arrival, or to its last placement), standing time."""
+    """egos.csv's row of one ego: its tracking (the driver's lateral offsets of the placed states from
+    its path), collisions, travel time (departure to arrival, or to its last placement), standing time."""
     tr = ego.trajectory()
     row = {"id": ego.veh_id, "route": " ".join(ego.route_edges), "depart_s": round(ego.t_requested, 3),
            "arrived": bool(ego.arrived), "max_abs_lateral_error_m": None, "rms_lateral_error_m": None,
@@ -123,8 +123,7 @@ def ego_row(ego: EgoVehicle, collisions: int) -> dict:
            "insertion_delay_s": round(float(ego.insertion_delay_s), 3) if ego.departed else None,
            "stuck": ego.stuck["reason"] if ego.stuck else ""}
     if tr["t"].size:
-        _s, offset = ego.driver.path.project(np.column_stack([tr["x"], tr["y"]]), s_hint=tr["s"])
-        err = np.abs(np.asarray(offset, dtype=float))
+        err = np.abs(ego.driver.lateral_offsets(tr["x"], tr["y"], tr["theta"], tr["s"]))
         row["max_abs_lateral_error_m"] = float(err.max())
         row["rms_lateral_error_m"] = float(np.sqrt(np.mean(err ** 2)))
         end = ego.t_arrived if getattr(ego, "t_arrived", None) is not None else float(tr["t"][-1])

@@ -23,7 +23,7 @@ _LANE_REACH_M = 30.0  # lanes of the lane track this far around a reverse piece 
 class ReverseWatch:
     """The reverse pieces of a driver's path (a geometry GearedPath; nothing for a plain Path) and
     the vehicles within reach of what is left of the current one. `front_offset_m` is from the
-    guiding point to the front bumper, `length_m` and `width_m` the ego's body; `lane_track` (a
+    path's point to the front bumper, `length_m` and `width_m` the ego's body; `lane_track` (a
     LaneTrack of the path) names the lanes to look at (without it, every vehicle)."""
 
     def __init__(self, sim, veh_id: str, path, front_offset_m: float, length_m: float, width_m: float,

@@ -376,7 +376,7 @@ def _trajectory_columns(ego: EgoVehicle, driver: MpcDriver, p: Plan, model) -> d
     tr = ego.trajectory()
     x_ref, y_ref, theta_ref, _phi_ref, kappa_ref, _psi = driver.reference_at(tr["s"])
     if tr["s"].size:
-        _s, offset = p.path.project(np.column_stack([tr["x"], tr["y"]]), s_hint=tr["s"])
+        offset = driver.lateral_offsets(tr["x"], tr["y"], tr["theta"], tr["s"])
     else:
         offset = np.zeros(0)
     cols = {"t": tr["t"], "x": tr["x"], "y": tr["y"], "theta": tr["theta"], "phi": tr["phi"],
@@ -597,7 +597,7 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     taken = find_vehicle(user_routes, config.take_over) if config.take_over is not None else None
     p = _plan_ego(config, network, taken)
     driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, p.lane_changes)
-    track = plan_lane_track(p, network, driver.front_offset_m)
+    track = plan_lane_track(p, network, driver.path_front_offset_m)
     profile = run_speed_profile(config, p, network, track)
     if config.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise SimulationError("--gui needs a display (DISPLAY is not set); run headless without --gui")
