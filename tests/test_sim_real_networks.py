@@ -4,6 +4,7 @@ network built here, with real SUMO."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import xml.etree.ElementTree as ET
 
@@ -315,8 +316,8 @@ def test_the_ego_looks_behind_before_it_reverses(sims, tmp_path):
     p = plan(network, "in", "out")
     driver, body = MpcDriver(p.path), VehicleParams()
     sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
-    watch = ReverseWatch(sim, "ego", p.path, driver.front_offset_m, body.length_m, body.width_m,
-                         plan_lane_track(p, network, driver.front_offset_m))
+    watch = ReverseWatch(sim, "ego", p.path, driver.path_front_offset_m, body.length_m, body.width_m,
+                         plan_lane_track(p, network, driver.path_front_offset_m))
     s0, s1, _s, sweep, _lanes = watch.spans[0]
     assert (s0, s1) == (pytest.approx(p.path.cusps[0]), pytest.approx(p.path.cusps[1]))
     sim.route.add("back", ["side", "in", "out"])
@@ -396,3 +397,24 @@ def test_a_route_through_a_junction_twice_is_matched_to_the_pass_driven(sims, tm
     assert ego.arrived
     assert min(held) < len(p.edges) and held[-1] == len(p.edges)  # cut before the second pass, then whole
     assert "implied speed" not in (tmp_path / "sumo.log").read_text()
+
+
+@pytest.mark.parametrize("model", ["paper", "bicycle"])
+def test_a_three_point_turn_at_a_dead_end_is_driven_within_tolerance(tmp_path, model):
+    """A whole run in SUMO through a one-lane dead end's three-point turn: both models arrive
+    within 0.2 m of the path (the rear axle follows the pieces of a multi-point turn; under Eq. 8
+    the guiding point between the axles had come to the first cusp with its yaw 0.22-0.25 rad off
+    the reverse piece's and tracked it 0.85 m off), with the cusps driven at a standstill."""
+    from sumo_crossroads.network import build_dead_end
+    from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+
+    net = build_dead_end(tmp_path, lanes=1)
+    out = tmp_path / model
+    result = run_scenario(RunConfig(origin="in", destination="out", net=str(net), out_dir=str(out), model=model,
+                                    figures=False), progress=False)
+    m = result.metrics
+    assert m["reached_destination"] and m["collisions_ego"] == 0
+    assert m["max_abs_lateral_error_m"] <= 0.2
+    assert "multi_point_turn" in [k["kind"] for k in json.loads((out / "plan.json").read_text())["maneuvers"]]
+    v = result.trajectory["v"]
+    assert (v < -0.1).any() and (v > 0.1).any()
