@@ -1,13 +1,17 @@
 """Turnarounds (SUMO direction 't'): the last leg of the incoming road and the first leg of the
 outgoing (antiparallel) one joined by a forward U-turn where the lanes are far enough apart for
 kappa_max and max_sharpness, else by a three-point turn within the width of both roads' lanes.
-The maneuver ends before the incoming lane's end, so it stays on the two roads."""
+At a dead end (the turnaround the only way on) the maneuver reaches as far beyond the incoming
+lane's end as SUMO's own turnaround (the connection's internal lane) does, where all of it stays on
+the two roads' lanes, in the junction and on that internal lane; elsewhere, and where that does not
+fit, it ends before the lane's end."""
 
 from __future__ import annotations
 
 import math
 import weakref
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -15,7 +19,7 @@ from ..errors import GeometryError, PlanningAt
 from ..geometry import Line, Path, Pose
 from ..geometry.gears import GearedPath, vehicle_pose
 from ..geometry.turnaround import three_point_turn, three_point_turn_from, three_point_turn_options, u_turn
-from .corridor import CHECK_DS_M, MEDIAN_GAP_M, corridor, inside
+from .corridor import CHECK_DS_M, MEDIAN_GAP_M, corridor, inside, internal_lanes
 
 _END_MARGIN_M = 0.1  # the maneuver stays this far before the incoming lane's end
 _BAND_MARGIN_M = 0.05  # and this far inside the outer lane edges
@@ -122,9 +126,18 @@ def plan_turnaround(network, a, b, junction: str, road_a: str, road_b: str, para
         raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b}: a median separates "
                          "the roads' lanes and the junction has no internal lane for it", None, junction)
     reasons = []
+    corr = depth = None
+    if set(network.edge(road_a).getOutgoing()) == {network.edge(road_b)}:
+        # a dead end (the turnaround is the only way on): as deep as SUMO's own turnaround reaches.
+        # Before the lane's end, the front bumper crossed SUMO's turnaround lane (a U round the
+        # lanes' ends) on the near side of its arc, where SUMO's map matching jumps from one of
+        # its arms to the other (3.5 m in a 0.05 s step: an "implied speed" warning)
+        corr = corridor(network, (road_a, road_b), (_Link(junction, road_a, road_b),))
+        corr = corr[0], [(sh, r - _INSIDE_M) for sh, r in corr[1]]
+        depth = _turnaround_depth(network, a, A, road_a, road_b)
     for kind in ("u_turn", "multi_point_turn"):
         try:
-            return _fit(kind, a, b, A, B0, w0, eps, lanes_band, params)
+            return _fit(kind, a, b, A, B0, w0, eps, lanes_band, params, corr, depth=depth)
         except GeometryError as exc:
             reasons.append(str(exc))
     raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b} does not fit: "
@@ -201,17 +214,27 @@ _SLIDE_STEP_M = 0.25  # placements of a turnaround across a median tried this fa
 _SLIDE_MAX_M = 12.0  # and up to this far beyond the lane's end
 
 
-def _fit(kind, a, b, A, B0, w0, eps, band, params, corr=None, backs=None, probe=None) -> Turnaround:
+def _fit(kind, a, b, A, B0, w0, eps, band, params, corr=None, backs=None, probe=None,
+         depth: float | None = None) -> Turnaround:
     """The turnaround of `kind` (like `probe` if given) ending before a's lane end; with a
     corridor `corr`, the first placement (`backs`: m before a's lane end; default from there on,
-    moving along a past the lane's end) whose points are all in it."""
+    moving along a past the lane's end) whose points are all in it. With `depth` (a dead end's: how
+    far beyond a's lane end SUMO's turnaround lane reaches), the placements run the other way: from
+    the one whose farthest point is that far beyond the lane's end back to before the lane's end
+    (where none is in the corridor, that last one)."""
     origin = Pose(float(A[0]), float(A[1]), a.angle)
     probe = probe or _shape_at(kind, origin, w0, eps, band, params)
     lo, hi = _extent(probe, origin)
     back0 = hi + _END_MARGIN_M  # start this far before a's lane end
     behind = max(0.0, -lo)  # the maneuver reaches this far behind its start
-    if backs is None:
+    fallback = None
+    if depth is not None:
+        backs = list(np.arange(hi - depth, back0, _SLIDE_STEP_M)) if depth > -_END_MARGIN_M else []
+        fallback = back0
+    elif backs is None:
         backs = [back0] if corr is None else list(back0 - np.arange(0.0, back0 + _SLIDE_MAX_M, _SLIDE_STEP_M))
+    if fallback is not None:
+        backs = backs + [fallback]
     for back in backs:
         q = A - back * a.u
         start = Pose(float(q[0]), float(q[1]), a.angle)
@@ -231,7 +254,7 @@ def _fit(kind, a, b, A, B0, w0, eps, band, params, corr=None, backs=None, probe=
             shape, f1 = miss(w1)
         if abs(f1) > 1e-6:
             raise GeometryError(f"{kind}: the end misses the far lane by {f1:.3g} m")
-        if corr is not None:
+        if corr is not None and back != fallback:
             _, x, y, _, _ = shape.sample(CHECK_DS_M)
             if not inside(corr, np.c_[x, y]).all():
                 continue
@@ -239,6 +262,24 @@ def _fit(kind, a, b, A, B0, w0, eps, band, params, corr=None, backs=None, probe=
         ahead = b.along(np.array([e.x, e.y])) - b.raw_start
         return Turnaround(kind, _prefix(shape, behind), back + behind, ahead)
     raise GeometryError(f"{kind}: leaves the lanes and the junction wherever it is placed along road {a.road}")
+
+
+class _Link(NamedTuple):
+    """The junction and roads of a turnaround, as `corridor` takes them."""
+
+    junction: str
+    from_road: str
+    to_road: str
+
+
+def _turnaround_depth(network, a, A, road_a: str, road_b: str) -> float:
+    """How far beyond a's lane end (point A, along a) the centre line of SUMO's internal lane(s)
+    from road_a to road_b reaches (SUMO's own vehicles turn round along it); -inf without one."""
+    net = network.net
+    lanes = [lane for c in network.edge(road_a).getOutgoing().get(network.edge(road_b), [])
+             for lane in internal_lanes(net, c)]
+    return max((float(((np.asarray(lane.getShape(), float)[:, :2] - A) @ a.u).max()) for lane in lanes),
+               default=-math.inf)
 
 
 __all__ = ["Turnaround", "band", "median_gap", "plan_median_turnaround", "plan_turnaround"]
