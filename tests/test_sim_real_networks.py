@@ -396,3 +396,39 @@ def test_a_route_through_a_junction_twice_is_matched_to_the_pass_driven(sims, tm
     assert ego.arrived
     assert min(held) < len(p.edges) and held[-1] == len(p.edges)  # cut before the second pass, then whole
     assert "implied speed" not in (tmp_path / "sumo.log").read_text()
+
+
+@pytest.mark.parametrize("lanes", [1, 2])
+def test_a_dead_end_turnaround_has_no_jump_and_its_follower_keeps_clear(sims, tmp_path, lanes):
+    """A three-point turn at a dead end (netconvert's turnaround lane, a U round the lanes' ends
+    bulging 1.6 m beyond them) in real SUMO with a car following the ego in: SUMO maps the front
+    bumper onto the nearest lane of the route; a turn kept before the lanes' end crossed that U on
+    the near side of its arc, where the nearest point jumps from one arm to the other (3.5 m in a
+    0.05 s step, "implied speed" in sumo.log). The turn reaches as deep as SUMO's own turnaround
+    does: no jump; the follower turns round past the ego while it waits to reverse, and SUMO
+    reports no collision. (Rear-axle bicycle: the paper model's cusp tracking error, issue 10,
+    still puts its front bumper before the lanes' end.)"""
+    from sumo_crossroads.network import build_dead_end
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    network = load_network(build_dead_end(tmp_path, lanes=lanes, length_m=60.0))
+    p = plan(network, "in", "out")
+    assert p.path.gears == (1, -1, 1)
+    depth = max((pt[0] for pt in network.net.getLane(":J1_0_0").getShape()), default=0.0) - 60.0
+    assert depth > 1.0 and max(p.path.sample(0.1)[1]) > 60.0  # beyond the lanes' end, as SUMO's turnaround
+    driver = MpcDriver(p.path, model="bicycle")
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    sim.route.add("follow", ["side", "in", "out"])
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
+    steps = 0
+    while ego.step() and steps < 3000:
+        sim.simulationStep()
+        steps += 1
+        if steps == 40:  # once the ego is on its way: a car from the side road into the dead end behind it
+            sim.vehicle.add("car", "follow", depart="now", departLane="0", departPos="10", departSpeed="0")
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.arrived
+    log = (tmp_path / "sumo.log").read_text()
+    assert "'ego' moved by TraCI" not in log, [ln for ln in log.splitlines() if "implied speed" in ln]
+    assert collisions(tmp_path) == []
