@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import math
 import random
 import statistics
 import sys
@@ -123,20 +124,18 @@ def _jump_warnings(log: Path) -> int:
 
 
 def random_pairs(net_file: str, count: int, seed: int) -> list[tuple[str, str]]:
-    """Seeded random pairs of passenger roads with a route between them."""
+    """Seeded random pairs of passenger roads with a passenger route between them (sumolib's
+    router with vClass passenger: what SUMO's own vehicle could drive)."""
     network = load_network(net_file)
-    from sumo_crossroads.network import shortest_route
-    from sumo_crossroads.errors import CrossroadsError
-
-    roads = sorted(r for r, road in network.roads.items()
-                   if network.net.getEdge(road.edge_id).allows("passenger"))
+    net = network.net
+    roads = sorted(r for r, road in network.roads.items() if net.getEdge(road.edge_id).allows("passenger"))
     rng, pairs, tries = random.Random(seed), [], 0
     while len(pairs) < count and tries < 100 * count:
         tries += 1
         a, b = rng.sample(roads, 2)
-        try:
-            shortest_route(network, a, b)
-        except CrossroadsError:
+        _edges, cost = net.getShortestPath(net.getEdge(network.road(a).edge_id), net.getEdge(network.road(b).edge_id),
+                                           vClass="passenger")
+        if cost is None or not math.isfinite(cost):
             continue
         pairs.append((a, b))
     return pairs
