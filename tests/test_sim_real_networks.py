@@ -454,3 +454,42 @@ def test_a_dead_end_turnaround_has_no_jump_and_its_follower_keeps_clear(sims, tm
     log = (tmp_path / "sumo.log").read_text()
     assert "'ego' moved by TraCI" not in log, [ln for ln in log.splitlines() if "implied speed" in ln]
     assert collisions(tmp_path) == []
+
+
+def _through_street(tmp_path, lanes: int = 1):
+    """A two-way street J0 - J1 and a one-way road on from J0 to S: from `out` (J1 -> J0) the way
+    on is `away` (J0 -> S) or SUMO's turnaround at J0 onto `in`."""
+    nodes = ('<nodes><node id="S" x="-100" y="0"/><node id="J0" x="0" y="0" type="priority"/>'
+             '<node id="J1" x="100" y="0"/></nodes>')
+    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="{lanes}" speed="13.89"/>'
+                    for e, a, b in (("away", "J0", "S"), ("in", "J0", "J1"), ("out", "J1", "J0")))
+    (tmp_path / "t.nod.xml").write_text(nodes)
+    (tmp_path / "t.edg.xml").write_text(f"<edges>{edges}</edges>")
+    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "t.nod.xml", "-e", "t.edg.xml", "-o", "t.net.xml"],
+                   cwd=tmp_path, check=True, capture_output=True)
+    return load_network(tmp_path / "t.net.xml")
+
+
+def test_a_turnaround_at_a_junction_with_another_way_on_has_no_jump(sims, tmp_path):
+    """SUMO's turnaround at a junction that is not a dead end is the same U round the lanes' ends:
+    the three-point turn reaches as deep as it does there too (kept before the lane's end, SUMO
+    mapped the front bumper from one arm of the U to the other: 3.4 m in a step, an "implied
+    speed" warning, on game/square's junctions)."""
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    network = _through_street(tmp_path)
+    p = plan(network, "out", "in")
+    assert p.route.roads == ("out", "in") and p.path.gears == (1, -1, 1)
+    assert min(p.path.sample(0.1)[1]) < float(network.edge("out").getLane(0).getShape()[-1][0])  # into J0
+    driver = MpcDriver(p.path)
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.path_front_offset_m))
+    steps = 0
+    while ego.step() and steps < 3000:
+        sim.simulationStep()
+        steps += 1
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.arrived
+    log = (tmp_path / "sumo.log").read_text()
+    assert "'ego' moved by TraCI" not in log, [ln for ln in log.splitlines() if "implied speed" in ln]

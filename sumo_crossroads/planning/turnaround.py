@@ -126,15 +126,17 @@ def plan_turnaround(network, a, b, junction: str, road_a: str, road_b: str, para
         raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b}: a median separates "
                          "the roads' lanes and the junction has no internal lane for it", None, junction)
     reasons = []
-    corr = depth = None
-    if set(network.edge(road_a).getOutgoing()) == {network.edge(road_b)}:
-        # a dead end (the turnaround is the only way on): as deep as SUMO's own turnaround reaches.
-        # Before the lane's end, the front bumper crossed SUMO's turnaround lane (a U round the
-        # lanes' ends) on the near side of its arc, where SUMO's map matching jumps from one of
-        # its arms to the other (3.5 m in a 0.05 s step: an "implied speed" warning)
+    corr = None
+    depth = _turnaround_depth(network, a, A, road_a, road_b)
+    if math.isfinite(depth):
+        # as deep as SUMO's own turnaround (its internal lane) reaches. Before the lane's end, the
+        # front bumper crossed SUMO's turnaround lane (a U round the lanes' ends) on the near side
+        # of its arc, where SUMO's map matching jumps from one of its arms to the other (3.5 m in
+        # a 0.05 s step: an "implied speed" warning)
         corr = corridor(network, (road_a, road_b), (_Link(junction, road_a, road_b),))
         corr = corr[0], [(sh, r - _INSIDE_M) for sh, r in corr[1]]
-        depth = _turnaround_depth(network, a, A, road_a, road_b)
+    else:
+        depth = None
     for kind in ("u_turn", "multi_point_turn"):
         try:
             return _fit(kind, a, b, A, B0, w0, eps, lanes_band, params, corr, depth=depth)
