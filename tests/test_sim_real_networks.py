@@ -493,3 +493,38 @@ def test_a_turnaround_at_a_junction_with_another_way_on_has_no_jump(sims, tmp_pa
     assert ego.arrived
     log = (tmp_path / "sumo.log").read_text()
     assert "'ego' moved by TraCI" not in log, [ln for ln in log.splitlines() if "implied speed" in ln]
+
+
+@pytest.mark.parametrize("with_fleet", [False, True])
+def test_the_road_after_a_turnaround_is_given_to_sumo_only_near_it(tmp_path, with_fleet):
+    """A road followed by its own reverse (a turnaround): the reverse road's lanes lie beside it
+    all along, and SUMO's map matching, which scans the route ahead, put the ego onto them for a
+    step where it entered the road (a 179 m jump on game/A10KW). SUMO holds the route only up to
+    the turnaround's road until the front bumper is TURNAROUND_REVEAL_M from its end; the ego,
+    alone or in an EgoFleet (whose egos had never been given more of their route), arrives without
+    a jump."""
+    import sumo_crossroads
+    from sumo_crossroads.sim.ego import TURNAROUND_REVEAL_M
+    from sumo_crossroads.sim.fleet import EgoFleet
+
+    network = _through_street(tmp_path)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log",
+                                     str(tmp_path / "sumo.log"), "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network)
+        fleet = EgoFleet(sim, batch_min=1) if with_fleet else None
+        if fleet is not None:
+            fleet.add(ego)
+        track = ego.lane_track
+        s_leave = float(track.s_start[max(k for k, e in enumerate(track.edge_ids) if e == "out") + 1])
+        seen = []
+        for _ in range(6000):
+            sim.simulationStep()
+            if not (ego.step() if fleet is None else fleet.step()):
+                break
+            if ego.departed and not ego.arrived:
+                seen.append((ego.state.s, "in" in sim.vehicle.getRoute("ego")))
+    assert ego.arrived
+    s, has_in = np.array(seen).T
+    assert not has_in[s < s_leave - TURNAROUND_REVEAL_M - 1.0].any()
+    assert has_in[s > s_leave - TURNAROUND_REVEAL_M + 1.0].all()
+    assert "'ego' moved by TraCI" not in (tmp_path / "sumo.log").read_text()

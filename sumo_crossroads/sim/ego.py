@@ -25,6 +25,7 @@ STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reas
 PROGRESS_M = 0.5  # progress along the path that counts as moving on (stuck detection)
 STUCK_AT_LIGHT_FACTOR = 5.0  # waiting at a red light counts as stuck only after 5 x stuck_after_s
 DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end
+TURNAROUND_REVEAL_M = 20.0  # SUMO is given the road after a turnaround this far before the front leaves the road before [m]
 
 
 @dataclass(frozen=True, slots=True)
@@ -251,7 +252,8 @@ class EgoVehicle:
             sim.vehicletype.setParameter(type_id, "has.ssm.device", "true")
         route_id = f"{self.veh_id}__route"
         self._junctions = tuple(sim.edge.getToJunction(e) for e in self.route_edges)
-        self._window_end = self._route_window(0)
+        self._reveal_s = self._turnaround_reveal_s(tuple(sim.edge.getFromJunction(e) for e in self.route_edges))
+        self._window_end, self._window_until_s = self._route_window(0, self.state.s)
         self._window_from = 0  # the route index the window was last computed from
         sim.route.add(route_id, list(self.route_edges[:self._window_end]))
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
@@ -265,26 +267,53 @@ class EgoVehicle:
                         departPos=repr(pos), departSpeed=repr(float(self.v)))
         sim.vehicle.setSpeedMode(self.veh_id, 0)
 
-    def _route_window(self, i: int) -> int:
-        """The end (exclusive index) of the route SUMO holds while the ego is on route edge i:
-        up to and with the edge that enters a junction passed once already from edge i on. SUMO's
-        map matching scans the whole route ahead for the nearest lane, and on a route through a
-        junction twice it matched the ego onto the second pass (a 302 m jump on game/grid6)."""
+    def _turnaround_reveal_s(self, from_junctions: tuple[str, ...]) -> dict[int, float]:
+        """{m: s} for each route edge m followed by its own reverse (a turnaround): SUMO is given
+        the reverse edge from progress s on, TURNAROUND_REVEAL_M before the front bumper leaves
+        edge m (by the lane track; nothing without one). Its lanes lie beside edge m's all along,
+        and SUMO's map matching, which scans the route ahead for the nearest lane, had put the ego
+        onto it at edge m's start for a step (a 179 m jump on game/A10KW)."""
+        track, edges, out = self.lane_track, self.route_edges, {}
+        if track is None:
+            return out
+        k = 0
+        for m in range(len(edges) - 1):
+            while k < len(track.edge_ids) and track.edge_ids[k] != edges[m]:
+                k += 1
+            while k + 1 < len(track.edge_ids) and track.edge_ids[k + 1] == edges[m]:
+                k += 1
+            if k + 1 >= len(track.edge_ids):
+                break
+            if from_junctions[m + 1] == self._junctions[m] and self._junctions[m + 1] == from_junctions[m]:
+                out[m] = float(track.s_start[k + 1]) - TURNAROUND_REVEAL_M
+        return out
+
+    def _route_window(self, i: int, s: float) -> tuple[int, float]:
+        """The end (exclusive index) of the route SUMO holds while the ego is on route edge i at
+        progress s, and the progress from which it may grow without a change of edge: up to and
+        with the edge that enters a junction passed once already from edge i on, and up to an
+        edge followed by its own reverse until the ego is near the turnaround
+        (`_turnaround_reveal_s`). SUMO's map matching scans the whole route ahead for the nearest
+        lane, and on a route through a junction twice it matched the ego onto the second pass (a
+        302 m jump on game/grid6)."""
         seen: set[str] = set()
         for m in range(i, len(self._junctions)):
             if self._junctions[m] in seen:
-                return m + 1
+                return m + 1, math.inf
             seen.add(self._junctions[m])
-        return len(self.route_edges)
+            reveal = self._reveal_s.get(m)
+            if reveal is not None and s < reveal:
+                return m + 1, reveal
+        return len(self.route_edges), math.inf
 
     def _extend_route(self) -> None:
         """Give SUMO more of the route once the ego has passed the first visit of a junction it
-        goes through again (SUMO keeps the edges passed)."""
+        goes through again, or comes near a turnaround (SUMO keeps the edges passed)."""
         i = self.sim.vehicle.getRouteIndex(self.veh_id)
-        if i == self._window_from:
+        if i == self._window_from and self.state.s < self._window_until_s:
             return
         self._window_from = i
-        end = self._route_window(max(i, 0))
+        end, self._window_until_s = self._route_window(max(i, 0), self.state.s)
         if end > self._window_end:
             self.sim.vehicle.setRoute(self.veh_id, list(self.route_edges[i:end]))
             self._window_end = end
@@ -300,6 +329,8 @@ class EgoVehicle:
         s = state
         self._log.append((t, s.x, s.y, s.theta, s.s, v, s.phi))
         self._t_placed = t
+        if self._window_end < len(self.route_edges):
+            self._extend_route()
 
     def _look_behind(self) -> None:
         """Before a reverse piece stop short of its cusp, and on one stop, while a vehicle is
@@ -360,8 +391,6 @@ class EgoVehicle:
                 return done
             self.state = self.driver.step(self.state, self.v, self.dt)
             self._place(self.state, t)
-            if self._window_end < len(self.route_edges):
-                self._extend_route()
         except self._errors as exc:
             return self.handle_error(exc, t)
         return True
