@@ -528,3 +528,46 @@ def test_the_road_after_a_turnaround_is_given_to_sumo_only_near_it(tmp_path, wit
     assert not has_in[s < s_leave - TURNAROUND_REVEAL_M - 1.0].any()
     assert has_in[s > s_leave - TURNAROUND_REVEAL_M + 1.0].all()
     assert "'ego' moved by TraCI" not in (tmp_path / "sumo.log").read_text()
+
+
+def test_a_turnaround_in_a_junction_looks_out_for_crossing_traffic(sims, tmp_path):
+    """A three-point turn at a junction with a road crossing it: the turn reaches into the
+    junction as SUMO's turnaround does, beyond SUMO's lanes, where crossing traffic does not yield
+    to the ego (a car crossing drove into the reversing ego on game/bs3d). Before it reverses the
+    ego looks out for vehicles on every lane into the junction: a car coming down the crossing
+    road blocks it, the same car far off does not."""
+    from sumo_crossroads.sim.driver import MpcDriver
+    from sumo_crossroads.sim.reversing import ReverseWatch
+
+    nodes = ('<nodes><node id="JE" x="100" y="0"/><node id="J0" x="0" y="0" type="priority"/>'
+             '<node id="JN" x="0" y="100"/><node id="JS" x="0" y="-100"/></nodes>')
+    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>' for e, a, b in
+                    (("out", "JE", "J0"), ("in", "J0", "JE"), ("down", "JN", "J0"), ("south", "J0", "JS")))
+    (tmp_path / "x.nod.xml").write_text(nodes)
+    (tmp_path / "x.edg.xml").write_text(f"<edges>{edges}</edges>")
+    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "x.nod.xml", "-e", "x.edg.xml", "-o", "x.net.xml"],
+                   cwd=tmp_path, check=True, capture_output=True)
+    network = load_network(tmp_path / "x.net.xml")
+    p = plan(network, "out", "in")
+    assert p.path.gears == (1, -1, 1)
+    driver, body = MpcDriver(p.path), VehicleParams()
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    watch = ReverseWatch(sim, "ego", p.path, driver.path_front_offset_m, body.length_m, body.width_m,
+                         plan_lane_track(p, network, driver.path_front_offset_m))
+    s0 = watch.spans[0][0]
+    assert "down_0" in watch.spans[0][4]
+    sim.route.add("cross", ["down", "south"])
+    sim.vehicle.add("car", "cross", depart="now", departPos="0", departSpeed="0")
+    sim.simulationStep()
+    sim.vehicle.setSpeedMode("car", 0)
+    top = float(network.edge("down").getLane(0).getShape()[-1][1])  # the crossing road's stop line
+    x_lane = float(network.edge("down").getLane(0).getShape()[-1][0])
+
+    def car_at(front_y: float, speed: float) -> str | None:
+        sim.vehicle.moveToXY("car", "down", 0, x_lane, front_y, 180.0, 2)
+        sim.vehicle.setSpeed("car", speed)
+        sim.simulationStep()
+        return watch.blocker(s0)
+
+    assert car_at(top + 8.0, 12.0) == "car"  # coming fast: in the junction before the ego has backed up
+    assert car_at(top + 60.0, 0.0) is None

@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from .sumo import traci_errors
+
 REVERSE_MARGIN_M = 1.0  # kept clear between the ego's swept area and any other body [m]
 LOOK_AHEAD_M = 3.0  # from this far before a cusp into a reverse piece the ego looks behind [m]
 REVERSE_SPEED_MPS = 2.0  # for the time the rest of a reverse piece takes [m/s]
@@ -48,13 +50,34 @@ class ReverseWatch:
                 self.spans.append((s0, s1, s, points, self._lanes(lane_track, s0, s1)))
             s0 = s1
 
-    @staticmethod
-    def _lanes(track, s0: float, s1: float) -> tuple[str, ...]:
+    def _lanes(self, track, s0: float, s1: float) -> tuple[str, ...]:
+        """The lanes whose vehicles are checked for a reverse piece from s0 to s1: the lane
+        track's within _LANE_REACH_M, and every lane into each junction among them with the
+        junction's internal lanes (a multi-point turn across a junction sweeps beyond SUMO's
+        lanes, where crossing traffic does not yield: a car crossing the junction drove into the
+        reversing ego on game/bs3d)."""
         if track is None:
             return ()
+        sim = self.sim
         lo = track.index_at(max(s0 - _LANE_REACH_M, 0.0))
         hi = track.index_at(s1 + _LANE_REACH_M)
-        return tuple(dict.fromkeys(track.lane_ids[lo:hi + 1]))
+        lanes = dict.fromkeys(track.lane_ids[lo:hi + 1])
+        junctions = dict.fromkeys(
+            lane[1:].rsplit("_", 2)[0] if lane.startswith(":") else sim.edge.getToJunction(edge)
+            for lane, edge in zip(track.lane_ids[lo:hi + 1], track.edge_ids[lo:hi + 1]))
+        for junction in junctions:
+            try:
+                incoming = sim.junction.getIncomingEdges(junction)
+            except traci_errors(sim):
+                continue
+            for edge in incoming:
+                for i in range(sim.edge.getLaneNumber(edge)):
+                    lane = f"{edge}_{i}"
+                    lanes[lane] = None
+                    for link in sim.lane.getLinks(lane):
+                        if link[4]:  # its internal lane
+                            lanes[link[4]] = None
+        return tuple(lanes)
 
     def span_at(self, s: float):
         """The reverse piece being driven at progress s, or the one whose cusp is within
