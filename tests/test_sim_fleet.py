@@ -135,6 +135,7 @@ def test_a_vehicle_whose_route_cannot_be_planned_is_left_to_sumo_and_counted(tmp
     """The share's choice is seeded; a vehicle the planner refuses stays in SUMO's demand."""
     from pathlib import Path
 
+    from sumo_crossroads.errors import CrossroadsError
     from sumo_crossroads.network import load_network
     from sumo_crossroads.sim.demand import DemandVehicle
     from sumo_crossroads.sim.mixed import choose, plan_fleet
@@ -153,3 +154,61 @@ def test_a_vehicle_whose_route_cannot_be_planned_is_left_to_sumo_and_counted(tmp
     assert [d.veh_id for d, _p in fleet_plan.planned] == [d.veh_id for d in picked]
     assert list(fleet_plan.unplanned) == ["nowhere"] and "no_such_edge" in fleet_plan.unplanned["nowhere"]
     assert fleet_plan.chosen == 4
+
+
+def _fleet_on_fig1(egos: int, steps: int, skip: bool) -> dict:
+    """`egos` egos starting at once at seeded places on Fig. 1 (every 30 m of each lane), stepped
+    by one fleet for `steps` steps; per ego its (t, x, y, theta, s, v, reason, foe) each step."""
+    import random
+
+    from sumo_crossroads.errors import CrossroadsError
+    from sumo_crossroads.network import load_network
+    from sumo_crossroads.sim.safety import LongitudinalSafety
+
+    network = load_network(fig1_net_path())
+    rng = random.Random(3)
+    roads = sorted(network.roads)
+    places = [(r, lane, float(pos)) for r in roads
+              for lane in range(network.net.getEdge(network.road(r).edge_id).getLaneNumber())
+              for pos in range(5, int(network.net.getEdge(network.road(r).edge_id).getLength()) - 15, 30)]
+    rng.shuffle(places)
+    log: dict = {}
+    was = LongitudinalSafety.skip_out_of_reach
+    LongitudinalSafety.skip_out_of_reach = skip
+    try:
+        with sumo_crossroads.simulation(SUMO_ARGS) as sim:
+            fleet = EgoFleet(sim)
+            for k, (origin, lane, pos) in enumerate(places):
+                if len(fleet) == egos:
+                    break
+                dest = rng.choice(roads)
+                if dest == origin:
+                    continue
+                try:
+                    fleet.add(sumo_crossroads.attach_ego(sim, f"e{k}", origin, dest, depart_pos=pos, depart_lane=lane,
+                                                         network=network))
+                except CrossroadsError:
+                    continue
+            for _ in range(steps):
+                sim.simulationStep()
+                fleet.step()
+                for e in fleet.egos:
+                    st = e.state
+                    log.setdefault(e.veh_id, []).append((e._t_placed, st.x, st.y, st.theta, st.s, e.v,
+                                                         e.safety.reason, e.safety.foe))
+    finally:
+        LongitudinalSafety.skip_out_of_reach = was
+    return log
+
+
+def test_the_safety_layers_skips_change_no_decision():
+    """The safety layer leaves out the leaders, lights and lane-change starts beyond the reach
+    where SUMO's stop or follow speed could lower the ego's speed (and asks for lights only as
+    one may come within it): 40 egos in each other's way on Fig. 1 drive exactly as with every
+    check asked every step, for the same reasons behind the same vehicles."""
+    skipped, full = _fleet_on_fig1(40, 900, True), _fleet_on_fig1(40, 900, False)
+    assert skipped.keys() == full.keys() and len(skipped) == 40
+    for veh_id in full:
+        assert skipped[veh_id] == full[veh_id], veh_id
+    reasons = {row[6] for rows in full.values() for row in rows}
+    assert {"leader", "light", "yield", "cruise"} <= reasons

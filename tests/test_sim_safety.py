@@ -139,3 +139,23 @@ def test_ego_yields_to_a_vehicle_with_priority(crossroads_sim, tmp_path):
     assert bg_min_v > 10.0  # the prioritised vehicle did not have to brake
     close_sumo(sim)
     assert collisions(tmp_path) == []
+
+
+def test_beyond_reach_no_stop_or_follow_speed_is_below_the_cap(crossroads_sim):
+    """LongitudinalSafety skips a leader, a stop line or a lane change's start `_reach_m(v_cap)` or
+    more ahead: SUMO's stop and follow speeds there are never below v_cap (the decisions stay
+    the same). Checked on the ego's own vehicle for the speeds it drives at and well beyond."""
+    sim, net = crossroads_sim()
+    ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=30.0)))
+    sim.simulationStep()
+    ego.step()
+    safety, vehicle, dt = ego.safety, sim.vehicle, ego.dt
+    for v in [0.0, 0.05, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 13.9]:
+        for v_cap in {v, v + ego.params.accel_mps2 * dt, 0.5 * v, min(3.0, v)}:
+            reach = safety._reach_m(v_cap, v, dt)
+            for extra in (0.0, 0.3, 7.0, 40.0):
+                assert vehicle.getStopSpeed("ego", v, reach + extra) >= v_cap
+                for v_leader in (0.0, 1.0, v):
+                    assert vehicle.getFollowSpeed("ego", v, reach + extra, v_leader, 7.5, "") >= v_cap
+    # above the step's own reach SUMO caps the stop speed: nothing is skipped
+    assert safety._reach_m(v + 2.0 * ego.params.accel_mps2 * dt, v, dt) == float("inf")

@@ -283,6 +283,7 @@ class EgoVehicle:
         end = self._route_window(max(i, 0))
         if end > self._window_end:
             self.sim.vehicle.setRoute(self.veh_id, list(self.route_edges[i:end]))
+            self.safety.route_changed()
             self._window_end = end
 
     def _place(self, state: EgoState, t: float) -> None:

@@ -18,6 +18,14 @@ _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as du
 _FOE_STANDING_MPS = 0.1  # a foe slower than this, facing a link with priority, is not coming
 _TURNS = frozenset("lrLR")  # SUMO link directions of turns
 _STRADDLE_MARGIN_M = 0.2  # lateral clearance kept to a vehicle beside that reaches over into the ego's lane
+# getNextTLS is asked again only once the ego may have come within the lookahead of the first
+# light beyond it: SUMO's distance along its lanes shrinks at most _TLS_SKIP_RATE times as fast as
+# the path's progress (a path cuts a junction's corner), less _TLS_SKIP_MARGIN_M (the ego's lane
+# position as moveToXY maps it), and at least every _TLS_SKIP_STEPS steps all the same
+_TLS_SKIP_RATE = 2.0
+_TLS_SKIP_MARGIN_M = 5.0
+_TLS_SKIP_STEPS = 20
+_REACH_MARGIN_M = 5.0  # LongitudinalSafety._reach_m's margin
 
 
 @dataclass(frozen=True)
@@ -66,6 +74,9 @@ class LongitudinalSafety:
     not stop for crossing traffic (committed); vehicles with priority then see it on the junction.
     """
 
+    # False: every check asks SUMO every step (the reference the skips are tested against)
+    skip_out_of_reach = True
+
     def __init__(self, sim, veh_id: str, params: SpeedParams = SpeedParams(), length_m: float = 4.5):
         self.sim = sim
         self.veh_id = veh_id
@@ -76,11 +87,14 @@ class LongitudinalSafety:
         self._side_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
         self._widths: dict[str, float] = {}  # vehicle widths (vType's, cached per vehicle)
         self._lane_widths: dict[str, float] = {}
+        self._edge_lanes: dict[str, int] = {}  # lane -> the number of lanes of its edge
         self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
         self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
         self.profile = None  # sim.speed_profile.SpeedProfile: the target speed v_target(s) along the path
         self._s = 0.0  # the ego's progress at the last speed() call
+        self._tls_far: tuple[float, int] | None = None  # (progress, steps) to ask getNextTLS again
+        self._stop_terms: tuple | None = None  # the ego's decel, tau, accel and max speed (SUMO's)
 
     def _lane_len(self, lane: str) -> float:
         length = self._lane_length.get(lane)
@@ -101,8 +115,10 @@ class LongitudinalSafety:
         if self.profile is not None:  # no faster than the target speed over the stretch this step covers
             v_next = min(v_next, self.profile.cap(s, v_next * dt))
         reason, foe = "cruise", ""
+        # beyond `reach` neither a leader nor a stop line lowers v_next: their checks are skipped there
+        reach = self._reach_m(v_next, v, dt)
         leader = vehicle.getLeader(ego, p.lookahead_m)
-        if leader and leader[0]:
+        if leader and leader[0] and leader[1] < reach:
             lid, gap = leader
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
@@ -110,53 +126,89 @@ class LongitudinalSafety:
         lateral = vehicle.getLateralLanePosition(ego)
         if abs(lateral) > _LANE_CHANGE_OFFSET_M:  # drifting into a neighbour lane: mind its leaders too
             for lid, gap in vehicle.getNeighbors(ego, 2 if lateral > 0 else 3):  # mode: +1 right, +2 leaders
+                if gap >= reach:
+                    continue
                 v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
                 if v_follow < v_next:
                     v_next, reason, foe = v_follow, "leader", lid
-        for lid, gap in self._straddling_leaders(lateral):  # beside, but reaching over into the ego's lane
+        for lid, gap in self._straddling_leaders(lateral, reach):  # beside, but reaching over into the ego's lane
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
-        for _tls, _index, dist, state in vehicle.getNextTLS(ego):
-            if dist > p.lookahead_m:
-                break
-            if state in _STOP_STATES or (state in _YELLOW_STATES and dist >= v * v / (2.0 * p.decel_mps2)):
-                v_stop = vehicle.getStopSpeed(ego, v, max(dist, 0.0))
-                if v_stop < v_next:
-                    v_next, reason = v_stop, "light"
-                break
-        for s_start, s_end, side in lane_changes:
-            if s - _LANE_CHANGE_COMMIT_M < s_start <= s + p.lookahead_m:
-                blocker = self._gap_blocker(v, s_start, s_end, side)
-                if blocker is not None:
-                    v_stop = vehicle.getStopSpeed(ego, v, max(s_start - s, 0.0))
+        if self._tls_far is None or s > self._tls_far[0] or self._tls_far[1] <= 0 or reach == math.inf:
+            lights = vehicle.getNextTLS(ego)
+            # none on the rest of the route SUMO holds (until route_changed), or the first beyond reach
+            self._tls_far = None if lights else (math.inf, _TLS_SKIP_STEPS)
+            for _tls, _index, dist, state in lights:
+                if dist > p.lookahead_m or dist >= reach:
+                    if lights[0][2] == dist:  # the first is out of reach until the ego has come this far
+                        # (out of reach at any speed up to the set speed)
+                        far = min(dist - self._reach_m(p.set_speed_mps, p.set_speed_mps, 0.0), dist - p.lookahead_m)
+                        self._tls_far = (s + (far - _TLS_SKIP_MARGIN_M) / _TLS_SKIP_RATE, _TLS_SKIP_STEPS)
+                    break
+                if state in _STOP_STATES or (state in _YELLOW_STATES and dist >= v * v / (2.0 * p.decel_mps2)):
+                    v_stop = vehicle.getStopSpeed(ego, v, max(dist, 0.0))
                     if v_stop < v_next:
+                        v_next, reason = v_stop, "light"
+                    break
+        else:
+            self._tls_far = (self._tls_far[0], self._tls_far[1] - 1)
+        for s_start, s_end, side in lane_changes:
+            # (each check below only when its speed would lower v_next: its blocker is then looked for)
+            if s - _LANE_CHANGE_COMMIT_M < s_start <= s + p.lookahead_m:
+                v_stop = vehicle.getStopSpeed(ego, v, max(s_start - s, 0.0)) if s_start - s < reach else math.inf
+                if v_stop < v_next:
+                    blocker = self._gap_blocker(v, s_start, s_end, side)
+                    if blocker is not None:
                         v_next, reason, foe = v_stop, "gap", blocker
                 break
             if s_start <= s < s_end:  # under way: hold still while a vehicle is beside on the target lane
-                beside = self._beside(self._target_lane(side, s_end))
-                if beside is not None:
-                    v_hold = max(v - p.emergency_decel_mps2 * dt, 0.0)
-                    if v_hold < v_next:
+                v_hold = max(v - p.emergency_decel_mps2 * dt, 0.0)
+                if v_hold < v_next:
+                    beside = self._beside(self._target_lane(side, s_end))
+                    if beside is not None:
                         v_next, reason, foe = v_hold, "gap", beside
                 break
-        yielding = self._yield_speed(v)
-        if yielding is not None and yielding[0] < v_next:
+        yielding = self._yield_speed(v, v_next)
+        if yielding is not None:
             v_next, reason, foe = yielding[0], "yield", yielding[1]
         self.reason, self.foe = reason, foe
         v_next = max(v_next, v - p.emergency_decel_mps2 * dt)
         return v_next if v_next > _V_STOP else 0.0
 
-    def _straddling_leaders(self, lateral: float) -> list[tuple[str, float]]:
+    def _reach_m(self, v_cap: float, v: float, dt: float) -> float:
+        """A distance beyond which SUMO's stop speed (getStopSpeed) of the ego at speed v, and so
+        its follow speed behind any leader (getFollowSpeed: the leader's own braking distance adds
+        to the gap), is at least v_cap: twice the braking distance at v_cap plus the reaction
+        time's travel (the ego's decel and tau from SUMO), plus _REACH_MARGIN_M; infinite when
+        v_cap is above what SUMO lets the ego reach in a step (v plus its vType's accel x dt, its
+        max speed), which caps both speeds."""
+        if not self.skip_out_of_reach:
+            return math.inf
+        terms = self._stop_terms
+        if terms is None:
+            vehicle, ego = self.sim.vehicle, self.veh_id
+            terms = self._stop_terms = (vehicle.getDecel(ego), vehicle.getTau(ego), vehicle.getAccel(ego),
+                                        vehicle.getMaxSpeed(ego))
+        b, tau, accel, v_max = terms
+        if v_cap > v + accel * dt or v_cap > v_max:
+            return math.inf
+        return 2.0 * (0.5 * v_cap * v_cap / b + v_cap * tau) + _REACH_MARGIN_M
+
+    def _straddling_leaders(self, lateral: float, reach: float = math.inf) -> list[tuple[str, float]]:
         """Leaders on the lanes beside the ego's (getNeighbors) whose body reaches into the ego's
         width (plus _STRADDLE_MARGIN_M): a vehicle of SUMO's sublane model part way through a lane
         change, which getLeader, looking along the ego's own lane only, does not name. `lateral`
-        is the ego's offset from its lane's centre."""
+        is the ego's offset from its lane's centre; leaders `reach` or more ahead are left out."""
         vehicle, ego = self.sim.vehicle, self.veh_id
         out = []
+        if self._lanes_of_edge(vehicle.getLaneID(ego)) < 2:
+            return out  # no lane beside on the ego's road
         lane = None
         for mode in (2, 3):  # leaders on the left, on the right (the side is read from the lanes)
             for lid, gap in vehicle.getNeighbors(ego, mode):
+                if gap >= reach:
+                    continue
                 if lane is None:
                     lane = vehicle.getLaneID(ego)
                     edge, index = lane.rsplit("_", 1) if "_" in lane else (lane, "0")
@@ -172,6 +224,17 @@ class LongitudinalSafety:
                 if abs(centre - lateral) < ego_half + 0.5 * self._width(lid) + _STRADDLE_MARGIN_M:
                     out.append((lid, gap))
         return out
+
+    def _lanes_of_edge(self, lane: str) -> int:
+        """The number of lanes of `lane`'s edge (0 off the road)."""
+        n = self._edge_lanes.get(lane)
+        if n is None:
+            n = self._edge_lanes[lane] = self.sim.edge.getLaneNumber(self.sim.lane.getEdgeID(lane)) if lane else 0
+        return n
+
+    def route_changed(self) -> None:
+        """SUMO's route of the ego has changed (setRoute): the lights ahead are asked anew."""
+        self._tls_far = None
 
     def _width(self, veh_id: str) -> float:
         width = self._widths.get(veh_id)
@@ -283,8 +346,9 @@ class LongitudinalSafety:
             links = self.sim.lane.getLinks(foe_lane)
         return bool(links) and all(link[5] in _STOP_STATES for link in links)
 
-    def _yield_speed(self, v: float) -> tuple[float, str] | None:
-        """Stop speed at the next stop line while the junction is not clear for the ego, else
+    def _yield_speed(self, v: float, v_next: float = math.inf) -> tuple[float, str] | None:
+        """Stop speed at the next stop line while the junction is not clear for the ego, when it
+        is below `v_next` (the speed chosen so far: the junction is only looked at then), else
         None: a vehicle is on a crossing lane of the junction (lane.getInternalFoes of the link),
         or a vehicle on a foe lane (lane.getFoes) is due before the ego has crossed: any such
         vehicle on a link without priority (yield), one that can no longer stop on a link with
@@ -297,6 +361,9 @@ class LongitudinalSafety:
             return None
         dist = self._lane_len(lane) - sim.vehicle.getLanePosition(ego)
         if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
+            return None
+        v_stop = sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0))  # every answer below stops at the line
+        if v_stop >= v_next:
             return None
         links = sim.vehicle.getNextLinks(ego)
         if not links:
@@ -311,7 +378,7 @@ class LongitudinalSafety:
         for crossing in crossing_lanes:
             if sim.lane.getLastStepVehicleNumber(crossing):
                 ids = sim.lane.getLastStepVehicleIDs(crossing)
-                return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0)), ids[0] if ids else ""
+                return v_stop, ids[0] if ids else ""
         t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
         horizon = t_clear + p.yield_margin_s
         for foe_lane in foe_lanes:
@@ -329,7 +396,7 @@ class LongitudinalSafety:
                 if has_prio:  # the ego's link has priority (G): only a foe that cannot stop is due
                     if foe_v < _FOE_STANDING_MPS or foe_v * foe_v / (2.0 * sim.vehicle.getDecel(foe)) < foe_dist - _FOE_MARGIN_M:
                         continue
-                return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0)), foe
+                return v_stop, foe
         if direction in _TURNS:  # in a turn the body's front swings out over the lane beside it
             for side_lane in self._outer_lanes(lane, direction):
                 side_length = self._lane_len(side_lane)
@@ -339,7 +406,7 @@ class LongitudinalSafety:
                     # moving, and level with or behind the ego: it would pass it in the junction
                     if o_v >= _FOE_STANDING_MPS and o_dist >= dist - self.length_m and \
                             o_dist <= 1.2 * o_v * horizon + _FOE_MARGIN_M:
-                        return sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0)), other
+                        return v_stop, other
         return None
 
     def _outer_lanes(self, lane: str, direction: str) -> tuple[str, ...]:
