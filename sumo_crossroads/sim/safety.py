@@ -142,8 +142,8 @@ class LongitudinalSafety:
             for _tls, _index, dist, state in lights:
                 if dist > p.lookahead_m or dist >= reach:
                     if lights[0][2] == dist:  # the first is out of reach until the ego has come this far
-                        # (out of reach at any speed up to the set speed)
-                        far = min(dist - self._reach_m(p.set_speed_mps, p.set_speed_mps, 0.0), dist - p.lookahead_m)
+                        # (beyond the lookahead, or out of reach at any speed up to the set speed)
+                        far = dist - min(self._reach_m(p.set_speed_mps, p.set_speed_mps, 0.0), p.lookahead_m)
                         self._tls_far = (s + (far - _TLS_SKIP_MARGIN_M) / _TLS_SKIP_RATE, _TLS_SKIP_STEPS)
                     break
                 if state in _STOP_STATES or (state in _YELLOW_STATES and dist >= v * v / (2.0 * p.decel_mps2)):
