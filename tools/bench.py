@@ -82,7 +82,7 @@ ROWS = {
     "fleet_batch_ratio_100_cpu": ("the same in CPU time", "x", None,
                                   "thread CPU time instead of wall time (robust to other load on the machine)"),
     "fleet_overhead_10pct_1000_cpu": ("mixed traffic overhead in CPU time", "x", None,
-                                      "process CPU time of both runs (libsumo in-process; planning included)"),
+                                      "process CPU time over both loops (libsumo in-process; planning before the loop excluded)"),
     "fleet_overhead_10pct_1000": ("mixed traffic overhead, 10% egos", "x", ("<=", 1.3),
                                   "loop wall time, 1000 background vehicles over 500 s on an 8x8 grid (--quick: 100 "
                                   "over 60 s), 10% MPC egos, over the same steps all SUMO-driven"),

@@ -12,7 +12,9 @@
   egos (`ego_share` 0.1), over the same number of steps
   with SUMO driving every vehicle (the same command line and background file, the main ego a
   SUMO vehicle on its plan, as bench_sim's baseline); SUMO's start-up excluded, the egos'
-  set-up (driver, lane track, speed profile at their depart time) included.
+  set-up (driver, lane track, speed profile at their depart time) included. The CPU ratio is
+  the process's CPU time over the same spans (the mixed run's drive_run, the SUMO-driven run's
+  steps; both with SUMO's close); the planning before the loop is not in either.
 
     python tools/bench_fleet.py [--quick]
 """
@@ -33,6 +35,7 @@ import bench_sim  # noqa: E402
 from sumo_crossroads.errors import CrossroadsError
 from sumo_crossroads.network import fig1_net_path, load_network
 from sumo_crossroads.sim import EgoFleet, attach_ego, simulation
+from sumo_crossroads.sim import scenario
 from sumo_crossroads.sim.scenario import RunConfig, run_scenario
 
 EGO_COUNTS = (1, 10, 100)
@@ -134,17 +137,31 @@ def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 500
     net_file, origin, destination = overhead_network()
     config = RunConfig(out_dir=str(tmp / "mixed"), net=str(net_file), origin=origin, destination=destination,
                        traffic=vehicles, traffic_duration_s=duration_s, seed=seed, figures=False, ego_share=share)
+    loop_cpu: list[float] = []
+    real_drive_run = scenario.drive_run
+
+    def drive_run(run, progress=None):  # the loop's CPU time: drive_run, SUMO's close included (as the wall time)
+        c0 = time.process_time()
+        try:
+            return real_drive_run(run, progress)
+        finally:
+            loop_cpu.append(time.process_time() - c0)
+
     c0 = time.process_time()
-    result = run_scenario(config, progress=False)
-    mixed_cpu_s = time.process_time() - c0  # this process: planning, SUMO (libsumo) and the loop
+    scenario.drive_run = drive_run
+    try:
+        result = run_scenario(config, progress=False)
+    finally:
+        scenario.drive_run = real_drive_run
+    mixed_run_cpu_s = time.process_time() - c0  # this process: planning, SUMO (libsumo), the loop, the outputs
     mixed = result.metrics
     steps = mixed["steps"]
-    c0 = time.process_time()
-    plain_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain", steps)
-    plain_cpu_s = time.process_time() - c0
+    plain_cpu: list[float] = []
+    plain_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain", steps, cpu=plain_cpu)
     return {"mixed_loop_s": mixed["wall_time_loop_s"], "plain_loop_s": plain_s,
-            "ratio": mixed["wall_time_loop_s"] / plain_s, "cpu_ratio": mixed_cpu_s / plain_cpu_s,
-            "mixed_cpu_s": mixed_cpu_s, "plain_cpu_s": plain_cpu_s, "steps": steps, "fleet": mixed["fleet"],
+            "ratio": mixed["wall_time_loop_s"] / plain_s, "cpu_ratio": loop_cpu[0] / plain_cpu[0],
+            "mixed_cpu_s": loop_cpu[0], "plain_cpu_s": plain_cpu[0], "mixed_run_cpu_s": mixed_run_cpu_s,
+            "steps": steps, "fleet": mixed["fleet"],
             "mixed_wall_s": mixed["wall_time_s"], "collisions_total": mixed["collisions_total"]}
 
 

@@ -37,9 +37,10 @@ def _ego_run(config: RunConfig) -> dict:
             "reached": m["reached_destination"], "collisions": m["collisions_total"], "plan": result.plan}
 
 
-def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int) -> float:
+def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int, cpu: list | None = None) -> float:
     """Wall time of `steps` steps with SUMO driving a vehicle of the ego's body along the ego's
-    `plan` (same command line and background traffic as the ego run of `config`), close included."""
+    `plan` (same command line and background traffic as the ego run of `config`), close included;
+    the process's CPU time over the same span is appended to `cpu` when given."""
     routes = [Path(config.out_dir) / BACKGROUND_FILE] if config.traffic > 0 else []
     run_dir.mkdir(parents=True, exist_ok=True)
     cmd = sumo_command(config.net_path, run_dir, step_length=config.mpc.sampling_period_s, seed=config.seed,
@@ -47,7 +48,7 @@ def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int) -> f
                        extra=config.sumo_args, trips=True)  # the ego run's outputs (ssm.xml into run_dir)
     body, v, speed = config.vehicle, config.speed_mps, SpeedParams()
     sim = start_sumo(cmd, backend=config.backend)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         vt = sim.vehicletype
         vt.copy("DEFAULT_VEHTYPE", "ego")
@@ -67,6 +68,8 @@ def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int) -> f
             sim.simulationStep()
     finally:
         close_sumo(sim)
+    if cpu is not None:
+        cpu.append(time.process_time() - c0)
     return time.perf_counter() - t0
 
 
