@@ -273,6 +273,23 @@ class MpcController:
         self._drows = list(map(tuple, self.table_diff.tolist()))
         return self.__dict__[name]
 
+    def _horizon(self, s: float, speed_T: float, n: int) -> list[tuple[tuple, tuple, float]]:
+        """The reference at the n points of the horizon, speed_T apart from progress s on (held at
+        its end): per point the table row r before it, the step d to the next row and the weight w,
+        so that a column K reads r[K] + w * d[K] (linear between the dense samples)."""
+        rows, drows, pmax = self._rows, self._drows, self._max_pos
+        p = min(s * self._inv_ds, pmax) if s > 0.0 else 0.0  # Path.project may pass the end
+        dp = speed_T * self._inv_ds
+        i = int(p)
+        out = [(rows[i], drows[i], p - i)]
+        for _ in range(n - 1):
+            p += dp
+            if p > pmax:
+                p = pmax
+            i = int(p)
+            out.append((rows[i], drows[i], p - i))
+        return out
+
     def _build(self, state, s, v):
         """Upper triangle of H / (2R) (CSC order), f / (2R), l, u, phi_ref at j = 0..N-1 (lists),
         predicted at max(|v|, the prediction speed floor) with the sign of v (v < 0: reverse; the
@@ -280,25 +297,14 @@ class MpcController:
         X_REF, Y_REF, THETA_REF, PHI_REF, JT_X, JT_Y, JP_X, JP_Y, JP_T, DU_MIN, DU_MAX = _COLUMNS
         N, speed_T = self._N, max(abs(v), self._v_floor) * self._T
         vT = math.copysign(speed_T, v)
-        p = min(s * self._inv_ds, self._max_pos) if s > 0.0 else 0.0  # Path.project may pass the end
-        dp, pmax = speed_T * self._inv_ds, self._max_pos
-        rows, drows = self._rows, self._drows
-        i = int(p)
-        w = p - i
-        r, d = rows[i], drows[i]
+        horizon = self._horizon(s, speed_T, N)
+        r, d, w = horizon[0]
         x, y, theta = state
         ex, ey = x - (r[X_REF] + w * d[X_REF]), y - (r[Y_REF] + w * d[Y_REF])
         et = math.remainder(theta - (r[THETA_REF] + w * d[THETA_REF]), _TWO_PI)
         ax, ay, be, cxs, cys, lb, ub, phi_ref = [], [], [], [], [], [], [], []
         cx = cy = 0.0
-        for j in range(N):
-            if j:
-                p += dp
-                if p > pmax:
-                    p = pmax
-                i = int(p)
-                w = p - i
-                r, d = rows[i], drows[i]
+        for r, d, w in horizon:
             b_t = vT * (r[JP_T] + w * d[JP_T])
             cx += vT * (r[JT_X] + w * d[JT_X])  # Abar: products of A_j add up their third columns
             cy += vT * (r[JT_Y] + w * d[JT_Y])
@@ -355,22 +361,16 @@ class MpcController:
         command under which the Euler lag keeps the wheels on phi_ref (so the prediction has no
         affine term); the bounds on the command are those of `_build`, shifted by phi_ref - u_ref.
         Returns u_ref where `_build` returns phi_ref. The reference is read on floats as in
-        `_build`; M = [Bbar | Abar x~(k)] is built with numpy from the structure of A_j, and
+        `_build` (`_horizon`, one point more); M = [Bbar | Abar x~(k)] is built with numpy from the structure of A_j, and
         M' Qbar M holds H and f."""
         X_REF, Y_REF, THETA_REF, PHI_REF, JT_X, JT_Y, JP_X, JP_Y, JP_T, DU_MIN, DU_MAX = _COLUMNS
         N, speed_T = self._N, max(abs(v), self._v_floor) * self._T
         vT = math.copysign(speed_T, v)
-        p = min(s * self._inv_ds, self._max_pos) if s > 0.0 else 0.0  # Path.project may pass the end
-        dp, pmax, inv_a = speed_T * self._inv_ds, self._max_pos, 1.0 / self._lag
-        rows, drows = self._rows, self._drows
+        inv_a = 1.0 / self._lag
         x, y, theta = state
         cols, phi_ref, lb, ub, u_ref = [], [], [], [], []
         cx = cy = ex = ey = et = 0.0
-        for j in range(N + 1):
-            q = min(p + j * dp, pmax)
-            i = int(q)
-            w = q - i
-            r, d = rows[i], drows[i]
+        for j, (r, d, w) in enumerate(self._horizon(s, speed_T, N + 1)):
             phi_ref.append(r[PHI_REF] + w * d[PHI_REF])
             if j == 0:
                 ex, ey = x - (r[X_REF] + w * d[X_REF]), y - (r[Y_REF] + w * d[Y_REF])
