@@ -212,3 +212,50 @@ def test_the_safety_layers_skips_change_no_decision():
         assert skipped[veh_id] == full[veh_id], veh_id
     reasons = {row[6] for rows in full.values() for row in rows}
     assert {"leader", "light", "yield", "cruise"} <= reasons
+
+
+def test_a_follower_sees_the_ego_ahead_turning_off_while_its_back_is_still_on_the_lane(tmp_path):
+    """Two egos queue at the red light at the end of r5 on Fig. 1, the first turning right onto
+    r29, the second going straight on to r10. On green the first's front enters its turn while its
+    back is still on r5: the follower follows it there (the safety layer's overhang check: SUMO
+    counts it on r5, where a gap under the minGap is a collision, and getLeader looking along the
+    follower's route has named a vehicle further on instead), with the gap getLeader would give."""
+    from sumo_crossroads.network import load_network
+
+    col = tmp_path / "col.xml"
+    network = load_network(fig1_net_path())
+    with sumo_crossroads.simulation([*SUMO_ARGS, "--collision-output", str(col)]) as sim:
+        tls = "n1_1"
+        links = len(sim.trafficlight.getRedYellowGreenState(tls))
+        sim.trafficlight.setRedYellowGreenState(tls, "r" * links)
+        fleet = EgoFleet(sim, batch_min=1)
+        lead = fleet.add(sumo_crossroads.attach_ego(sim, "lead", "r5", "r29", depart_pos=60.0, depart_lane=0,
+                                                    network=network))
+        fol = fleet.add(sumo_crossroads.attach_ego(sim, "fol", "r5", "r10", depart_pos=50.0, depart_lane=0,
+                                                   network=network))
+        lane_end = sim.lane.getLength("r5_0")
+        min_gap = sim.vehicle.getMinGap("fol")
+        green_at = None
+        overhang_steps = 0
+        for _ in range(4000):
+            sim.simulationStep()
+            t = sim.simulation.getTime()
+            if green_at is None and fol.departed and fol.v < 1e-3 and lead.v < 1e-3 and t > 5.0:
+                green_at = t  # both stand in the queue: green
+                sim.trafficlight.setRedYellowGreenState(tls, "G" * links)
+            ids = sim.vehicle.getIDList()
+            if {"lead", "fol"} <= set(ids) and sim.vehicle.getLaneID("fol") == "r5_0":
+                lead_lane = sim.vehicle.getLaneID("lead")
+                back = sim.vehicle.getLanePosition("lead") - sim.vehicle.getLength("lead")
+                if lead_lane.startswith(":") and back < 0.0:  # the front in the turn, the back on r5
+                    overhang_steps += 1
+                    gap = lane_end + back - sim.vehicle.getLanePosition("fol") - min_gap
+                    named = dict(fol.safety._overhanging_leaders(float("inf")))
+                    assert named["lead"] == pytest.approx(gap, abs=1e-9)
+                    assert gap > -1e-6, t  # never closer than the minGap to its back
+            if not fleet.step():
+                break
+    assert green_at is not None and overhang_steps > 10
+    assert fol.arrived and lead.arrived
+    assert "lead" in fol.stop_foes.get("leader", set())
+    assert col.read_text().count("<collision ") == 0

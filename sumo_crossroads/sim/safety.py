@@ -26,6 +26,7 @@ _TLS_SKIP_RATE = 2.0
 _TLS_SKIP_MARGIN_M = 5.0
 _TLS_SKIP_STEPS = 20
 _REACH_MARGIN_M = 5.0  # LongitudinalSafety._reach_m's margin
+_OVERHANG_MAX_M = 25.0  # no vehicle is longer: a lane's end farther than this beyond reach has no overhang within it
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,7 @@ class LongitudinalSafety:
         self._widths: dict[str, float] = {}  # vehicle widths (vType's, cached per vehicle)
         self._lane_widths: dict[str, float] = {}
         self._edge_lanes: dict[str, int] = {}  # lane -> the number of lanes of its edge
+        self._next_lanes: dict[str, tuple[str, ...]] = {}  # lane -> the lanes its links lead to
         self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
         self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
@@ -120,6 +122,10 @@ class LongitudinalSafety:
         leader = vehicle.getLeader(ego, p.lookahead_m)
         if leader and leader[0] and leader[1] < reach:
             lid, gap = leader
+            v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
+            if v_follow < v_next:
+                v_next, reason, foe = v_follow, "leader", lid
+        for lid, gap in self._overhanging_leaders(reach, leader[0] if leader else ""):
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
@@ -194,6 +200,43 @@ class LongitudinalSafety:
         if v_cap > v + accel * dt or v_cap > v_max:
             return math.inf
         return 2.0 * (0.5 * v_cap * v_cap / b + v_cap * tau) + _REACH_MARGIN_M
+
+    def _overhanging_leaders(self, reach: float, named: str = "") -> list[tuple[str, float]]:
+        """Vehicles ahead whose front has left the ego's lane for one of its successors while
+        their back is still on it, with their gap (getLeader's: to the back, less the ego's
+        minGap), those `reach` or more ahead and `named` (getLeader's own) left out. SUMO counts
+        such a vehicle on the ego's lane (a gap below the minGap is a collision there), but
+        getLeader, looking along the ego's route, has named the next vehicle on the route
+        instead when the overhanging one turns off it (a Fig. 1 run: an ego standing behind an
+        ego at a light followed it into its right turn, 2.45 m behind its back)."""
+        vehicle = self.sim.vehicle
+        lane = vehicle.getLaneID(self.veh_id)
+        if not lane:
+            return []
+        length = self._lane_len(lane)
+        pos = vehicle.getLanePosition(self.veh_id)
+        if length - pos > reach + _OVERHANG_MAX_M:
+            return []
+        out = []
+        min_gap = None
+        for successor in self._successors(lane):
+            for other in self.sim.lane.getLastStepVehicleIDs(successor):
+                back = vehicle.getLanePosition(other) - vehicle.getLength(other)  # < 0: on the ego's lane
+                if back >= 0.0 or other == named or other == self.veh_id:
+                    continue
+                if min_gap is None:
+                    min_gap = vehicle.getMinGap(self.veh_id)
+                gap = length + back - pos - min_gap
+                if gap < reach:
+                    out.append((other, gap))
+        return out
+
+    def _successors(self, lane: str) -> tuple[str, ...]:
+        """The lanes SUMO's links lead to from `lane` (a junction's internal lane where there is one)."""
+        out = self._next_lanes.get(lane)
+        if out is None:
+            out = self._next_lanes[lane] = tuple(dict.fromkeys(link[4] or link[0] for link in self.sim.lane.getLinks(lane)))
+        return out
 
     def _straddling_leaders(self, lateral: float, reach: float = math.inf) -> list[tuple[str, float]]:
         """Leaders on the lanes beside the ego's (getNeighbors) whose body reaches into the ego's
