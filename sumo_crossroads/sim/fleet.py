@@ -29,7 +29,9 @@ from .ego import EgoState, EgoVehicle
 from .sumo import traci_errors
 
 _TWO_PI = 2.0 * math.pi
-BATCH_MIN = 4  # fewer stackable drivers than this step alone (numpy's overhead outweighs the batch)
+# fewer stackable drivers than this step alone: a batched step cost about 250 us plus 4-7 us an ego, a driver
+# alone 35-40 us (CPU time of _MpcBatch._drive_group and of MpcDriver.step on 1-100 of bench_fleet's egos)
+BATCH_MIN = 8
 _SOLVED_TOL = 1e-12  # the unconstrained minimum may lie this far outside a bound (rounding)
 _WIDTH = 24  # stacked row: MpcController.table (11), table_diff (11), the path's heading psi and kappa
 _NEWTON_STEPS = 3
