@@ -81,6 +81,9 @@ ROWS = {
                                            "fleet_step_us_per_ego 100 over 1 among 99 (per pair of runs)"),
     "fleet_batch_ratio_100_cpu": ("the same in CPU time", "x", None,
                                   "thread CPU time instead of wall time (robust to other load on the machine)"),
+    "fleet_overhead_10pct_1000_same_speed_cpu": ("the same against the egos' vehicles at 3 m/s", "x", None,
+                                                 "CPU time; the SUMO-driven run with the egos' vehicles capped at the "
+                                                 "egos' set speed (the same traffic): the fleet's own cost"),
     "fleet_overhead_10pct_1000_cpu": ("mixed traffic overhead in CPU time", "x", None,
                                       "process CPU time over both loops (libsumo in-process; planning before the loop excluded)"),
     "fleet_overhead_10pct_1000": ("mixed traffic overhead, 10% egos", "x", ("<=", 1.3),
@@ -255,6 +258,7 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
                                       for a, b in zip(flt["fleet_step"]["100"], flt["fleet_step"]["1"])],
         "fleet_overhead_10pct_1000": [r["ratio"] for r in flt["overhead"]],
         "fleet_overhead_10pct_1000_cpu": [r["cpu_ratio"] for r in flt["overhead"]],
+        "fleet_overhead_10pct_1000_same_speed_cpu": [r["same_speed_cpu_ratio"] for r in flt["overhead"]],
         "sweep_runs_per_min_1w": [swp["runs_per_min_1_worker"]],
         "sweep_runs_per_min_2w": [swp["runs_per_min_2_workers"]],
         "sweep_speedup_2w": [swp["speedup_2_workers"]],

@@ -14,7 +14,10 @@
   SUMO vehicle on its plan, as bench_sim's baseline); SUMO's start-up excluded, the egos'
   set-up (driver, lane track, speed profile at their depart time) included. The CPU ratio is
   the process's CPU time over the same spans (the mixed run's drive_run, the SUMO-driven run's
-  steps; both with SUMO's close); the planning before the loop is not in either.
+  steps; both with SUMO's close); the planning before the loop is not in either. "Same speed":
+  the SUMO-driven run again with the egos' vehicles capped at the egos' set speed (3 m/s: the
+  egos slow the traffic behind them, and SUMO's own step costs more with more vehicles on the
+  map), which leaves the fleet's own cost.
 
     python tools/bench_fleet.py [--quick]
 """
@@ -22,6 +25,7 @@
 from __future__ import annotations
 
 import argparse
+import csv
 import random
 import statistics
 import sys
@@ -36,6 +40,7 @@ from sumo_crossroads.errors import CrossroadsError
 from sumo_crossroads.network import fig1_net_path, load_network
 from sumo_crossroads.sim import EgoFleet, attach_ego, simulation
 from sumo_crossroads.sim import scenario
+from sumo_crossroads.sim.mixed import EGOS_FILE
 from sumo_crossroads.sim.scenario import RunConfig, run_scenario
 
 EGO_COUNTS = (1, 10, 100)
@@ -158,9 +163,17 @@ def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 500
     steps = mixed["steps"]
     plain_cpu: list[float] = []
     plain_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain", steps, cpu=plain_cpu)
+    # the same traffic: the egos' vehicles SUMO-driven at the egos' set speed (3 m/s egos slow the
+    # traffic behind them, and SUMO's own step costs more with more vehicles on the map at once)
+    with open(Path(config.out_dir) / EGOS_FILE, newline="") as fh:
+        share = frozenset(row["id"] for row in csv.DictReader(fh))
+    slow_cpu: list[float] = []
+    slow_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain_slow", steps, cpu=slow_cpu, slow=share)
     return {"mixed_loop_s": mixed["wall_time_loop_s"], "plain_loop_s": plain_s,
             "ratio": mixed["wall_time_loop_s"] / plain_s, "cpu_ratio": loop_cpu[0] / plain_cpu[0],
             "mixed_cpu_s": loop_cpu[0], "plain_cpu_s": plain_cpu[0], "mixed_run_cpu_s": mixed_run_cpu_s,
+            "same_speed_loop_s": slow_s, "same_speed_cpu_s": slow_cpu[0], "same_speed_ratio": mixed["wall_time_loop_s"] / slow_s,
+            "same_speed_cpu_ratio": loop_cpu[0] / slow_cpu[0],
             "steps": steps, "fleet": mixed["fleet"],
             "mixed_wall_s": mixed["wall_time_s"], "collisions_total": mixed["collisions_total"]}
 
@@ -188,7 +201,8 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
         for k in range(1):  # one pair: the full one takes minutes (about 16,000 steps)
             log(f"fleet overhead, {vehicles} vehicles, run {k + 1}")
             pairs.append(overhead_10pct_1000(Path(tmp) / str(k), vehicles, duration))
-            log(f"  ratio {pairs[-1]['ratio']:.3f} (CPU {pairs[-1]['cpu_ratio']:.3f})")
+            log(f"  ratio {pairs[-1]['ratio']:.3f} (CPU {pairs[-1]['cpu_ratio']:.3f}; the egos' vehicles at their set "
+                f"speed: CPU {pairs[-1]['same_speed_cpu_ratio']:.3f})")
     return {"fleet_step": per_ego, "overhead": pairs, "overhead_vehicles": vehicles, "overhead_duration_s": duration,
             "steps": steps}
 
@@ -212,7 +226,8 @@ def main(argv=None) -> int:
               f"{statistics.median(cpu):.1f}, {min(cpu):.1f}-{max(cpu):.1f}), "
               f"{samples[0]['mean_egos_stepped']:.0f} stepped on average, SUMO step {samples[0]['sumo_step_us']:.0f} us")
     for p in r["overhead"]:
-        print(f"overhead ({r['overhead_vehicles']} vehicles, 10% egos): {p['ratio']:.3f} (CPU {p['cpu_ratio']:.3f}) "
+        print(f"overhead ({r['overhead_vehicles']} vehicles, 10% egos): {p['ratio']:.3f} (CPU {p['cpu_ratio']:.3f}; "
+              f"same speed {p['same_speed_ratio']:.3f}, CPU {p['same_speed_cpu_ratio']:.3f}) "
               f"({p['mixed_loop_s']:.1f} s / {p['plain_loop_s']:.1f} s, {p['steps']} steps; "
               f"{p['fleet']['egos']} egos, {p['fleet']['arrived']} arrived)")
     return 0

@@ -37,10 +37,12 @@ def _ego_run(config: RunConfig) -> dict:
             "reached": m["reached_destination"], "collisions": m["collisions_total"], "plan": result.plan}
 
 
-def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int, cpu: list | None = None) -> float:
+def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int, cpu: list | None = None,
+                        slow: frozenset[str] = frozenset()) -> float:
     """Wall time of `steps` steps with SUMO driving a vehicle of the ego's body along the ego's
     `plan` (same command line and background traffic as the ego run of `config`), close included;
-    the process's CPU time over the same span is appended to `cpu` when given."""
+    the process's CPU time over the same span is appended to `cpu` when given. The background
+    vehicles `slow` drive no faster than the ego's set speed (as the egos that took them over)."""
     routes = [Path(config.out_dir) / BACKGROUND_FILE] if config.traffic > 0 else []
     run_dir.mkdir(parents=True, exist_ok=True)
     cmd = sumo_command(config.net_path, run_dir, step_length=config.mpc.sampling_period_s, seed=config.seed,
@@ -66,6 +68,10 @@ def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int, cpu:
                         departPos=str(plan.depart_pos), departSpeed=str(v))
         for _ in range(steps):
             sim.simulationStep()
+            if slow:
+                for veh_id in sim.simulation.getDepartedIDList():
+                    if veh_id in slow:
+                        sim.vehicle.setMaxSpeed(veh_id, v)
     finally:
         close_sumo(sim)
     if cpu is not None:
