@@ -125,7 +125,9 @@ class LongitudinalSafety:
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
-        for lid, gap in self._overhanging_leaders(reach, leader[0] if leader else ""):
+        lane = vehicle.getLaneID(ego)  # the ego's lane and position, for the checks below
+        at = (lane, vehicle.getLanePosition(ego) if lane else 0.0)
+        for lid, gap in self._overhanging_leaders(reach, leader[0] if leader else "", at):
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
@@ -137,7 +139,7 @@ class LongitudinalSafety:
                 v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
                 if v_follow < v_next:
                     v_next, reason, foe = v_follow, "leader", lid
-        for lid, gap in self._straddling_leaders(lateral, reach):  # beside, but reaching over into the ego's lane
+        for lid, gap in self._straddling_leaders(lateral, reach, lane):  # beside, but reaching over into the ego's lane
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
@@ -175,7 +177,7 @@ class LongitudinalSafety:
                     if beside is not None:
                         v_next, reason, foe = v_hold, "gap", beside
                 break
-        yielding = self._yield_speed(v, v_next)
+        yielding = self._yield_speed(v, v_next, at)
         if yielding is not None:
             v_next, reason, foe = yielding[0], "yield", yielding[1]
         self.reason, self.foe = reason, foe
@@ -201,20 +203,23 @@ class LongitudinalSafety:
             return math.inf
         return 2.0 * (0.5 * v_cap * v_cap / b + v_cap * tau) + _REACH_MARGIN_M
 
-    def _overhanging_leaders(self, reach: float, named: str = "") -> list[tuple[str, float]]:
+    def _overhanging_leaders(self, reach: float, named: str = "", at: tuple[str, float] | None = None
+                             ) -> list[tuple[str, float]]:
         """Vehicles ahead whose front has left the ego's lane for one of its successors while
         their back is still on it, with their gap (getLeader's: to the back, less the ego's
         minGap), those `reach` or more ahead and `named` (getLeader's own) left out. SUMO counts
         such a vehicle on the ego's lane (a gap below the minGap is a collision there), but
         getLeader, looking along the ego's route, has named the next vehicle on the route
         instead when the overhanging one turns off it (a Fig. 1 run: an ego standing behind an
-        ego at a light followed it into its right turn, 2.45 m behind its back)."""
+        ego at a light followed it into its right turn, 2.45 m behind its back). `at`: the ego's
+        lane and lane position (asked when not given)."""
         vehicle = self.sim.vehicle
-        lane = vehicle.getLaneID(self.veh_id)
+        lane, pos = at if at is not None else (vehicle.getLaneID(self.veh_id), None)
         if not lane:
             return []
         length = self._lane_len(lane)
-        pos = vehicle.getLanePosition(self.veh_id)
+        if pos is None:
+            pos = vehicle.getLanePosition(self.veh_id)
         if length - pos > reach + _OVERHANG_MAX_M:
             return []
         out = []
@@ -238,14 +243,18 @@ class LongitudinalSafety:
             out = self._next_lanes[lane] = tuple(dict.fromkeys(link[4] or link[0] for link in self.sim.lane.getLinks(lane)))
         return out
 
-    def _straddling_leaders(self, lateral: float, reach: float = math.inf) -> list[tuple[str, float]]:
+    def _straddling_leaders(self, lateral: float, reach: float = math.inf, ego_lane: str | None = None
+                            ) -> list[tuple[str, float]]:
         """Leaders on the lanes beside the ego's (getNeighbors) whose body reaches into the ego's
         width (plus _STRADDLE_MARGIN_M): a vehicle of SUMO's sublane model part way through a lane
         change, which getLeader, looking along the ego's own lane only, does not name. `lateral`
-        is the ego's offset from its lane's centre; leaders `reach` or more ahead are left out."""
+        is the ego's offset from its lane's centre, `ego_lane` its lane (asked when not given);
+        leaders `reach` or more ahead are left out."""
         vehicle, ego = self.sim.vehicle, self.veh_id
         out = []
-        if self._lanes_of_edge(vehicle.getLaneID(ego)) < 2:
+        if ego_lane is None:
+            ego_lane = vehicle.getLaneID(ego)
+        if self._lanes_of_edge(ego_lane) < 2:
             return out  # no lane beside on the ego's road
         lane = None
         for mode in (2, 3):  # leaders on the left, on the right (the side is read from the lanes)
@@ -253,7 +262,7 @@ class LongitudinalSafety:
                 if gap >= reach:
                     continue
                 if lane is None:
-                    lane = vehicle.getLaneID(ego)
+                    lane = ego_lane
                     edge, index = lane.rsplit("_", 1) if "_" in lane else (lane, "0")
                     ego_half = 0.5 * self._width(ego)
                     lane_half = 0.5 * self._lane_width(lane)
@@ -389,7 +398,8 @@ class LongitudinalSafety:
             links = self.sim.lane.getLinks(foe_lane)
         return bool(links) and all(link[5] in _STOP_STATES for link in links)
 
-    def _yield_speed(self, v: float, v_next: float = math.inf) -> tuple[float, str] | None:
+    def _yield_speed(self, v: float, v_next: float = math.inf, at: tuple[str, float] | None = None
+                     ) -> tuple[float, str] | None:
         """Stop speed at the next stop line while the junction is not clear for the ego, when it
         is below `v_next` (the speed chosen so far: the junction is only looked at then), else
         None: a vehicle is on a crossing lane of the junction (lane.getInternalFoes of the link),
@@ -397,12 +407,12 @@ class LongitudinalSafety:
         vehicle on a link without priority (yield), one that can no longer stop on a link with
         priority (a foe clearing on yellow); in a turn also a vehicle coming up on the lane beside
         on the outside, which the body's front swings over (SUMO does not see that conflict: the
-        two links are not foes)."""
+        two links are not foes). `at`: the ego's lane and lane position (asked when not given)."""
         sim, p, ego = self.sim, self.params, self.veh_id
-        lane = sim.vehicle.getLaneID(ego)
+        lane = at[0] if at is not None else sim.vehicle.getLaneID(ego)
         if not lane or lane[0] == ":":
             return None
-        dist = self._lane_len(lane) - sim.vehicle.getLanePosition(ego)
+        dist = self._lane_len(lane) - (at[1] if at is not None else sim.vehicle.getLanePosition(ego))
         if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
             return None
         v_stop = sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0))  # every answer below stops at the line
