@@ -68,15 +68,15 @@ def example_networks() -> dict:
     return out
 
 
-def networks(out_dir: Path) -> dict:
+def networks(out_dir: Path, random_seeds: tuple[int, ...] = RANDOM_SEEDS) -> dict:
     """name -> network file for the whole sweep (networks without passenger roads are dropped
-    by `run`)."""
+    by `run`); `random_seeds`: the netgenerate --rand seeds."""
     nets = {"grid 3x5": build_grid(out_dir / "g35", 3, 5),
             "grid 2x2, 3 lanes, 60 m": build_grid(out_dir / "g22", 2, 2, length=60.0, lanes=3),
             "netgenerate grid 4x4, 3 lanes": build_netgenerate_grid(out_dir, 4, 100.0, 3)}
     for arms, circles in SPIDERS:
         nets[f"spider {arms} arms x {circles} circles"] = build_spider(out_dir, arms, circles, turnarounds=True)
-    for seed in RANDOM_SEEDS:
+    for seed in random_seeds:
         nets[f"netgenerate rand seed {seed}"] = build_random(out_dir, seed)
     nets.update(example_networks())
     return nets
@@ -116,11 +116,12 @@ def sweep(network, pairs: int, seed: int, params: PlannerParams = PlannerParams(
     return {"planned": planned, "failed": failed, "reasons": reasons, "broken": broken, "refusals": refusals}
 
 
-def run(pairs: int = 200, seed: int = 7, only: tuple[str, ...] = (), reroutes: int = PlannerParams().reroutes) -> dict:
+def run(pairs: int = 200, seed: int = 7, only: tuple[str, ...] = (), reroutes: int = PlannerParams().reroutes,
+        random_seeds: tuple[int, ...] = RANDOM_SEEDS) -> dict:
     """name -> sweep result for each network (all, or those whose name contains one of `only`)."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name, path in networks(Path(tmp)).items():
+        for name, path in networks(Path(tmp), random_seeds).items():
             if only and not any(o in name or o in str(path) for o in only):
                 continue
             network = load_network(path)
@@ -152,10 +153,12 @@ if __name__ == "__main__":
                         help="only networks whose name or file contains this (repeatable)")
     parser.add_argument("--reroutes", type=int, default=PlannerParams().reroutes,
                         help="PlannerParams.reroutes: other routes plan() may try (default %(default)s; 0: none)")
+    parser.add_argument("--rand-seed", type=int, action="append", default=[],
+                        help="netgenerate --rand seed (repeatable; default %s)" % ", ".join(map(str, RANDOM_SEEDS)))
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument("--refusals", action="store_true", help="also print every refusal's message")
     args = parser.parse_args()
-    res = run(args.pairs, args.seed, tuple(args.network), args.reroutes)
+    res = run(args.pairs, args.seed, tuple(args.network), args.reroutes, tuple(args.rand_seed) or RANDOM_SEEDS)
     if args.json:
         print(json.dumps({k: {**v, "reasons": dict(v["reasons"])} for k, v in res.items()}, indent=2))
     else:
