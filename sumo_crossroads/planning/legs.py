@@ -270,12 +270,16 @@ def via_shape(network, jl) -> np.ndarray | None:
 
 
 def build_legs(network, lanes: LanePlan, params: PlannerParams,
-               via: frozenset = frozenset()) -> tuple[list[Leg], list[Joint]]:
+               via: frozenset = frozenset(), merged: frozenset = frozenset()) -> tuple[list[Leg], list[Joint]]:
     """Legs and joints of the whole route, corners set (t0, t1), T not yet fitted. At the
     junctions named in `via` the legs follow the connection's internal lane (via_shape) instead
-    of meeting at one corner."""
+    of meeting at one corner. `merged`: indices k of roads whose lane changes are folded into the
+    turn of the junction before them (road k - 1's lane joins road k's exit lane there, as one
+    turn or S curve through the junction; SUMO's connection still enters road k on its entry
+    lane)."""
     cache: dict = {}
-    per_road = [_road_legs(network, rl, params, cache) for rl in lanes.roads]
+    per_road = [_road_legs(network, replace(rl, entry_lane=rl.exit_lane) if k in merged else rl, params, cache)
+                for k, rl in enumerate(lanes.roads)]
     t_pref = params.turn_xc / math.cos(math.pi / 4)
     legs: list[Leg] = []
     joints: list[Joint] = []

@@ -37,9 +37,23 @@ class Plan:
     @property
     def lane_changes(self) -> tuple[tuple[float, float, int], ...]:
         """(s_start, s_end, side) of each lane change, side +1 left, -1 right (SUMO lane indices
-        grow to the left): what the ego's gap acceptance waits for."""
-        return tuple((m.s_start, m.s_end, 1 if m.to_lane > m.from_lane else -1)
-                     for m in self.maneuvers if m.kind == "lane_change")
+        grow to the left): what the ego's gap acceptance waits for. A lane change folded into a
+        junction's turn (a road too short for it) spans the maneuvers through that junction, its
+        side from the lane SUMO's connection enters to the lane the path leaves the junction on."""
+        entered = {(j.junction, j.to_road): j.to_lane for j in self.lane_plan.junctions if j.direction != "t"}
+        out = []
+        for i, m in enumerate(self.maneuvers):
+            if m.kind == "lane_change":
+                out.append((m.s_start, m.s_end, 1 if m.to_lane > m.from_lane else -1))
+                continue
+            lane = entered.get((m.junction, m.to_road))
+            if m.junction is None or m.road is not None or lane is None or m.to_lane == lane or m.to_road == m.from_road:
+                continue
+            start = i
+            while start > 0 and self.maneuvers[start - 1].junction == m.junction:
+                start -= 1
+            out.append((self.maneuvers[start].s_start, m.s_end, 1 if m.to_lane > lane else -1))
+        return tuple(out)
 
     def to_json_dict(self, network: RoadNetwork | None = None, ds: float = 0.1) -> dict:
         """route, maneuvers, params and samples every `ds` m ({"s", "x", "y", "theta", "kappa"}, and
@@ -187,10 +201,12 @@ def _via_junctions(network: RoadNetwork, route: Route, exc: PlanningAt) -> froze
 def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide=frozenset()) -> Plan:
     pos = 0.0 if depart_pos is None else depart_pos
     into: dict[int, int] = {}  # junction k -> lane entered on road k + 1 (lane changes moved to road k)
+    merged: set = set()  # roads k whose lane changes are folded into junction k - 1's turn
+    first = None
     while True:
         lanes = lane_plan(network, route, depart_lane, params.vclass, into, wide)
         try:
-            legs, joints = build_legs(network, lanes, params, via)
+            legs, joints = build_legs(network, lanes, params, via, frozenset(merged))
             kept = _depart(legs, network, route.roads[0], lanes.roads[0].entry_lane, pos)
             joints = joints[len(legs) - len(kept):]
             fit(kept, joints, params)
@@ -198,14 +214,10 @@ def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wid
             path, maneuvers = realize(kept, joints, params, lanes, spans)
             break
         except LaneChangeRoomError as exc:
-            k = route.roads.index(exc.road)
-            if k == 0 or (k - 1) in into:
-                raise PlanningAt(str(exc), exc.road) from None
-            into[k - 1] = lanes.roads[k].exit_lane
-            try:
-                lane_plan(network, route, depart_lane, params.vclass, into, wide)
-            except PlanningError:  # the lane needed does not continue from the road before
-                raise PlanningAt(str(exc), exc.road) from None
+            first = first or exc
+            if not _earlier_lane_changes(network, route, lanes, route.roads.index(exc.road), into, merged,
+                                         lambda: lane_plan(network, route, depart_lane, params.vclass, into, wide)):
+                raise PlanningAt(str(first), first.road) from None
     edges = tuple(network.road(r).edge_id for r in route.roads)
     if not check:
         return Plan(route, path, tuple(maneuvers), params, lanes, edges, float(pos))
@@ -222,6 +234,32 @@ def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wid
         near = next((m for m in result.maneuvers if m.s_start <= attempt.bad[0] <= m.s_end), None)
         raise PlanningAt(leaves_message(result, attempt.bad), near and near.road, near and near.junction)
     return result
+
+
+def _earlier_lane_changes(network, route, lanes: LanePlan, k: int, into: dict, merged: set, replan) -> bool:
+    """Move the lane changes that do not fit on road k earlier (editing `into` and `merged`):
+    onto road k - 1 (entering road k on its exit lane) where SUMO connects road k - 1 to that
+    lane; else into the junction before road k (road k - 1's lane joins road k's exit lane in
+    that junction's turn); else, when road k holds lane changes moved there from road k + 1,
+    those into the junction before road k + 1 instead. False when none is left to try."""
+    def straight_in(j: int) -> bool:  # junction j (before road j + 1) is no turnaround
+        return route.turns[j] != "t"
+
+    if k > 0 and (k - 1) not in into and k not in merged:
+        into[k - 1] = lanes.roads[k].exit_lane
+        try:
+            replan()
+            return True
+        except PlanningError:  # the lane needed does not continue from the road before
+            del into[k - 1]
+    if k > 0 and k not in merged and straight_in(k - 1):
+        merged.add(k)
+        return True
+    if k in into and (k + 1) not in merged and straight_in(k):
+        del into[k]
+        merged.add(k + 1)
+        return True
+    return False
 
 
 @dataclass

@@ -1,0 +1,82 @@
+"""Short roads: lane changes that do not fit on their road move earlier. Onto the road before
+where SUMO connects it to the lane needed; where it does not (it enters the short road only on
+the wrong lane), the lane change is folded into the junction before the short road: the road
+before's lane joins the short road's exit lane in that junction's turn, while SUMO's connection
+(the lane plan) stays what SUMO has. Seen on game/A10KW: a one-lane road entering only lane 1 of
+a 7.8 m two-lane road whose lane 0 alone turns right."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+
+import pytest
+
+from planning_properties import check_plan
+from sumo_crossroads.network import load_network
+from sumo_crossroads.planning import plan
+
+
+def _short_road_net(tmp_path, bend_deg: float, length_m: float, into=(1,)):
+    """A one-lane road AB (bending left by bend_deg at B) into a two-lane road BC of about
+    length_m - 11 m whose lane 0 alone turns right onto CD and lane 1 alone goes on to CE; AB
+    connects to BC's lanes `into`."""
+    import sumolib
+
+    a = math.radians(bend_deg)
+    (tmp_path / "n.nod.xml").write_text(
+        "<nodes>\n"
+        f'  <node id="A" x="{-100 * math.cos(a):.2f}" y="{100 * math.sin(a):.2f}"/>\n'
+        '  <node id="B" x="0" y="0" type="priority"/>\n'
+        f'  <node id="C" x="{length_m}" y="0" type="priority"/>\n'
+        f'  <node id="D" x="{length_m}" y="-100"/>\n'
+        f'  <node id="E" x="{length_m + 100}" y="0"/>\n'
+        "</nodes>\n")
+    (tmp_path / "n.edg.xml").write_text(
+        "<edges>\n"
+        '  <edge id="AB" from="A" to="B" numLanes="1" speed="13.89"/>\n'
+        '  <edge id="BC" from="B" to="C" numLanes="2" speed="13.89"/>\n'
+        '  <edge id="CD" from="C" to="D" numLanes="1" speed="13.89"/>\n'
+        '  <edge id="CE" from="C" to="E" numLanes="1" speed="13.89"/>\n'
+        "</edges>\n")
+    (tmp_path / "n.con.xml").write_text(
+        "<connections>\n"
+        + "".join(f'  <connection from="AB" to="BC" fromLane="0" toLane="{k}"/>\n' for k in into) +
+        '  <connection from="BC" to="CD" fromLane="0" toLane="0"/>\n'
+        '  <connection from="BC" to="CE" fromLane="1" toLane="0"/>\n'
+        "</connections>\n")
+    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "n.nod.xml", "-e", "n.edg.xml", "-x", "n.con.xml",
+                    "--offset.disable-normalization", "--no-turnarounds", "-o", "n.net.xml"],
+                   cwd=tmp_path, check=True, capture_output=True, timeout=60)
+    return load_network(tmp_path / "n.net.xml")
+
+
+@pytest.mark.parametrize("bend_deg", [0.0, 20.0])
+def test_lane_change_folded_into_the_junction_before_a_short_road(tmp_path, bend_deg):
+    network = _short_road_net(tmp_path, bend_deg, 17.0)
+    short = network.edge("BC")
+    assert short.getLength() < 8.0  # a lane change of 3.2 m needs 8.03 m at kappa_max 0.2, sharpness 0.3
+    p = plan(network, "AB", "CD")
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+    assert p.route.roads == ("AB", "BC", "CD")
+    # the lane plan stays SUMO's: AB enters BC on lane 1, which the ego leaves for lane 0
+    b, c = p.lane_plan.junctions
+    assert (b.from_lane, b.to_lane) == (0, 1) and (c.from_lane, c.to_lane) == (0, 0)
+    assert (p.lane_plan.roads[1].entry_lane, p.lane_plan.roads[1].exit_lane) == (1, 0)
+    # the lane change is in the junction's turn, reported for the ego's gap acceptance (to the right)
+    through_b = [m for m in p.maneuvers if m.junction == "B"]
+    assert through_b and through_b[-1].to_road == "BC" and through_b[-1].to_lane == 0
+    assert not [m for m in p.maneuvers if m.kind == "lane_change"]
+    (s0, s1, side), = p.lane_changes
+    assert side == -1 and s0 == pytest.approx(through_b[0].s_start) and s1 == pytest.approx(through_b[-1].s_end)
+
+
+def test_lane_change_moves_onto_the_road_before_where_sumo_connects_it(tmp_path):
+    """Where the road before connects to the lane needed, the lane change is made there (a
+    lane change proper, on the road before; SUMO's connection enters the short road on its
+    exit lane)."""
+    network = _short_road_net(tmp_path, 0.0, 17.0, into=(0, 1))
+    p = plan(network, "AB", "CD")
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+    assert [(r.entry_lane, r.exit_lane) for r in p.lane_plan.roads] == [(0, 0), (0, 0), (0, 0)]
+    assert not p.lane_changes
