@@ -80,3 +80,44 @@ def test_lane_change_moves_onto_the_road_before_where_sumo_connects_it(tmp_path)
     check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
     assert [(r.entry_lane, r.exit_lane) for r in p.lane_plan.roads] == [(0, 0), (0, 0), (0, 0)]
     assert not p.lane_changes
+
+
+def _near_u_net(tmp_path, dy: float = 10.0):
+    """One-way roads meeting at J: `in` from X (100, dy) bending at (6, 4) into J (0, 0), `out`
+    from J to Y (100, -dy), `on` straight on to the west, `back` to V (100, 3 dy): SUMO's
+    turnaround of `in` is `back`, so in -> out is a left turn of about 165 degrees ('l') between
+    lanes 4.4 m apart (a 1.2 m crossover between their edges), as on game/A10KW."""
+    import sumolib
+
+    (tmp_path / "u.nod.xml").write_text(
+        "<nodes>\n"
+        f'  <node id="X" x="100" y="{dy}"/>\n  <node id="J" x="0" y="0" type="priority"/>\n'
+        f'  <node id="Y" x="100" y="{-dy}"/>\n  <node id="Z" x="-100" y="0"/>\n  <node id="V" x="100" y="{3 * dy}"/>\n'
+        "</nodes>\n")
+    (tmp_path / "u.edg.xml").write_text(
+        "<edges>\n"
+        f'  <edge id="in" from="X" to="J" numLanes="1" speed="13.89" shape="100,{dy} 6,4 0,0"/>\n'
+        '  <edge id="out" from="J" to="Y" numLanes="1" speed="13.89"/>\n'
+        '  <edge id="on" from="J" to="Z" numLanes="1" speed="13.89"/>\n'
+        '  <edge id="back" from="J" to="V" numLanes="1" speed="13.89"/>\n'
+        "</edges>\n")
+    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "u.nod.xml", "-e", "u.edg.xml",
+                    "--offset.disable-normalization", "-o", "u.net.xml"],
+                   cwd=tmp_path, check=True, capture_output=True, timeout=60)
+    return load_network(tmp_path / "u.net.xml")
+
+
+@pytest.mark.parametrize("dy", [10.0, 12.0])
+def test_a_near_u_turn_is_turned_around(tmp_path, dy):
+    """A left turn too sharp for a corner turn or the internal lane within kappa_max (the lanes
+    are far closer than a U-turn needs) is turned around like a turnaround across a median: a
+    three-point turn on the lanes and in the junction."""
+    network = _near_u_net(tmp_path, dy)
+    (c,) = network.edge("in").getOutgoing()[network.edge("out")]
+    assert c.getDirection() == "l"
+    p = plan(network, "in", "out")
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+    assert p.route.roads == ("in", "out")
+    (m,) = [m for m in p.maneuvers if m.junction == "J"]
+    assert m.kind == "multi_point_turn" and m.from_road == "in" and m.to_road == "out"
+    assert not p.lane_changes

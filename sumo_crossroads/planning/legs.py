@@ -26,7 +26,7 @@ from ..geometry.turnaround import u_turn_width
 from .corridor import internal_lanes
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
-from .turnaround import Turnaround, band, plan_median_turnaround, plan_turnaround
+from .turnaround import NEAR_U_EPS_RAD, Turnaround, band, plan_median_turnaround, plan_turnaround
 
 _DEDUP_M = 0.05  # points of a lane shape closer than this are one point
 _SIMPLIFY_M = 0.02  # Douglas-Peucker tolerance (SUMO writes coordinates to 0.01 m)
@@ -35,6 +35,7 @@ _COLLINEAR_M = 1e-3  # parallel lines closer than this are one line
 _PARALLEL_M = 0.05  # lanes whose offset varies less than this over a segment are parallel there
 _XC_MARGIN = 1.001  # xc stays this factor above sin(delta) / kappa_max (a pure arc is refused)
 _EPS = 1e-9
+_STUB_M = 3.0  # a near-U-turn starts from the incoming lane's last segment at least this long
 
 
 def simplify(points) -> np.ndarray:
@@ -269,14 +270,16 @@ def via_shape(network, jl) -> np.ndarray | None:
     return simplify(points)
 
 
-def build_legs(network, lanes: LanePlan, params: PlannerParams,
-               via: frozenset = frozenset(), merged: frozenset = frozenset()) -> tuple[list[Leg], list[Joint]]:
+def build_legs(network, lanes: LanePlan, params: PlannerParams, via: frozenset = frozenset(),
+               merged: frozenset = frozenset(), around: frozenset = frozenset()) -> tuple[list[Leg], list[Joint]]:
     """Legs and joints of the whole route, corners set (t0, t1), T not yet fitted. At the
     junctions named in `via` the legs follow the connection's internal lane (via_shape) instead
     of meeting at one corner. `merged`: indices k of roads whose lane changes are folded into the
     turn of the junction before them (road k - 1's lane joins road k's exit lane there, as one
     turn or S curve through the junction; SUMO's connection still enters road k on its entry
-    lane)."""
+    lane). `around`: junction ids of near-U-turns (left or right turns nearly antiparallel,
+    see turnaround.near_u_turn) turned around as across a median (a U-turn or three-point turn
+    on the lanes and in the junction), from the incoming road's last leg longer than _STUB_M."""
     cache: dict = {}
     per_road = [_road_legs(network, replace(rl, entry_lane=rl.exit_lane) if k in merged else rl, params, cache)
                 for k, rl in enumerate(lanes.roads)]
@@ -313,6 +316,14 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams,
             if legs:
                 if i == 0:
                     jl = lanes.junctions[k - 1]
+                    if jl.junction in around and jl.direction != "t":
+                        while (legs[-1].raw_end - legs[-1].raw_start < _STUB_M and len(legs) > 1
+                               and legs[-2].road == legs[-1].road and joints[-1].kind == "smoothing"):
+                            del legs[-1], joints[-1]  # a stub of the lane's end bending into the turn
+                        turn_around(legs[-1], leg, jl.junction, plan_median_turnaround(
+                            network, legs[-1], leg, jl, params, NEAR_U_EPS_RAD))
+                        legs.append(leg)
+                        continue
                     shape = None
                     if jl.junction in via and jl.direction != "t" or (
                             jl.direction == "t" and band(network, legs[-1], leg, legs[-1].road, leg.road) is None):

@@ -15,6 +15,7 @@ from ..geometry.gears import GearedPath
 from ..network import RoadNetwork, Route, shortest_route
 from .corridor import CHECK_DS_M, corridor, leaves_message, off_corridor
 from .lanes import LanePlan, lane_plan
+from .turnaround import near_u_turn
 from .via_check import junctions_off_their_lanes
 from .params import PlannerParams
 from .legs import Leg, Maneuver, build_legs, fit, realize, shrink_turn, split_turn
@@ -145,16 +146,22 @@ def plan_route(
     junction ids where the legs follow the internal lanes from the start."""
     if not isinstance(params, PlannerParams):
         raise TypeError(f"params must be a PlannerParams, got {type(params).__name__}")
-    via, wide = frozenset(via), frozenset()
+    via, wide, around = frozenset(via), frozenset(), frozenset()
     first = None
-    for _ in range(_VIA_ROUNDS + _WIDE_ROUNDS + 1):
+    for _ in range(_VIA_ROUNDS + _WIDE_ROUNDS + _AROUND_ROUNDS + 1):
         try:
-            p = _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide)
+            p = _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide, around)
         except PlanningAt as exc:
             first = first or exc
             more = _via_junctions(network, route, exc) - via
             if more:
                 via |= more
+                continue
+            # a near-U-turn that fits neither as a corner nor along the internal lane: turned around
+            u = frozenset(j.junction for j in _route_junctions(network, route, params, depart_lane, wide)
+                          if j.junction in _via_junctions(network, route, exc) and near_u_turn(network, j)) - around
+            if u and len(around) < _AROUND_ROUNDS:
+                around |= u
                 continue
             # a turn that leaves its lanes along the internal lane too: taken wide, lane to lane
             if exc.junction is None or exc.junction in wide or len(wide) == _WIDE_ROUNDS:
@@ -162,25 +169,35 @@ def plan_route(
             wide |= {exc.junction}
             via -= {exc.junction}
         else:
-            return _along_internal_lanes(p, network, route, params, depart_pos, depart_lane, check, via, wide)
+            return _along_internal_lanes(p, network, route, params, depart_pos, depart_lane, check, via, wide, around)
     raise first
 
 
-def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_lane, check, via, wide) -> Plan:
+def _route_junctions(network, route, params, depart_lane, wide) -> tuple:
+    """The JunctionLanes of the route's lane plan (none when it has no lane plan)."""
+    try:
+        return lane_plan(network, route, depart_lane, params.vclass, None, wide).junctions
+    except PlanningError:
+        return ()
+
+
+def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_lane, check, via, wide,
+                          around=frozenset()) -> Plan:
     """`p`, or where its path crosses a junction more than params.max_via_deviation_m from the
     connection's internal lane (a wide left turn, a skewed junction), the plan that follows the
     internal lanes there, when that can be planned."""
-    far = junctions_off_their_lanes(network, p.path, p.maneuvers, params.max_via_deviation_m) - via - wide
+    far = junctions_off_their_lanes(network, p.path, p.maneuvers, params.max_via_deviation_m) - via - wide - around
     if not far:
         return p
     try:
-        return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far, wide)
+        return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far, wide, around)
     except PlanningError:  # the internal lane cannot be followed there: the corner plan stands
         return p
 
 
 _VIA_ROUNDS = 2
 _WIDE_ROUNDS = 2  # junctions where a turn may be taken wide (lanes farthest from its inside)
+_AROUND_ROUNDS = 2  # near-U-turns that may be turned around (a U-turn or three-point turn)
 
 
 def _via_junctions(network: RoadNetwork, route: Route, exc: PlanningAt) -> frozenset:
@@ -198,7 +215,8 @@ def _via_junctions(network: RoadNetwork, route: Route, exc: PlanningAt) -> froze
     return frozenset(out)
 
 
-def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide=frozenset()) -> Plan:
+def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide=frozenset(),
+                around=frozenset()) -> Plan:
     pos = 0.0 if depart_pos is None else depart_pos
     into: dict[int, int] = {}  # junction k -> lane entered on road k + 1 (lane changes moved to road k)
     merged: set = set()  # roads k whose lane changes are folded into junction k - 1's turn
@@ -206,7 +224,7 @@ def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wid
     while True:
         lanes = lane_plan(network, route, depart_lane, params.vclass, into, wide)
         try:
-            legs, joints = build_legs(network, lanes, params, via, frozenset(merged))
+            legs, joints = build_legs(network, lanes, params, via, frozenset(merged), around)
             kept = _depart(legs, network, route.roads[0], lanes.roads[0].entry_lane, pos)
             joints = joints[len(legs) - len(kept):]
             fit(kept, joints, params)

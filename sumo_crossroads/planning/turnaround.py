@@ -45,6 +45,27 @@ def median_gap(network, road_a: str, road_b: str) -> float:
     return off - 0.5 * (la.getWidth() + lb.getWidth())
 
 
+def _heading_near(shape: np.ndarray, at_end: bool, over_m: float) -> float:
+    """The direction (rad) of a lane shape over its last (or first) over_m m."""
+    p = shape[::-1] if at_end else shape
+    cum = np.r_[0.0, np.cumsum(np.hypot(*np.diff(p, axis=0).T))]
+    k = min(int(np.searchsorted(cum, min(over_m, cum[-1]))), len(p) - 1)
+    d = (p[0] - p[k]) if at_end else (p[k] - p[0])
+    return math.atan2(d[1], d[0])
+
+
+def near_u_turn(network, jl, over_m: float = 5.0) -> bool:
+    """Whether the left or right turn `jl` (JunctionLanes) turns within NEAR_U_EPS_RAD of
+    antiparallel: the from-lane's direction over its last over_m m against the to-lane's over its
+    first over_m m."""
+    if jl.direction not in ("l", "L", "r", "R"):
+        return False
+    a = np.asarray(network.edge(jl.from_road).getLane(jl.from_lane).getShape(), float)[:, :2]
+    b = np.asarray(network.edge(jl.to_road).getLane(jl.to_lane).getShape(), float)[:, :2]
+    eps = math.remainder(_heading_near(b, False, over_m) - _heading_near(a, True, over_m) - math.pi, 2.0 * math.pi)
+    return abs(eps) <= NEAR_U_EPS_RAD
+
+
 def band(network, a, b, road_a: str, road_b: str) -> tuple[float, float] | None:
     """Lateral extent (m, left of a's line, positive) of the contiguous lanes of both roads around
     the end of a, holding a's line (0) and b's line; None when a gap wider than MEDIAN_GAP_M (a
@@ -100,11 +121,15 @@ def _prefix(shape, line: float):
     return lead
 
 
-def _ends(a, b, junction: str, road_a: str, road_b: str):
+MAX_EPS_RAD = 0.2  # a turnaround's roads are at most this far off antiparallel
+NEAR_U_EPS_RAD = 0.35  # a left or right turn this close to antiparallel may be turned around (a near-U-turn)
+
+
+def _ends(a, b, junction: str, road_a: str, road_b: str, max_eps: float = MAX_EPS_RAD):
     """(eps, A, B0, w0): how far leg b is off antiparallel to leg a [rad], a's end and b's start
-    points and b's start across a's direction [m]; PlanningAt (junction) beyond 0.2 rad."""
+    points and b's start across a's direction [m]; PlanningAt (junction) beyond max_eps rad."""
     eps = math.remainder(b.angle - a.angle - math.pi, 2.0 * math.pi)
-    if abs(eps) > 0.2:
+    if abs(eps) > max_eps:
         raise PlanningAt(f"junction {junction}: turnaround from road {road_a} to road {road_b}: the roads are "
                          f"{math.degrees(abs(eps)):.0f} degrees off antiparallel", None, junction)
     A = a.point(a.raw_end, -1)
@@ -131,18 +156,19 @@ def plan_turnaround(network, a, b, junction: str, road_a: str, road_b: str, para
                      + "; ".join(reasons), None, junction)
 
 
-def plan_median_turnaround(network, a, b, jl, params) -> Turnaround:
+def plan_median_turnaround(network, a, b, jl, params, max_eps: float = MAX_EPS_RAD) -> Turnaround:
     """The turnaround from leg a to leg b across a median (the lanes of the two roads do not
     touch): a U-turn or a three-point turn within the lateral extent of both roads' lanes, placed
     where all of it stays on the lanes or in the junction (its polygon and the connection's
     internal lane, where the median can be crossed beyond the lanes' ends): the most compact
     three-point turns are tried first, each slid along the road from before a's lane end to
-    beyond it. Raises PlanningAt (junction) with the reasons when nothing fits."""
-    key = (jl, params, float(a.raw_end), float(b.raw_start))
+    beyond it. Also for a near-U-turn (a left or right turn within max_eps of antiparallel).
+    Raises PlanningAt (junction) with the reasons when nothing fits."""
+    key = (jl, params, float(a.raw_end), float(b.raw_start), a.angle, b.angle, max_eps)
     cache = _MEDIAN_CACHE.setdefault(network, {})
     if key not in cache:
         try:
-            cache[key] = _median_turnaround(network, a, b, jl, params)
+            cache[key] = _median_turnaround(network, a, b, jl, params, max_eps)
         except PlanningAt as exc:
             cache[key] = exc
     out = cache[key]
@@ -154,9 +180,9 @@ def plan_median_turnaround(network, a, b, jl, params) -> Turnaround:
 _MEDIAN_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-def _median_turnaround(network, a, b, jl, params) -> Turnaround:
+def _median_turnaround(network, a, b, jl, params, max_eps: float = MAX_EPS_RAD) -> Turnaround:
     junction, road_a, road_b = jl.junction, jl.from_road, jl.to_road
-    eps, A, B0, w0 = _ends(a, b, junction, road_a, road_b)
+    eps, A, B0, w0 = _ends(a, b, junction, road_a, road_b, max_eps)
     lo = hi = 0.0
     for road, end in ((road_a, -1), (road_b, 0)):
         for lane in network.edge(road).getLanes():
@@ -241,4 +267,5 @@ def _fit(kind, a, b, A, B0, w0, eps, band, params, corr=None, backs=None, probe=
     raise GeometryError(f"{kind}: leaves the lanes and the junction wherever it is placed along road {a.road}")
 
 
-__all__ = ["Turnaround", "band", "median_gap", "plan_median_turnaround", "plan_turnaround"]
+__all__ = ["NEAR_U_EPS_RAD", "Turnaround", "band", "median_gap", "near_u_turn", "plan_median_turnaround",
+           "plan_turnaround"]
