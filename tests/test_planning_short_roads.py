@@ -121,3 +121,45 @@ def test_a_near_u_turn_is_turned_around(tmp_path, dy):
     (m,) = [m for m in p.maneuvers if m.junction == "J"]
     assert m.kind == "multi_point_turn" and m.from_road == "in" and m.to_road == "out"
     assert not p.lane_changes
+
+
+def _bend_net(tmp_path, deflection_deg: float):
+    """Two-way one-lane roads A-J and J-B meeting at J with a right turn of deflection_deg from
+    AJ onto JB (SUMO's junction is small: the corner turn at kappa_max cuts across its inside)."""
+    import sumolib
+
+    h = math.radians(90.0 - deflection_deg)
+    (tmp_path / "b.nod.xml").write_text(
+        '<nodes>\n  <node id="A" x="0" y="-100"/>\n  <node id="J" x="0" y="0" type="priority"/>\n'
+        f'  <node id="B" x="{100 * math.cos(h):.2f}" y="{100 * math.sin(h):.2f}"/>\n</nodes>\n')
+    (tmp_path / "b.edg.xml").write_text(
+        "<edges>\n" + "".join(f'  <edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>\n'
+                              for a, b in ("AJ", "JA", "JB", "BJ")) + "</edges>\n")
+    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "b.nod.xml", "-e", "b.edg.xml",
+                    "--offset.disable-normalization", "-o", "b.net.xml"],
+                   cwd=tmp_path, check=True, capture_output=True, timeout=60)
+    return load_network(tmp_path / "b.net.xml")
+
+
+@pytest.mark.parametrize("deflection_deg", [95.0, 105.0])
+def test_a_right_turn_on_one_lane_roads_is_taken_to_the_outside_of_its_lane(tmp_path, deflection_deg):
+    """On one-lane roads (no wide turn: SUMO connects lane 0 only) a sharp right turn at
+    kappa_max leaves the lanes on the inside of the turn; taken up to 1 m to the outside (left)
+    within the lane, with a lane shift before and after it, it stays on the lanes. The ego's
+    centre stays on its lane (SUMO keeps mapping it there), and a lane shift is no lane change."""
+    import numpy as np
+
+    from planning_properties import distance_to_polyline
+
+    network = _bend_net(tmp_path, deflection_deg)
+    p = plan(network, "AJ", "JB")
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+    assert p.route.roads == ("AJ", "JB")
+    assert [m.road for m in p.maneuvers if m.kind == "lane_shift"] == ["AJ", "JB"]
+    assert not p.lane_changes
+    s, x, y, _, _ = p.path.sample(0.1)
+    for m in p.maneuvers:
+        if m.road is not None:
+            sel = (s >= m.s_start) & (s <= m.s_end)
+            lane = np.asarray(network.edge(m.road).getLane(0).getShape(), float)[:, :2]
+            assert distance_to_polyline(np.c_[x[sel], y[sel]], lane)[0].max() <= 1.0 + 1e-6

@@ -94,6 +94,7 @@ class Leg:
     t1: float = 0.0
     lane_change_lengths: tuple[float, ...] = ()
     lane_change_min: float = 0.0  # each lane change at least this long
+    early: bool = False  # lane changes placed from the leg's start (else ending at its end)
 
     def __post_init__(self) -> None:
         self.angle = math.atan2(self.u[1], self.u[0])
@@ -109,6 +110,11 @@ class Leg:
     @property
     def num_lane_changes(self) -> int:
         return len(self.offsets) - 1
+
+    @property
+    def is_shift(self) -> bool:
+        """A lateral shift within one lane (see _shifted), not a lane change."""
+        return len(self.lanes) > 1 and len(set(self.lanes)) == 1
 
 
 @dataclass
@@ -174,11 +180,38 @@ def _parallel_segment(q: np.ndarray, origin: np.ndarray, u: np.ndarray, lo: floa
     return None
 
 
-def _road_legs(network, rl: RoadLanes, params: PlannerParams, cache: dict) -> list[Leg]:
-    """The legs of one road: the entry lane's segments, the lane-change leg, the exit lane's."""
+def _shifted(legs: list[Leg], shift_in: float, shift_out: float, params: PlannerParams) -> list[Leg]:
+    """The legs of a road without lane changes with its first leg starting shift_in m and its
+    last leg ending shift_out m left of the lane's centre line (negative: right), a lane shift
+    (an S curve within the lane, like a lane change) back to the centre line on each."""
+    def shift(leg: Leg, start: float, end: float) -> Leg:
+        lanes = (leg.lanes[0],) * (2 if abs(start - end) > _EPS else 1)
+        out = Leg(leg.origin + end * leg.n, leg.u, leg.road, lanes, ((start - end, 0.0) if len(lanes) == 2 else (0.0,)),
+                  leg.raw_start, leg.raw_end)
+        if len(lanes) == 2:
+            out.lane_change_min = max(min_lane_change_length(abs(start - end), params.kappa_max, params.max_sharpness), 0.1)
+            out.early = abs(end) < _EPS  # back to the centre line: right after the turn before it
+        return out
+
+    legs = list(legs)
+    if len(legs) == 1:
+        return [shift(legs[0], shift_in, shift_out)]
+    if shift_in:
+        legs[0] = shift(legs[0], shift_in, 0.0)
+    if shift_out:
+        legs[-1] = shift(legs[-1], 0.0, shift_out)
+    return legs
+
+
+def _road_legs(network, rl: RoadLanes, params: PlannerParams, cache: dict, shift_in: float = 0.0,
+               shift_out: float = 0.0) -> list[Leg]:
+    """The legs of one road: the entry lane's segments, the lane-change leg, the exit lane's.
+    On a road without lane changes the first leg may start shift_in m and the last end shift_out m
+    left of the lane's centre line (see _shifted)."""
     px = _lane_shape(network, rl.road, rl.exit_lane, cache)
     if rl.num_lane_changes == 0:
-        return _segment_legs(rl.road, rl.exit_lane, px, 0, len(px) - 1)
+        legs = _segment_legs(rl.road, rl.exit_lane, px, 0, len(px) - 1)
+        return _shifted(legs, shift_in, shift_out, params) if shift_in or shift_out else legs
     m = rl.num_lane_changes
     pe = _lane_shape(network, rl.road, rl.entry_lane, cache)
     t90 = params.turn_xc / math.cos(math.pi / 4)
@@ -270,8 +303,18 @@ def via_shape(network, jl) -> np.ndarray | None:
     return simplify(points)
 
 
+def _shift_at(shift: dict, jl) -> float:
+    """The lateral offset (m, + left) of the lanes' lines at junction jl's turn: shift[junction] m
+    to the outside of the turn (left of a right turn, right of a left one); 0 elsewhere."""
+    o = shift.get(jl.junction, 0.0)
+    if not o or jl.direction not in ("r", "R", "l", "L"):
+        return 0.0
+    return o if jl.direction in ("r", "R") else -o
+
+
 def build_legs(network, lanes: LanePlan, params: PlannerParams, via: frozenset = frozenset(),
-               merged: frozenset = frozenset(), around: frozenset = frozenset()) -> tuple[list[Leg], list[Joint]]:
+               merged: frozenset = frozenset(), around: frozenset = frozenset(),
+               shift: dict | None = None) -> tuple[list[Leg], list[Joint]]:
     """Legs and joints of the whole route, corners set (t0, t1), T not yet fitted. At the
     junctions named in `via` the legs follow the connection's internal lane (via_shape) instead
     of meeting at one corner. `merged`: indices k of roads whose lane changes are folded into the
@@ -279,9 +322,14 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams, via: frozenset =
     turn or S curve through the junction; SUMO's connection still enters road k on its entry
     lane). `around`: junction ids of near-U-turns (left or right turns nearly antiparallel,
     see turnaround.near_u_turn) turned around as across a median (a U-turn or three-point turn
-    on the lanes and in the junction), from the incoming road's last leg longer than _STUB_M."""
+    on the lanes and in the junction), from the incoming road's last leg longer than _STUB_M.
+    `shift`: {junction id: m}: the turn there is taken that far to the outside of the turn within
+    the lanes (on roads without lane changes; a lane shift before and after it)."""
     cache: dict = {}
-    per_road = [_road_legs(network, replace(rl, entry_lane=rl.exit_lane) if k in merged else rl, params, cache)
+    shift = shift or {}
+    per_road = [_road_legs(network, replace(rl, entry_lane=rl.exit_lane) if k in merged else rl, params, cache,
+                           _shift_at(shift, lanes.junctions[k - 1]) if k > 0 else 0.0,
+                           _shift_at(shift, lanes.junctions[k]) if k < len(lanes.junctions) else 0.0)
                 for k, rl in enumerate(lanes.roads)]
     t_pref = params.turn_xc / math.cos(math.pi / 4)
     legs: list[Leg] = []
@@ -393,6 +441,8 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
             around = [j for j in joints[max(i - 1, 0):i + 1] if j.turnaround is not None]
             if around:  # the turnaround leaves the road too short: located at its junction (a reroute avoids it)
                 raise PlanningAt(str(short), None, around[0].junction) from None
+            if legs[i].num_lane_changes and legs[i].is_shift:  # a shifted turn that does not fit
+                raise PlanningAt(str(short), legs[i].road) from None
             if legs[i].num_lane_changes:
                 raise LaneChangeRoomError(str(short), legs[i].road) from None
             if i == 0 and len(legs) > 1 and joints[0].kind == "smoothing":
@@ -455,7 +505,8 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
             if min_in + min_out > room + _EPS:
                 need = f"turns needing at least {min_in:.2f} m + {min_out:.2f} m"
                 if reserve:
-                    need += f" and {leg.num_lane_changes} lane change(s) of at least {leg.lane_change_min:.2f} m each"
+                    what = "lane shift(s) within the lane" if leg.is_shift else "lane change(s)"
+                    need += f" and {leg.num_lane_changes} {what} of at least {leg.lane_change_min:.2f} m each"
                 raise _ShortLeg(i, (
                     f"{_leg_name(leg)}: {leg.t1 - leg.t0:.2f} m between corners is too short for {need} "
                     f"(kappa_max = {kappa_max} 1/m, max_sharpness = {params.max_sharpness} 1/m^2)"
@@ -491,12 +542,13 @@ def place_lane_changes(leg: Leg, lo: float, hi: float, params: PlannerParams) ->
         else:
             gap, length = 0.0, room / m
             if length < leg.lane_change_min - _EPS:
-                raise LaneChangeRoomError(
+                error = PlanningAt if leg.is_shift else LaneChangeRoomError
+                raise error(
                     f"road {leg.road}: {max(room, 0.0):.2f} m of straight lane for {m} lane change(s), each needing "
                     f"at least {leg.lane_change_min:.2f} m (kappa_max = {params.kappa_max} 1/m, "
                     f"max_sharpness = {params.max_sharpness} 1/m^2)", leg.road
                 )
-    start = hi - m * (length + gap)
+    start = lo + gap if leg.early else hi - m * (length + gap)
     return [(start + k * (length + gap), length) for k in range(m)]
 
 
@@ -588,7 +640,8 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
                 p = lane_change(pose, w, length, kappa_max, params.max_sharpness)
             except GeometryError as exc:
                 raise PlanningAt(f"road {leg.road}: lane change: {exc}", leg.road) from None
-            emit("lane_change", leg.road, None, here, (leg.road, leg.lanes[lane_k + 1]), p.primitives)
+            emit("lane_shift" if leg.is_shift else "lane_change", leg.road, None, here,
+                 (leg.road, leg.lanes[lane_k + 1]), p.primitives)
             pose = p.end_pose
             lane_k += 1
             t = t_lc + length

@@ -146,11 +146,11 @@ def plan_route(
     junction ids where the legs follow the internal lanes from the start."""
     if not isinstance(params, PlannerParams):
         raise TypeError(f"params must be a PlannerParams, got {type(params).__name__}")
-    via, wide, around = frozenset(via), frozenset(), frozenset()
+    via, wide, around, shift, unshifted = frozenset(via), frozenset(), frozenset(), {}, set()
     first = None
-    for _ in range(_VIA_ROUNDS + _WIDE_ROUNDS + _AROUND_ROUNDS + 1):
+    for _ in range(_VIA_ROUNDS + _WIDE_ROUNDS + _AROUND_ROUNDS + _SHIFT_ROUNDS * len(_SHIFTS_M) + 1):
         try:
-            p = _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide, around)
+            p = _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide, around, shift)
         except PlanningAt as exc:
             first = first or exc
             more = _via_junctions(network, route, exc) - via
@@ -163,13 +163,25 @@ def plan_route(
             if u and len(around) < _AROUND_ROUNDS:
                 around |= u
                 continue
+            # a turn that leaves its lanes: taken farther to the outside within its lanes
+            o = shift.get(exc.junction, 0.0)
+            if exc.junction is not None and exc.junction not in unshifted and (o or len(shift) < _SHIFT_ROUNDS) and any(
+                    j.junction == exc.junction and j.direction in "rRlL"
+                    for j in _route_junctions(network, route, params, depart_lane, wide)):
+                if o < _SHIFTS_M[-1]:
+                    shift = {**shift, exc.junction: next(x for x in _SHIFTS_M if x > o)}
+                    continue
+                # no shift helped: the lanes' centre lines again, then wide
+                shift = {k: v for k, v in shift.items() if k != exc.junction}
+                unshifted.add(exc.junction)
             # a turn that leaves its lanes along the internal lane too: taken wide, lane to lane
             if exc.junction is None or exc.junction in wide or len(wide) == _WIDE_ROUNDS:
                 break
             wide |= {exc.junction}
             via -= {exc.junction}
         else:
-            return _along_internal_lanes(p, network, route, params, depart_pos, depart_lane, check, via, wide, around)
+            return _along_internal_lanes(p, network, route, params, depart_pos, depart_lane, check, via, wide, around,
+                                         shift)
     raise first
 
 
@@ -182,15 +194,16 @@ def _route_junctions(network, route, params, depart_lane, wide) -> tuple:
 
 
 def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_lane, check, via, wide,
-                          around=frozenset()) -> Plan:
+                          around=frozenset(), shift=None) -> Plan:
     """`p`, or where its path crosses a junction more than params.max_via_deviation_m from the
     connection's internal lane (a wide left turn, a skewed junction), the plan that follows the
     internal lanes there, when that can be planned."""
-    far = junctions_off_their_lanes(network, p.path, p.maneuvers, params.max_via_deviation_m) - via - wide - around
+    far = (junctions_off_their_lanes(network, p.path, p.maneuvers, params.max_via_deviation_m) - via - wide - around
+           - frozenset(shift or ()))
     if not far:
         return p
     try:
-        return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far, wide, around)
+        return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far, wide, around, shift)
     except PlanningError:  # the internal lane cannot be followed there: the corner plan stands
         return p
 
@@ -198,6 +211,8 @@ def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_la
 _VIA_ROUNDS = 2
 _WIDE_ROUNDS = 2  # junctions where a turn may be taken wide (lanes farthest from its inside)
 _AROUND_ROUNDS = 2  # near-U-turns that may be turned around (a U-turn or three-point turn)
+_SHIFT_ROUNDS = 2  # junctions where a turn may be taken to the outside within its lanes
+_SHIFTS_M = (0.5, 1.0)  # how far, tried in turn
 
 
 def _via_junctions(network: RoadNetwork, route: Route, exc: PlanningAt) -> frozenset:
@@ -216,7 +231,7 @@ def _via_junctions(network: RoadNetwork, route: Route, exc: PlanningAt) -> froze
 
 
 def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide=frozenset(),
-                around=frozenset()) -> Plan:
+                around=frozenset(), shift=None) -> Plan:
     pos = 0.0 if depart_pos is None else depart_pos
     into: dict[int, int] = {}  # junction k -> lane entered on road k + 1 (lane changes moved to road k)
     merged: set = set()  # roads k whose lane changes are folded into junction k - 1's turn
@@ -224,7 +239,7 @@ def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wid
     while True:
         lanes = lane_plan(network, route, depart_lane, params.vclass, into, wide)
         try:
-            legs, joints = build_legs(network, lanes, params, via, frozenset(merged), around)
+            legs, joints = build_legs(network, lanes, params, via, frozenset(merged), around, shift)
             kept = _depart(legs, network, route.roads[0], lanes.roads[0].entry_lane, pos)
             joints = joints[len(legs) - len(kept):]
             fit(kept, joints, params)
