@@ -168,8 +168,9 @@ def plan_route(
             if exc.junction is not None and exc.junction not in unshifted and (o or len(shift) < _SHIFT_ROUNDS) and any(
                     j.junction == exc.junction and j.direction in "rRlL"
                     for j in _route_junctions(network, route, params, depart_lane, wide)):
-                if o < _SHIFTS_M[-1]:
+                if o < _SHIFTS_M[-1]:  # the corner turn, shifted (not along the internal lane)
                     shift = {**shift, exc.junction: next(x for x in _SHIFTS_M if x > o)}
+                    via -= {exc.junction}
                     continue
                 # no shift helped: the lanes' centre lines again, then wide
                 shift = {k: v for k, v in shift.items() if k != exc.junction}
