@@ -190,15 +190,21 @@ def test_lane_change_moves_before_a_road_too_short_for_it(networks):
     assert "253109040" not in changes and before.road in changes
 
 
-def test_reroute_around_a_turn_that_cannot_stay_on_the_lanes(tmp_path):
+def test_reroute_around_a_turn_that_cannot_stay_on_the_lanes(tmp_path, monkeypatch):
     """spider 5 x 3 with one lane per road: the shortest route's 126 degree turn at B4 cannot be
-    driven within kappa_max on the lanes (nor taken wide, there being one lane); plan() takes the
-    shortest route avoiding it, or raises with reroutes=0."""
+    driven within kappa_max on the lane's centre lines (nor taken wide, there being one lane);
+    taken to the outside within the lane it can. Without that (no room to the outside), plan()
+    takes the shortest route avoiding it, or raises with reroutes=0."""
+    import sumo_crossroads.planning.planner as planner
     from sumo_crossroads.network import shortest_route
     from sumo_crossroads.planning import PlannerParams
 
     network = load_network(build_spider(tmp_path, 5, 3, lanes=1))
     shortest = shortest_route(network, "A1B4", "A1B5")
+    direct = plan(network, "A1B4", "A1B5", PlannerParams(reroutes=0))
+    check_plan(network, direct, heading_tol=0.05, on_lane_tol=0.05)
+    assert direct.route.roads == shortest.roads and any(m.kind == "lane_shift" for m in direct.maneuvers)
+    monkeypatch.setattr(planner, "_SHIFTS_M", (0.01,))
     with pytest.raises(PlanningError, match="leaves the lanes .* junction B4"):
         plan(network, "A1B4", "A1B5", PlannerParams(reroutes=0))
     p = plan(network, "A1B4", "A1B5")

@@ -19,7 +19,7 @@ def spider(tmp_path_factory):
     return load_network(build_spider(tmp_path_factory.mktemp("spider"), 5, 3, turnarounds=True))
 
 
-def test_sharp_right_turn_is_taken_wide_only_on_a_sumo_connection(spider):
+def test_sharp_right_turn_is_taken_wide_only_on_a_sumo_connection(spider, monkeypatch):
     """The spider's 126 degree right turn at D2 leaves its lanes on SUMO's connection (lane 0 to
     lane 0), and SUMO connects no other lane for it: a turn from the left lanes would not be
     allowed there, and SUMO, which maps the ego onto its lanes, held it at that lane's end (a
@@ -38,13 +38,9 @@ def test_sharp_right_turn_is_taken_wide_only_on_a_sumo_connection(spider):
     assert (d2.junction, d2.from_lane, d2.to_lane) == ("D2", 0, 0)
     assert [m.road for m in p.maneuvers if m.kind == "lane_shift"][:2] == ["D3D2", "D2C2"]
     assert not any(m.kind == "lane_change" and m.road in ("D3D2", "D2C2") for m in p.maneuvers)
-    saved = planner._SHIFTS_M
-    planner._SHIFTS_M = (0.01,)  # no room to the outside: refused at the junction
-    try:
-        with pytest.raises(PlanningError, match="junction D2"):
-            plan_route(spider, route)
-    finally:
-        planner._SHIFTS_M = saved
+    monkeypatch.setattr(planner, "_SHIFTS_M", (0.01,))  # no room to the outside: refused at the junction
+    with pytest.raises(PlanningError, match="junction D2"):
+        plan_route(spider, route)
 
 
 def test_every_turn_of_a_plan_is_a_sumo_connection(spider):
