@@ -8,6 +8,7 @@ import numpy as np
 from matplotlib.path import Path as MplPath
 
 KAPPA_TOL = 1e-9
+END_STUB_M = 3.0  # a path may end at the destination lane's last bend, at most this far before the lane's end
 LANE_TOL_M = 0.06  # beyond half a lane's width: a painted median of 0.1 m (+ SUMO's 0.01 m rounding) is crossed
 
 
@@ -74,7 +75,10 @@ def check_plan(network, plan, heading_tol: float = 1e-9, on_lane_tol: float = 1e
     assert err <= max(heading_tol, 1e-9), (theta[0], err)
     last_lanes = network.edge(roads[-1]).getLanes()
     end = np.array([x[-1], y[-1]])
-    assert min(math.dist(end, _polyline(lane)[-1]) for lane in last_lanes) <= on_lane_tol
+    at_end = min(math.dist(end, _polyline(lane)[-1]) for lane in last_lanes)
+    if at_end > on_lane_tol:  # ended at the destination lane's last bend: on the lane, a short stub before its end
+        on = min(distance_to_polyline(end[None], _polyline(lane))[0][0] for lane in last_lanes)
+        assert on <= on_lane_tol and at_end <= END_STUB_M, (at_end, on)
     # every sample on a lane of the route's roads (within half a width) or inside a junction crossed
     pts = np.c_[x, y]
     inside = np.zeros(len(pts), bool)

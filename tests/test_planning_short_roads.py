@@ -163,3 +163,30 @@ def test_a_right_turn_on_one_lane_roads_is_taken_to_the_outside_of_its_lane(tmp_
             sel = (s >= m.s_start) & (s <= m.s_end)
             lane = np.asarray(network.edge(m.road).getLane(0).getShape(), float)[:, :2]
             assert distance_to_polyline(np.c_[x[sel], y[sel]], lane)[0].max() <= 1.0 + 1e-6
+
+
+def test_a_destination_lane_ending_in_a_short_bent_stub(tmp_path):
+    """A destination lane whose last segment (1.2 m, bent 25 degrees: as OSM roads often end in
+    SUMO) is too short for the bend before it: the path ends at the bend, on the lane (as a
+    departure lane's first stub is dropped), instead of refusing the road as too short."""
+    import sumolib
+
+    (tmp_path / "s.nod.xml").write_text(
+        '<nodes>\n  <node id="A" x="-100" y="0"/>\n  <node id="B" x="0" y="0" type="priority"/>\n'
+        '  <node id="C" x="100.75" y="0.35"/>\n  <node id="D" x="0" y="-100"/>\n</nodes>\n')
+    (tmp_path / "s.edg.xml").write_text(
+        "<edges>\n"
+        '  <edge id="AB" from="A" to="B" numLanes="1" speed="13.89"/>\n'
+        '  <edge id="DB" from="D" to="B" numLanes="1" speed="13.89"/>\n'
+        '  <edge id="BC" from="B" to="C" numLanes="1" speed="13.89" shape="0,0 100,0 100.75,0.35"/>\n'
+        "</edges>\n")
+    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "s.nod.xml", "-e", "s.edg.xml", "--no-turnarounds",
+                    "--offset.disable-normalization", "-o", "s.net.xml"],
+                   cwd=tmp_path, check=True, capture_output=True, timeout=60)
+    network = load_network(tmp_path / "s.net.xml")
+    shape = network.edge("BC").getLane(0).getShape()
+    assert math.dist(shape[-1][:2], shape[-2][:2]) < 1.3
+    p = plan(network, "AB", "BC")
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+    end = p.path.end_pose
+    assert math.dist((end.x, end.y), shape[-2][:2]) < 0.05  # at the bend

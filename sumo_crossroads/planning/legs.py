@@ -430,7 +430,9 @@ class _ShortLeg(Exception):
 def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
     """fit_turns, dropping interior legs too short for their corners' turns (a short piece of a
     lane shape, or a very short road): the neighbouring legs then meet at one corner; a departure
-    lane's first segment too short for the bend after it is dropped (the path starts at the bend).
+    lane's first segment too short for the bend after it is dropped (the path starts at the bend),
+    and so is a destination lane's last one shorter than _STUB_M after its last bend (the path
+    ends at the bend, on the lane).
     Edits the lists in place. Raises PlanningError when a leg cannot be dropped."""
     t_pref = params.turn_xc / math.cos(math.pi / 4)
     while True:
@@ -447,6 +449,11 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
                 raise LaneChangeRoomError(str(short), legs[i].road) from None
             if i == 0 and len(legs) > 1 and joints[0].kind == "smoothing":
                 del legs[0], joints[0]  # a stub before the departure lane's first bend: start at the bend
+                continue
+            if (i == len(legs) - 1 and i > 0 and joints[-1].kind == "smoothing"
+                    and legs[i].raw_end - legs[i].raw_start < _STUB_M):
+                del legs[-1], joints[-1]  # a stub after the destination lane's last bend: end at the bend
+                legs[-1].t1 = legs[-1].raw_end
                 continue
             if not (0 < i < len(legs) - 1):
                 raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
