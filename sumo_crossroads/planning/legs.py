@@ -26,7 +26,7 @@ from ..geometry.turnaround import u_turn_width
 from .corridor import internal_lanes
 from .lanes import LanePlan, RoadLanes
 from .params import PlannerParams
-from .turnaround import Turnaround, band, plan_median_turnaround, plan_turnaround
+from .turnaround import NEAR_U_EPS_RAD, Turnaround, band, plan_median_turnaround, plan_turnaround
 
 _DEDUP_M = 0.05  # points of a lane shape closer than this are one point
 _SIMPLIFY_M = 0.02  # Douglas-Peucker tolerance (SUMO writes coordinates to 0.01 m)
@@ -35,6 +35,7 @@ _COLLINEAR_M = 1e-3  # parallel lines closer than this are one line
 _PARALLEL_M = 0.05  # lanes whose offset varies less than this over a segment are parallel there
 _XC_MARGIN = 1.001  # xc stays this factor above sin(delta) / kappa_max (a pure arc is refused)
 _EPS = 1e-9
+_STUB_M = 3.0  # a near-U-turn starts from the incoming lane's last segment at least this long
 
 
 def simplify(points) -> np.ndarray:
@@ -93,6 +94,7 @@ class Leg:
     t1: float = 0.0
     lane_change_lengths: tuple[float, ...] = ()
     lane_change_min: float = 0.0  # each lane change at least this long
+    early: bool = False  # lane changes placed from the leg's start (else ending at its end)
 
     def __post_init__(self) -> None:
         self.angle = math.atan2(self.u[1], self.u[0])
@@ -108,6 +110,11 @@ class Leg:
     @property
     def num_lane_changes(self) -> int:
         return len(self.offsets) - 1
+
+    @property
+    def is_shift(self) -> bool:
+        """A lateral shift within one lane (see _shifted), not a lane change."""
+        return len(self.lanes) > 1 and len(set(self.lanes)) == 1
 
 
 @dataclass
@@ -173,11 +180,38 @@ def _parallel_segment(q: np.ndarray, origin: np.ndarray, u: np.ndarray, lo: floa
     return None
 
 
-def _road_legs(network, rl: RoadLanes, params: PlannerParams, cache: dict) -> list[Leg]:
-    """The legs of one road: the entry lane's segments, the lane-change leg, the exit lane's."""
+def _shifted(legs: list[Leg], shift_in: float, shift_out: float, params: PlannerParams) -> list[Leg]:
+    """The legs of a road without lane changes with its first leg starting shift_in m and its
+    last leg ending shift_out m left of the lane's centre line (negative: right), a lane shift
+    (an S curve within the lane, like a lane change) back to the centre line on each."""
+    def shift(leg: Leg, start: float, end: float) -> Leg:
+        lanes = (leg.lanes[0],) * (2 if abs(start - end) > _EPS else 1)
+        out = Leg(leg.origin + end * leg.n, leg.u, leg.road, lanes, ((start - end, 0.0) if len(lanes) == 2 else (0.0,)),
+                  leg.raw_start, leg.raw_end)
+        if len(lanes) == 2:
+            out.lane_change_min = max(min_lane_change_length(abs(start - end), params.kappa_max, params.max_sharpness), 0.1)
+            out.early = abs(end) < _EPS  # back to the centre line: right after the turn before it
+        return out
+
+    legs = list(legs)
+    if len(legs) == 1:
+        return [shift(legs[0], shift_in, shift_out)]
+    if shift_in:
+        legs[0] = shift(legs[0], shift_in, 0.0)
+    if shift_out:
+        legs[-1] = shift(legs[-1], 0.0, shift_out)
+    return legs
+
+
+def _road_legs(network, rl: RoadLanes, params: PlannerParams, cache: dict, shift_in: float = 0.0,
+               shift_out: float = 0.0) -> list[Leg]:
+    """The legs of one road: the entry lane's segments, the lane-change leg, the exit lane's.
+    On a road without lane changes the first leg may start shift_in m and the last end shift_out m
+    left of the lane's centre line (see _shifted)."""
     px = _lane_shape(network, rl.road, rl.exit_lane, cache)
     if rl.num_lane_changes == 0:
-        return _segment_legs(rl.road, rl.exit_lane, px, 0, len(px) - 1)
+        legs = _segment_legs(rl.road, rl.exit_lane, px, 0, len(px) - 1)
+        return _shifted(legs, shift_in, shift_out, params) if shift_in or shift_out else legs
     m = rl.num_lane_changes
     pe = _lane_shape(network, rl.road, rl.entry_lane, cache)
     t90 = params.turn_xc / math.cos(math.pi / 4)
@@ -269,13 +303,34 @@ def via_shape(network, jl) -> np.ndarray | None:
     return simplify(points)
 
 
-def build_legs(network, lanes: LanePlan, params: PlannerParams,
-               via: frozenset = frozenset()) -> tuple[list[Leg], list[Joint]]:
+def _shift_at(shift: dict, jl) -> float:
+    """The lateral offset (m, + left) of the lanes' lines at junction jl's turn: shift[junction] m
+    to the outside of the turn (left of a right turn, right of a left one); 0 elsewhere."""
+    o = shift.get(jl.junction, 0.0)
+    if not o or jl.direction not in ("r", "R", "l", "L"):
+        return 0.0
+    return o if jl.direction in ("r", "R") else -o
+
+
+def build_legs(network, lanes: LanePlan, params: PlannerParams, via: frozenset = frozenset(),
+               merged: frozenset = frozenset(), around: frozenset = frozenset(),
+               shift: dict | None = None) -> tuple[list[Leg], list[Joint]]:
     """Legs and joints of the whole route, corners set (t0, t1), T not yet fitted. At the
     junctions named in `via` the legs follow the connection's internal lane (via_shape) instead
-    of meeting at one corner."""
+    of meeting at one corner. `merged`: indices k of roads whose lane changes are folded into the
+    turn of the junction before them (road k - 1's lane joins road k's exit lane there, as one
+    turn or S curve through the junction; SUMO's connection still enters road k on its entry
+    lane). `around`: junction ids of near-U-turns (left or right turns nearly antiparallel,
+    see turnaround.near_u_turn) turned around as across a median (a U-turn or three-point turn
+    on the lanes and in the junction), from the incoming road's last leg longer than _STUB_M.
+    `shift`: {junction id: m}: the turn there is taken that far to the outside of the turn within
+    the lanes (on roads without lane changes; a lane shift before and after it)."""
     cache: dict = {}
-    per_road = [_road_legs(network, rl, params, cache) for rl in lanes.roads]
+    shift = shift or {}
+    per_road = [_road_legs(network, replace(rl, entry_lane=rl.exit_lane) if k in merged else rl, params, cache,
+                           _shift_at(shift, lanes.junctions[k - 1]) if k > 0 else 0.0,
+                           _shift_at(shift, lanes.junctions[k]) if k < len(lanes.junctions) else 0.0)
+                for k, rl in enumerate(lanes.roads)]
     t_pref = params.turn_xc / math.cos(math.pi / 4)
     legs: list[Leg] = []
     joints: list[Joint] = []
@@ -309,6 +364,14 @@ def build_legs(network, lanes: LanePlan, params: PlannerParams,
             if legs:
                 if i == 0:
                     jl = lanes.junctions[k - 1]
+                    if jl.junction in around and jl.direction != "t":
+                        while (legs[-1].raw_end - legs[-1].raw_start < _STUB_M and len(legs) > 1
+                               and legs[-2].road == legs[-1].road and joints[-1].kind == "smoothing"):
+                            del legs[-1], joints[-1]  # a stub of the lane's end bending into the turn
+                        turn_around(legs[-1], leg, jl.junction, plan_median_turnaround(
+                            network, legs[-1], leg, jl, params, NEAR_U_EPS_RAD))
+                        legs.append(leg)
+                        continue
                     shape = None
                     if jl.junction in via and jl.direction != "t" or (
                             jl.direction == "t" and band(network, legs[-1], leg, legs[-1].road, leg.road) is None):
@@ -367,7 +430,9 @@ class _ShortLeg(Exception):
 def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
     """fit_turns, dropping interior legs too short for their corners' turns (a short piece of a
     lane shape, or a very short road): the neighbouring legs then meet at one corner; a departure
-    lane's first segment too short for the bend after it is dropped (the path starts at the bend).
+    lane's first segment too short for the bend after it is dropped (the path starts at the bend),
+    and so is a destination lane's last one shorter than _STUB_M after its last bend (the path
+    ends at the bend, on the lane).
     Edits the lists in place. Raises PlanningError when a leg cannot be dropped."""
     t_pref = params.turn_xc / math.cos(math.pi / 4)
     while True:
@@ -378,10 +443,17 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
             around = [j for j in joints[max(i - 1, 0):i + 1] if j.turnaround is not None]
             if around:  # the turnaround leaves the road too short: located at its junction (a reroute avoids it)
                 raise PlanningAt(str(short), None, around[0].junction) from None
+            if legs[i].num_lane_changes and legs[i].is_shift:  # a shifted turn that does not fit
+                raise PlanningAt(str(short), legs[i].road) from None
             if legs[i].num_lane_changes:
                 raise LaneChangeRoomError(str(short), legs[i].road) from None
             if i == 0 and len(legs) > 1 and joints[0].kind == "smoothing":
                 del legs[0], joints[0]  # a stub before the departure lane's first bend: start at the bend
+                continue
+            if (i == len(legs) - 1 and i > 0 and joints[-1].kind == "smoothing"
+                    and legs[i].raw_end - legs[i].raw_start < _STUB_M):
+                del legs[-1], joints[-1]  # a stub after the destination lane's last bend: end at the bend
+                legs[-1].t1 = legs[-1].raw_end
                 continue
             if not (0 < i < len(legs) - 1):
                 raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
@@ -440,7 +512,8 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
             if min_in + min_out > room + _EPS:
                 need = f"turns needing at least {min_in:.2f} m + {min_out:.2f} m"
                 if reserve:
-                    need += f" and {leg.num_lane_changes} lane change(s) of at least {leg.lane_change_min:.2f} m each"
+                    what = "lane shift(s) within the lane" if leg.is_shift else "lane change(s)"
+                    need += f" and {leg.num_lane_changes} {what} of at least {leg.lane_change_min:.2f} m each"
                 raise _ShortLeg(i, (
                     f"{_leg_name(leg)}: {leg.t1 - leg.t0:.2f} m between corners is too short for {need} "
                     f"(kappa_max = {kappa_max} 1/m, max_sharpness = {params.max_sharpness} 1/m^2)"
@@ -476,12 +549,13 @@ def place_lane_changes(leg: Leg, lo: float, hi: float, params: PlannerParams) ->
         else:
             gap, length = 0.0, room / m
             if length < leg.lane_change_min - _EPS:
-                raise LaneChangeRoomError(
+                error = PlanningAt if leg.is_shift else LaneChangeRoomError
+                raise error(
                     f"road {leg.road}: {max(room, 0.0):.2f} m of straight lane for {m} lane change(s), each needing "
                     f"at least {leg.lane_change_min:.2f} m (kappa_max = {params.kappa_max} 1/m, "
                     f"max_sharpness = {params.max_sharpness} 1/m^2)", leg.road
                 )
-    start = hi - m * (length + gap)
+    start = lo + gap if leg.early else hi - m * (length + gap)
     return [(start + k * (length + gap), length) for k in range(m)]
 
 
@@ -573,7 +647,8 @@ def realize(legs: list[Leg], joints: list[Joint], params: PlannerParams, lanes: 
                 p = lane_change(pose, w, length, kappa_max, params.max_sharpness)
             except GeometryError as exc:
                 raise PlanningAt(f"road {leg.road}: lane change: {exc}", leg.road) from None
-            emit("lane_change", leg.road, None, here, (leg.road, leg.lanes[lane_k + 1]), p.primitives)
+            emit("lane_shift" if leg.is_shift else "lane_change", leg.road, None, here,
+                 (leg.road, leg.lanes[lane_k + 1]), p.primitives)
             pose = p.end_pose
             lane_k += 1
             t = t_lc + length
