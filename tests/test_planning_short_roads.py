@@ -8,12 +8,11 @@ a 7.8 m two-lane road whose lane 0 alone turns right."""
 from __future__ import annotations
 
 import math
-import subprocess
 
 import pytest
 
+from netbuild import plain_network
 from planning_properties import check_plan
-from sumo_crossroads.network import load_network
 from sumo_crossroads.planning import plan
 
 
@@ -21,10 +20,8 @@ def _short_road_net(tmp_path, bend_deg: float, length_m: float, into=(1,)):
     """A one-lane road AB (bending left by bend_deg at B) into a two-lane road BC of about
     length_m - 11 m whose lane 0 alone turns right onto CD and lane 1 alone goes on to CE; AB
     connects to BC's lanes `into`."""
-    import sumolib
-
     a = math.radians(bend_deg)
-    (tmp_path / "n.nod.xml").write_text(
+    nodes = (
         "<nodes>\n"
         f'  <node id="A" x="{-100 * math.cos(a):.2f}" y="{100 * math.sin(a):.2f}"/>\n'
         '  <node id="B" x="0" y="0" type="priority"/>\n'
@@ -32,23 +29,21 @@ def _short_road_net(tmp_path, bend_deg: float, length_m: float, into=(1,)):
         f'  <node id="D" x="{length_m}" y="-100"/>\n'
         f'  <node id="E" x="{length_m + 100}" y="0"/>\n'
         "</nodes>\n")
-    (tmp_path / "n.edg.xml").write_text(
+    edges = (
         "<edges>\n"
         '  <edge id="AB" from="A" to="B" numLanes="1" speed="13.89"/>\n'
         '  <edge id="BC" from="B" to="C" numLanes="2" speed="13.89"/>\n'
         '  <edge id="CD" from="C" to="D" numLanes="1" speed="13.89"/>\n'
         '  <edge id="CE" from="C" to="E" numLanes="1" speed="13.89"/>\n'
         "</edges>\n")
-    (tmp_path / "n.con.xml").write_text(
+    connections = (
         "<connections>\n"
         + "".join(f'  <connection from="AB" to="BC" fromLane="0" toLane="{k}"/>\n' for k in into) +
         '  <connection from="BC" to="CD" fromLane="0" toLane="0"/>\n'
         '  <connection from="BC" to="CE" fromLane="1" toLane="0"/>\n'
         "</connections>\n")
-    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "n.nod.xml", "-e", "n.edg.xml", "-x", "n.con.xml",
-                    "--offset.disable-normalization", "--no-turnarounds", "-o", "n.net.xml"],
-                   cwd=tmp_path, check=True, capture_output=True, timeout=60)
-    return load_network(tmp_path / "n.net.xml")
+    return plain_network(tmp_path, "n", nodes, edges, "--offset.disable-normalization", "--no-turnarounds",
+                         connections=connections)
 
 
 @pytest.mark.parametrize("bend_deg", [0.0, 20.0])
@@ -87,24 +82,19 @@ def _near_u_net(tmp_path, dy: float = 10.0):
     from J to Y (100, -dy), `on` straight on to the west, `back` to V (100, 3 dy): SUMO's
     turnaround of `in` is `back`, so in -> out is a left turn of about 165 degrees ('l') between
     lanes 4.4 m apart (a 1.2 m crossover between their edges), as on game/A10KW."""
-    import sumolib
-
-    (tmp_path / "u.nod.xml").write_text(
+    nodes = (
         "<nodes>\n"
         f'  <node id="X" x="100" y="{dy}"/>\n  <node id="J" x="0" y="0" type="priority"/>\n'
         f'  <node id="Y" x="100" y="{-dy}"/>\n  <node id="Z" x="-100" y="0"/>\n  <node id="V" x="100" y="{3 * dy}"/>\n'
         "</nodes>\n")
-    (tmp_path / "u.edg.xml").write_text(
+    edges = (
         "<edges>\n"
         f'  <edge id="in" from="X" to="J" numLanes="1" speed="13.89" shape="100,{dy} 6,4 0,0"/>\n'
         '  <edge id="out" from="J" to="Y" numLanes="1" speed="13.89"/>\n'
         '  <edge id="on" from="J" to="Z" numLanes="1" speed="13.89"/>\n'
         '  <edge id="back" from="J" to="V" numLanes="1" speed="13.89"/>\n'
         "</edges>\n")
-    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "u.nod.xml", "-e", "u.edg.xml",
-                    "--offset.disable-normalization", "-o", "u.net.xml"],
-                   cwd=tmp_path, check=True, capture_output=True, timeout=60)
-    return load_network(tmp_path / "u.net.xml")
+    return plain_network(tmp_path, "u", nodes, edges, "--offset.disable-normalization")
 
 
 @pytest.mark.parametrize("dy", [10.0, 12.0])
@@ -126,19 +116,14 @@ def test_a_near_u_turn_is_turned_around(tmp_path, dy):
 def _bend_net(tmp_path, deflection_deg: float):
     """Two-way one-lane roads A-J and J-B meeting at J with a right turn of deflection_deg from
     AJ onto JB (SUMO's junction is small: the corner turn at kappa_max cuts across its inside)."""
-    import sumolib
-
     h = math.radians(90.0 - deflection_deg)
-    (tmp_path / "b.nod.xml").write_text(
+    nodes = (
         '<nodes>\n  <node id="A" x="0" y="-100"/>\n  <node id="J" x="0" y="0" type="priority"/>\n'
         f'  <node id="B" x="{100 * math.cos(h):.2f}" y="{100 * math.sin(h):.2f}"/>\n</nodes>\n')
-    (tmp_path / "b.edg.xml").write_text(
+    edges = (
         "<edges>\n" + "".join(f'  <edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>\n'
                               for a, b in ("AJ", "JA", "JB", "BJ")) + "</edges>\n")
-    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "b.nod.xml", "-e", "b.edg.xml",
-                    "--offset.disable-normalization", "-o", "b.net.xml"],
-                   cwd=tmp_path, check=True, capture_output=True, timeout=60)
-    return load_network(tmp_path / "b.net.xml")
+    return plain_network(tmp_path, "b", nodes, edges, "--offset.disable-normalization")
 
 
 @pytest.mark.parametrize("deflection_deg", [95.0, 105.0])
@@ -169,21 +154,16 @@ def test_a_destination_lane_ending_in_a_short_bent_stub(tmp_path):
     """A destination lane whose last segment (1.2 m, bent 25 degrees: as OSM roads often end in
     SUMO) is too short for the bend before it: the path ends at the bend, on the lane (as a
     departure lane's first stub is dropped), instead of refusing the road as too short."""
-    import sumolib
-
-    (tmp_path / "s.nod.xml").write_text(
+    nodes = (
         '<nodes>\n  <node id="A" x="-100" y="0"/>\n  <node id="B" x="0" y="0" type="priority"/>\n'
         '  <node id="C" x="100.75" y="0.35"/>\n  <node id="D" x="0" y="-100"/>\n</nodes>\n')
-    (tmp_path / "s.edg.xml").write_text(
+    edges = (
         "<edges>\n"
         '  <edge id="AB" from="A" to="B" numLanes="1" speed="13.89"/>\n'
         '  <edge id="DB" from="D" to="B" numLanes="1" speed="13.89"/>\n'
         '  <edge id="BC" from="B" to="C" numLanes="1" speed="13.89" shape="0,0 100,0 100.75,0.35"/>\n'
         "</edges>\n")
-    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "s.nod.xml", "-e", "s.edg.xml", "--no-turnarounds",
-                    "--offset.disable-normalization", "-o", "s.net.xml"],
-                   cwd=tmp_path, check=True, capture_output=True, timeout=60)
-    network = load_network(tmp_path / "s.net.xml")
+    network = plain_network(tmp_path, "s", nodes, edges, "--no-turnarounds", "--offset.disable-normalization")
     shape = network.edge("BC").getLane(0).getShape()
     assert math.dist(shape[-1][:2], shape[-2][:2]) < 1.3
     p = plan(network, "AB", "BC")

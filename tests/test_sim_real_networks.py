@@ -11,6 +11,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import sumolib
+from netbuild import plain_network
 from test_sim_nets import build_crossroads, lane_path
 
 from sumo_crossroads.network import load_network
@@ -472,11 +473,7 @@ def _through_street(tmp_path, lanes: int = 1):
              '<node id="J1" x="100" y="0"/></nodes>')
     edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="{lanes}" speed="13.89"/>'
                     for e, a, b in (("away", "J0", "S"), ("in", "J0", "J1"), ("out", "J1", "J0")))
-    (tmp_path / "t.nod.xml").write_text(nodes)
-    (tmp_path / "t.edg.xml").write_text(f"<edges>{edges}</edges>")
-    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "t.nod.xml", "-e", "t.edg.xml", "-o", "t.net.xml"],
-                   cwd=tmp_path, check=True, capture_output=True)
-    return load_network(tmp_path / "t.net.xml")
+    return plain_network(tmp_path, "t", nodes, f"<edges>{edges}</edges>")
 
 
 def test_a_turnaround_at_a_junction_with_another_way_on_has_no_jump(sims, tmp_path):
@@ -552,11 +549,7 @@ def test_a_turnaround_in_a_junction_looks_out_for_crossing_traffic(sims, tmp_pat
              '<node id="JN" x="0" y="100"/><node id="JS" x="0" y="-100"/></nodes>')
     edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>' for e, a, b in
                     (("out", "JE", "J0"), ("in", "J0", "JE"), ("down", "JN", "J0"), ("south", "J0", "JS")))
-    (tmp_path / "x.nod.xml").write_text(nodes)
-    (tmp_path / "x.edg.xml").write_text(f"<edges>{edges}</edges>")
-    subprocess.run([sumolib.checkBinary("netconvert"), "-n", "x.nod.xml", "-e", "x.edg.xml", "-o", "x.net.xml"],
-                   cwd=tmp_path, check=True, capture_output=True)
-    network = load_network(tmp_path / "x.net.xml")
+    network = plain_network(tmp_path, "x", nodes, f"<edges>{edges}</edges>")
     p = plan(network, "out", "in")
     assert p.path.gears == (1, -1, 1)
     driver, body = MpcDriver(p.path), VehicleParams()
