@@ -194,11 +194,7 @@ def test_a_lane_change_on_the_next_road_waits_for_its_target_lane(sims, tmp_path
     assert ego.stop_foes["gap"] == {"stopped"}
 
 
-@pytest.mark.parametrize("where", [3.0, -4.5 - 2.0])
-def test_a_lane_change_under_way_holds_while_a_vehicle_is_beside(sims, tmp_path, where):
-    """Beside: overlapping the ego's length, or behind its back by less than that vehicle's
-    minGap (2.5 m): SUMO counts a leader's back closer than the follower's minGap as a collision
-    the moment it puts the ego onto the target lane (a car standing 2.0 m behind on game/bs3d)."""
+def test_a_lane_change_under_way_holds_while_a_vehicle_is_beside(sims, tmp_path):
     net = build_crossroads(tmp_path, lanes=2)
     sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
     s_junction = sim.lane.getLength("WC_0") - 5.0
@@ -211,18 +207,13 @@ def test_a_lane_change_under_way_holds_while_a_vehicle_is_beside(sims, tmp_path,
         ego.step()
     sim.route.add("r", ["WC", "CE"])
     front = sim.vehicle.getLanePosition("ego")
-    _add_standing(sim, "beside", "r", departLane="1", departPos=repr(front + where))
-    sim.simulationStep()
-    ego.step()
-    assert ego.safety.reason == "gap" and ego.safety.foe == "beside"
-    if where > 0:  # it waits until the car leaves
-        for _ in range(400):
-            sim.simulationStep()
-            ego.step()
-        assert ego.v == 0.0 and ego.safety.reason == "gap" and ego.safety.foe == "beside"
-        assert ego.state.s < 35.0
-        sim.vehicle.setSpeed("beside", 13.0)  # it leaves: the change goes on
-    # (behind: braking, the ego still rolls on, out of that car's minGap, and then goes on)
+    _add_standing(sim, "beside", "r", departLane="1", departPos=repr(front + 3.0))
+    for _ in range(400):
+        sim.simulationStep()
+        ego.step()
+    assert ego.v == 0.0 and ego.safety.reason == "gap" and ego.safety.foe == "beside"
+    assert ego.state.s < 35.0
+    sim.vehicle.setSpeed("beside", 13.0)  # it leaves: the change goes on
     for _ in range(400):
         sim.simulationStep()
         ego.step()

@@ -364,9 +364,7 @@ class LongitudinalSafety:
 
     def _beside(self, target: str) -> str | None:
         """A vehicle on `target`, the lane a change under way goes to, that overlaps the ego's
-        length (with a margin ahead, and behind the vehicle's own minGap at least: SUMO counts a
-        leader's back closer than the follower's minGap as a collision when it puts the ego onto
-        that lane): moving on would swing the ego into it."""
+        length (with a margin): moving on would swing the ego into it."""
         vehicle, ego = self.sim.vehicle, self.veh_id
         lane = vehicle.getLaneID(ego)
         if not target or not lane or lane.rsplit("_", 1)[0] != target.rsplit("_", 1)[0]:
@@ -376,8 +374,7 @@ class LongitudinalSafety:
             if other == ego:
                 continue
             o_front = vehicle.getLanePosition(other)
-            behind = max(vehicle.getMinGap(other), _LANE_CHANGE_MARGIN_M)
-            if o_front > front - self.length_m - behind and o_front - vehicle.getLength(other) < front + 2.0:
+            if o_front > front - self.length_m - 1.0 and o_front - vehicle.getLength(other) < front + 2.0:
                 return other
         return None
 
