@@ -340,7 +340,10 @@ class LongitudinalSafety:
                 if front <= ego_front - self.length_m:  # behind
                     # SUMO's secure gap is net of the follower's minGap, and SUMO counts a gap below the
                     # minGap as a collision: the minGap instead of the margin where it is larger
-                    secure = vehicle.getSecureGap(other, v_other, v, p.decel_mps2, ego)
+                    # against an ego that may have to stop before the change is done (it yields
+                    # and follows on the way): SUMO's follower sees the ego only once SUMO puts it
+                    # onto the target lane, and came up within its minGap of a slowed ego's back
+                    secure = vehicle.getSecureGap(other, v_other, 0.0, p.decel_mps2, ego)
                     if ego_front - self.length_m - front < secure + max(vehicle.getMinGap(other), _LANE_CHANGE_MARGIN_M):
                         return other
                 elif back >= ego_front:  # ahead
