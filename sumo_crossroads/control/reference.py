@@ -60,16 +60,26 @@ class Reference:
         i = min(int(p), ps.size - 2)
         return float(ps[i] + (p - i) * (ps[i + 1] - ps[i]))
 
-    def from_path_s(self, path_s: float) -> float:
-        """Progress s at the path's arc length path_s (the inverse of `to_path_s`)."""
+    def from_path_s(self, path_s):
+        """Progress s at the path's arc length path_s, a float or an array (the inverse of
+        `to_path_s`; beyond either end the same distance on)."""
         ps = self.path_s
         if ps is None:
             return path_s
-        if path_s <= 0.0:
-            return path_s
-        if path_s >= ps[-1]:
-            return float(self.s[-1]) + path_s - float(ps[-1])
-        return float(np.interp(path_s, ps, self.s))
+        if np.ndim(path_s) == 0:
+            if path_s <= 0.0:
+                return path_s
+            if path_s >= ps[-1]:
+                return float(self.s[-1]) + path_s - float(ps[-1])
+            return float(np.interp(path_s, ps, self.s))
+        path_s = np.asarray(path_s, dtype=float)
+        s = np.interp(path_s, ps, self.s)
+        s = np.where(path_s <= 0.0, path_s, s)
+        return np.where(path_s >= ps[-1], self.s[-1] + path_s - ps[-1], s)
+
+    def at_path_s(self, path_s):
+        """`at` the progress where the path's arc length is path_s."""
+        return self.at(self.from_path_s(path_s))
 
     @classmethod
     def following_rear_axle(cls, path, model, ds: float = 0.05, gear: int = 1) -> "Reference":

@@ -48,10 +48,11 @@ def advance(ctl: MpcController, path, state, s: float, v: float,
             actuator: ActuatorParams | None = None, phi_actual: float | None = None):
     """One sampling period of the closed loop: the MPC's steering for (state, s, v), the plant
     (RK4, with the actuator if given) over T, and the new progress and lateral offset
-    (Path.project hinted with s). phi_actual, the wheels' angle, goes to the controller too (its
+    (`progress`: Path.project hinted with s). s is the progress along `path` of the point that
+    follows it (the controller's own progress along its reference is got from it). phi_actual, the wheels' angle, goes to the controller too (its
     actuator model uses it). Returns (phi, state, phi_actual, s, offset); phi_actual is None
     without an actuator. `track()` and the SUMO ego's driver both step this."""
-    phi = ctl.step((float(state[0]), float(state[1]), float(state[2])), s, v, phi_actual)
+    phi = ctl.step((float(state[0]), float(state[1]), float(state[2])), ctl.reference.from_path_s(s), v, phi_actual)
     T = ctl.mpc.sampling_period_s
     if actuator is None:
         state = rk4_step(ctl.model, state, phi, v, T)
@@ -62,15 +63,13 @@ def advance(ctl: MpcController, path, state, s: float, v: float,
 
 
 def progress(ref, path, state, s_hint: float) -> tuple[float, float]:
-    """(s, offset): the progress along `ref` of a vehicle in `state` (x, y, theta of its guiding
-    point) and the signed lateral offset from `path` (left positive) of its point that follows the
-    path (the guiding point itself, or the rear axle of a Reference.following_rear_axle), by
+    """(s, offset): the arc length along `path` and the signed lateral offset from it (left
+    positive) of the point of a vehicle in `state` (x, y, theta of its guiding point) that follows
+    the path (the guiding point itself, or the rear axle of a Reference.following_rear_axle), by
     Path.project hinted with s_hint."""
     if not ref.axle_offset_m:
         return path.project(state[:2], s_hint=s_hint)
-    point = ref.path_point(float(state[0]), float(state[1]), float(state[2]))
-    path_s, e = path.project(point, s_hint=ref.to_path_s(float(s_hint)))
-    return ref.from_path_s(path_s), e
+    return path.project(ref.path_point(float(state[0]), float(state[1]), float(state[2])), s_hint=float(s_hint))
 
 
 def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str = "paper",
@@ -111,7 +110,7 @@ def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str
         state = np.array(initial_state, dtype=float)[:3]
     phi_act = phi0 if actuator is not None else None
     rec = {k: [] for k in ("t", "x", "y", "theta", "phi", "phi_actual", "v", "s", "e")}
-    s, end = 0.0, ref.length
+    s, end = 0.0, path.length
     s, e = progress(ref, path, state, s)
     reached = False
     for k in range(n_max):
@@ -127,7 +126,7 @@ def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str
         state, phi_act, s, e = new_state, new_phi_act, new_s, new_e
 
     arr = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
-    x_ref, y_ref, theta_ref, phi_ref, kappa_ref, _ = ref.at(arr["s"])
+    x_ref, y_ref, theta_ref, phi_ref, kappa_ref, _ = ref.at_path_s(arr["s"])
     err = arr.pop("e")
     return TrackResult(
         model=m.name, **arr, x_ref=x_ref, y_ref=y_ref, theta_ref=theta_ref, phi_ref=phi_ref,
@@ -162,9 +161,7 @@ def track_geared(path, speed: float = 3.0, model: str = "paper", vehicle: Vehicl
     """Drive a GearedPath (or a Path) piece by piece: each piece with its own controller (reverse
     pieces at negative speed), braking to a stop at each cusp (stopping_speed), the next piece
     starting from the state where the previous one ended. One TrackResult per piece (s local to
-    the piece's reference). A GearedPath's pieces are followed by the rear axle
-    (`geared_reference`)."""
-    from .reference import Reference
+    the piece). A GearedPath's pieces are followed by the rear axle (`piece_reference`)."""
     from .vehicle import vehicle_model
 
     pieces = path.pieces if hasattr(path, "pieces") else ((path, 1),)
@@ -173,10 +170,9 @@ def track_geared(path, speed: float = 3.0, model: str = "paper", vehicle: Vehicl
     for k, (piece, gear) in enumerate(pieces):
         last = k == len(pieces) - 1
         mpc_k = mpc if gear > 0 else reverse_mpc(mpc)
-        ref = (geared_reference(piece, m, mpc_k.reference_ds_m, gear) if len(pieces) > 1
-               else Reference.from_path(piece, m, mpc_k.reference_ds_m, gear))
-        ctl = MpcController(ref, vehicle, mpc_k, model, kwargs.get("strict", False))
-        v = speed if last else stopping_speed(speed, ref.length, decel_mps2)
+        ctl = MpcController(piece_reference(piece, gear, m, mpc_k.reference_ds_m, len(pieces) > 1),
+                            vehicle, mpc_k, model, kwargs.get("strict", False))
+        v = speed if last else stopping_speed(speed, piece.length, decel_mps2)
         r = track(piece, v, model, vehicle, mpc_k, gear=gear, initial_state=state, controller=ctl, **kwargs)
         results.append(r)
         if not r.reached_end or r.x.size == 0:
@@ -185,16 +181,19 @@ def track_geared(path, speed: float = 3.0, model: str = "paper", vehicle: Vehicl
     return results
 
 
-def geared_reference(piece, model, ds: float, gear: int):
-    """The reference of one piece of a multi-point turn (a GearedPath): the rear axle follows the
-    piece (Reference.following_rear_axle). At a cusp the wheels turn at a standstill, so the yaw
-    the vehicle arrives with must be the one the next piece starts with: that holds for the rear
-    axle's path (the yaw is its heading), not for the path of Eq. 8's guiding point between the
-    axles (its yaw lags the path driving forward and leads it reversing: 0.22-0.25 rad apart at
-    the cusp of a three-point turn in a 6.3 m street, which no steering closes standing still)."""
+def piece_reference(piece, gear: int, model, ds: float, geared: bool):
+    """The reference of one piece (a Path in its direction of travel, `gear` +1 or -1): the
+    guiding point following it (Reference.from_path), or, for the pieces of a multi-point turn
+    (`geared`), the rear axle following it (Reference.following_rear_axle). At a cusp the wheels
+    turn at a standstill, so the yaw the vehicle arrives with must be the one the next piece starts
+    with: that holds for the rear axle's path (the yaw is its heading), not for the path of Eq. 8's
+    guiding point between the axles (its yaw lags the path driving forward and leads it reversing:
+    0.22-0.25 rad apart at the cusp of a three-point turn in a 6.3 m street, which no steering
+    closes standing still)."""
     from .reference import Reference
 
-    return Reference.following_rear_axle(piece, model, ds, gear)
+    build = Reference.following_rear_axle if geared else Reference.from_path
+    return build(piece, model, ds, gear)
 
 
 def r11_r15_like_path(kappa_max: float = 0.2, xc: float = 5.0):

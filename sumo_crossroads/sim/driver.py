@@ -9,8 +9,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..control import ActuatorParams, MpcController, MpcParams, Reference, VehicleParams, advance, reverse_mpc
-from ..control.track import geared_reference
+from ..control import ActuatorParams, MpcController, MpcParams, VehicleParams, advance, reverse_mpc
+from ..control.track import piece_reference
 from ..control.vehicle import front_offset_m, vehicle_model
 from .ego import EgoState
 
@@ -68,10 +68,7 @@ class MpcDriver:
         out = []
         for piece, gear in self.pieces:
             mpc_k = mpc if gear > 0 else reverse_mpc(mpc)
-            if geared:
-                ref = geared_reference(piece, m, mpc_k.reference_ds_m, gear)
-            else:
-                ref = piece if gear > 0 else Reference.from_path(piece, m, mpc_k.reference_ds_m, gear)
+            ref = piece_reference(piece, gear, m, mpc_k.reference_ds_m, geared)
             out.append(MpcController(ref, vehicle, mpc_k, model, strict))
         return tuple(out)
 
@@ -110,11 +107,7 @@ class MpcDriver:
         for i, c in enumerate(self.controllers):
             m = k == i
             if m.any():
-                ref = c.reference
-                local = s[m] - self.offsets[i]
-                if ref.path_s is not None:
-                    local = np.interp(local, ref.path_s, ref.s)
-                for o, a in zip(out, ref.at(local)):
+                for o, a in zip(out, c.reference.at_path_s(s[m] - self.offsets[i])):
                     o[m] = a
         return tuple(out)
 
@@ -180,12 +173,9 @@ class MpcDriver:
                 phi = self.phi_actual
             return EgoState(state.x, state.y, state.theta, self._offsets[k + 1], phi)
         signed = gear * self._speed(v, s_local)
-        ctl = self.controller
-        ref = ctl.reference
         phi, xyz, self.phi_actual, s, _offset = advance(
-            ctl, piece, np.array((state.x, state.y, state.theta)), ref.from_path_s(s_local), signed,
+            self.controller, piece, np.array((state.x, state.y, state.theta)), s_local, signed,
             self.actuator, self.phi_actual)
-        s = ref.to_path_s(s)
         if not last:
             s = min(s, self._lengths[k])
         self.speed_mps = signed
