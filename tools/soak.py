@@ -41,7 +41,10 @@ def soak_figure(rows: list[dict], out_file: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--seeds", type=int, default=10, help="seeds 1..SEEDS, background traffic spread over them")
+    ap.add_argument("--first-seed", type=int, default=1,
+                    help="run only seeds FIRST_SEED..SEEDS (each with the traffic it has in the whole sweep): "
+                         "a sweep continued or split")
     ap.add_argument("--traffic", type=int, nargs=2, default=(150, 300), metavar=("MIN", "MAX"))
     ap.add_argument("--net", help="a real network instead of Fig. 1")
     ap.add_argument("--random", type=int, default=5, help="random routable pairs on --net")
@@ -52,7 +55,9 @@ def main(argv=None) -> int:
     pairs = random_pairs(args.net, args.random, 7) if args.net else PAPER_ROUTES
     lo, hi = args.traffic
     jobs = []
-    for seed in range(1, args.seeds + 1):
+    if not 1 <= args.first_seed <= args.seeds:
+        ap.error(f"--first-seed must be from 1 to --seeds ({args.seeds}), got {args.first_seed}")
+    for seed in range(args.first_seed, args.seeds + 1):
         traffic = lo + (hi - lo) * (seed - 1) // max(args.seeds - 1, 1)
         for a, b in pairs:
             jobs.append({"net": args.net, "from": a, "to": b, "traffic": traffic, "seed": seed, "speed": args.speed,
