@@ -6,6 +6,8 @@ advances with it."""
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -14,6 +16,7 @@ import numpy as np
 from ..geometry.polyline import project_to_polyline
 
 SAMPLE_DS_M = 0.5  # path sampling for the assignment [m]
+NEAR_M = 25.0  # [m] a lane this far from the front bumper is not the one it is on: its distance is not computed
 
 
 @dataclass(frozen=True)
@@ -97,27 +100,12 @@ def lane_track(net, edges: Sequence[str], path, front_offset_m: float,
         s = np.append(s, path.length)
     x, y, theta, _kappa = path.evaluate(s)
     points = np.column_stack([x + front_offset_m * np.cos(theta), y + front_offset_m * np.sin(theta)])
-    k_count, n = len(segments), len(s)
-    dist = np.empty((k_count, n))
-    best_lane = np.empty((k_count, n), dtype=int)
-    for k, lanes in enumerate(segments):
-        d = np.stack([project_to_polyline(points, ln.getShape())[0] for ln in lanes])
-        best_lane[k] = d.argmin(axis=0)
-        dist[k] = d.min(axis=0)
-    # monotone assignment: cost[k] = dist[k, n] + min over k' <= k of the previous cost
-    cost = dist[:, 0].copy()
-    cost[1:] += 1e9  # start on the first edge
-    back = np.empty((n, k_count), dtype=int)
-    back[0] = np.arange(k_count)
-    for j in range(1, n):
-        prefix_arg = _prefix_argmin(cost)
-        back[j] = prefix_arg
-        cost = cost[prefix_arg] + dist[:, j]
-    k = int(cost.argmin())
-    assign = np.empty(n, dtype=int)
-    for j in range(n - 1, -1, -1):
-        assign[j] = k
-        k = back[j][k] if j > 0 else k
+    dist, best_lane = _distances(segments, points, NEAR_M)
+    assign = _monotone_assignment(dist)
+    if assign is None:  # a sample beyond NEAR_M of every lane: all distances, the whole programme
+        dist, best_lane = _distances(segments, points, math.inf)
+        assign = _monotone_assignment(dist)
+    n = len(s)
     lanes_at = [segments[assign[j]][best_lane[assign[j], j]] for j in range(n)]
     starts, lane_ids, edge_ids, indices, first = [], [], [], [], []
     for j, lane in enumerate(lanes_at):
@@ -143,13 +131,79 @@ def _lane_positions(points: np.ndarray, lane) -> np.ndarray:
     return offset * (lane.getLength() / total) if total > 0 else np.zeros(len(points))
 
 
-def _prefix_argmin(values: np.ndarray) -> np.ndarray:
-    """For each k the index of the least of values[:k + 1] (the earliest on ties)."""
-    running = np.minimum.accumulate(values)
-    # the first position where the running minimum was reached
-    is_new = np.concatenate(([True], running[1:] < running[:-1]))
-    positions = np.where(is_new, np.arange(len(values)), 0)
-    return np.maximum.accumulate(positions)
+def _distances(segments: list[list], points: np.ndarray, near_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(dist, best_lane), segments x samples: the distance of each point to the nearest lane of
+    each segment and that lane's index in it; inf (and 0) for points farther than near_m from the
+    segment's lanes' bounding box, whose distances are not computed."""
+    k_count, n = len(segments), len(points)
+    dist = np.full((k_count, n), math.inf)
+    best_lane = np.zeros((k_count, n), dtype=int)
+    for k, lanes in enumerate(segments):
+        shapes = [np.asarray(ln.getShape(), float)[:, :2] for ln in lanes]
+        if math.isfinite(near_m):
+            corners = np.vstack(shapes)
+            lo, hi = corners.min(axis=0) - near_m, corners.max(axis=0) + near_m
+            idx = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
+            if idx.size == 0:
+                continue
+        else:
+            idx = slice(None)
+        d = np.stack([project_to_polyline(points[idx], shape)[0] for shape in shapes])
+        best_lane[k, idx] = d.argmin(axis=0)
+        dist[k, idx] = d.min(axis=0)
+    return dist, best_lane
+
+
+def _monotone_assignment(dist: np.ndarray) -> list[int] | None:
+    """The segment k_j of each sample j (dist: segments x samples, inf where not computed),
+    starting on segment 0 and never going back, with the least summed distance: cost_j[k] =
+    dist[k, j] + min over k' <= k of cost_(j-1)[k'] (the earliest k' on ties), then back from
+    the least final cost. Each sample's segments are those from its first to its last finite
+    distance (a few along a route); None when a sample has none, or no assignment is finite.
+    On Python floats: numpy's per-call cost would be the larger part."""
+    k_count, n = dist.shape
+    finite = np.isfinite(dist)
+    if not finite[0, 0] or not finite.any(axis=0).all():
+        return None
+    first = finite.argmax(axis=0)
+    last = k_count - 1 - finite[::-1].argmax(axis=0)
+    width = last - first + 1
+    starts = np.concatenate(([0], np.cumsum(width)))
+    rows = np.arange(starts[-1]) - np.repeat(starts[:-1] - first, width)
+    band = dist[rows, np.repeat(np.arange(n), width)].tolist()  # each sample's window, in turn
+    first, last, starts = first.tolist(), last.tolist(), starts.tolist()
+    inf = math.inf
+    a0 = first[0]
+    cost = [c + (1e9 if k > 0 else 0.0) for k, c in enumerate(band[:width[0]], start=a0)]  # start on the first edge
+    prev_a, back = a0, [None]
+    for j in range(1, n):
+        a, b = first[j], last[j]
+        prev_b = prev_a + len(cost) - 1
+        best, arg = inf, a
+        for k in range(prev_a, min(a, prev_b + 1)):  # the previous window before this one's
+            if cost[k - prev_a] < best:
+                best, arg = cost[k - prev_a], k
+        new, args = [], []
+        for i, k in enumerate(range(a, b + 1)):
+            if prev_a <= k <= prev_b:
+                c = cost[k - prev_a]
+                if c < best:
+                    best, arg = c, k
+            new.append(best + band[starts[j] + i])
+            args.append(arg)
+        back.append((a, args))
+        cost, prev_a = new, a
+    least = min(cost)
+    if not math.isfinite(least):
+        return None
+    k = prev_a + cost.index(least)
+    assign = [0] * n
+    for j in range(n - 1, 0, -1):
+        assign[j] = k
+        a, args = back[j]
+        k = args[k - a]
+    assign[0] = k
+    return assign
 
 
 def plan_lane_track(p, network, front_offset_m: float) -> LaneTrack:
