@@ -54,22 +54,33 @@ def _cvxpy_times(ctl, result, stride):
     return np.asarray(times, dtype=float) / 1e3, float(np.max(diffs))
 
 
+def _has_cvxpy() -> bool:
+    try:
+        import cvxpy  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def run(quick: bool) -> dict:
+    """The step times of both models and of the actuator MPC; the cvxpy baseline only where cvxpy
+    is installed (`pip install -e ".[bench]"`), else its figures are None."""
     path = r11_r15_like_path()
     out = {}
+    has_cvxpy = _has_cvxpy()
     for model in ("paper", "bicycle"):
         result = track(path, speed=3.0, model=model)
         us, ctl = _replay_times(path, result, model, passes=1 if quick else 3)
         curved = np.tile(np.abs(result.kappa_ref) > 0, us.size // result.t.size)
-        cv_us, diff = _cvxpy_times(ctl, result, stride=60 if quick else 10)
+        cv_us, diff = _cvxpy_times(ctl, result, stride=60 if quick else 10) if has_cvxpy else (None, None)
         out[model] = {
             "steps": int(us.size),
             "step_median_us": float(np.median(us)),
             "step_p90_us": float(np.percentile(us, 90)),
             "step_median_curved_us": float(np.median(us[curved])),
             "step_median_straight_us": float(np.median(us[~curved])),
-            "cvxpy_median_us": float(np.median(cv_us)),
-            "speedup": float(np.median(cv_us) / np.median(us)),
+            "cvxpy_median_us": float(np.median(cv_us)) if cv_us is not None else None,
+            "speedup": float(np.median(cv_us) / np.median(us)) if cv_us is not None else None,
             "max_input_difference_rad": diff,
             "max_abs_error_m": result.max_abs_error,
         }
@@ -90,10 +101,12 @@ def main(argv=None) -> int:
     out = run(args.quick)
     a = out.pop("actuator_mpc")
     for model, r in out.items():
+        baseline = (f"cvxpy {r['cvxpy_median_us']:.0f} us -> {r['speedup']:.0f}x; "
+                    f"max |phi - phi_cvxpy| {r['max_input_difference_rad']:.1e} rad"
+                    if r["cvxpy_median_us"] is not None else 'no cvxpy baseline (pip install -e ".[bench]")')
         print(f"{model}: controller step median {r['step_median_us']:.1f} us (p90 {r['step_p90_us']:.1f}, "
               f"curved {r['step_median_curved_us']:.1f}, straight {r['step_median_straight_us']:.1f}) "
-              f"over {r['steps']} steps; cvxpy {r['cvxpy_median_us']:.0f} us -> {r['speedup']:.0f}x; "
-              f"max |phi - phi_cvxpy| {r['max_input_difference_rad']:.1e} rad")
+              f"over {r['steps']} steps; {baseline}")
     print(f"bicycle, actuator in plant and MPC: controller step median {a['step_median_us']:.1f} us "
           f"(p90 {a['step_p90_us']:.1f}) over {a['steps']} steps")
     return 0
