@@ -124,6 +124,35 @@ def test_ego_share_under_a_users_config_with_take_over(scenario, tmp_path, capsy
     assert not root.findall("collision")
 
 
+def test_share_speed_is_the_set_speed_of_the_shares_egos(tmp_path):
+    """--share-speed 8: the share's egos drive up to 8 m/s (SUMO's fcd speeds), the main ego at
+    its --speed 3; all arrive, tracked, without collisions."""
+    out = tmp_path / "fast"
+    assert main(["run", "r11", "r15", "--traffic", "20", "--seed", "3", "--ego-share", "0.3", "--share-speed", "8",
+                 "--out", str(out), "--quiet", "--no-figures"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    fleet = m["fleet"]
+    assert fleet["egos"] >= 3 and fleet["arrived"] == fleet["egos"] and fleet["collisions_any_ego"] == 0
+    assert fleet["worst_max_abs_lateral_error_m"] <= 0.4 and m["reached_destination"]
+    with open(out / "egos.csv", newline="") as fh:
+        egos = {r["id"] for r in csv.DictReader(fh)}
+    top: dict[str, float] = {}
+    for _ev, el in ET.iterparse(out / "fcd.xml"):
+        if el.tag == "vehicle":
+            top[el.get("id")] = max(top.get(el.get("id"), 0.0), float(el.get("speed")))
+    assert top["ego"] <= 3.0 + 1e-6
+    assert egos <= set(top) and all(top[e] <= 8.0 + 1e-6 for e in egos)
+    assert max(top[e] for e in egos) > 6.0  # they do go faster than the main ego
+
+
+@pytest.mark.parametrize("argv", [["--share-speed", "5"], ["--ego-share", "0.2", "--share-speed", "0"],
+                                  ["--ego-share", "0.2", "--share-speed", "71"]])
+def test_bad_share_speed_is_one_error_line(argv, tmp_path, capsys):
+    assert _exit_code(["run", "r11", "r15", *argv, "--out", str(tmp_path / "x")]) == 2
+    assert "speed" in _one_error_line(capsys)
+    assert not (tmp_path / "x").exists()
+
+
 @pytest.mark.parametrize("value", ["1.5", "-0.1", "x", "nan"])
 def test_bad_ego_share_is_one_error_line(value, tmp_path, capsys):
     assert _exit_code(["run", "r11", "r15", "--ego-share", value, "--out", str(tmp_path / "x")]) == 2

@@ -88,7 +88,11 @@ ROWS = {
                                       "process CPU time over both loops (libsumo in-process; planning before the loop excluded)"),
     "fleet_overhead_10pct_1000": ("mixed traffic overhead, 10% egos", "x", ("<=", 1.3),
                                   "loop wall time, 1000 background vehicles over 500 s on an 8x8 grid (--quick: 100 "
-                                  "over 60 s), 10% MPC egos, over the same steps all SUMO-driven"),
+                                  "over 60 s), 10% MPC egos at 3 m/s, over the same steps all SUMO-driven (the same "
+                                  "fcd-output)"),
+    "fleet_overhead_10pct_1000_traffic_speed": ("the same, egos at the traffic's speed", "x", None,
+                                                "loop wall time; the share's egos at 13.89 m/s (--share-speed), "
+                                                "the grid's limit, as the vehicles they took over"),
     "sweep_runs_per_min_1w": ("sweep throughput, 1 worker", "runs/min", None,
                               "tools/bench_sweep.py: 12 Fig. 1 runs at 3 m/s, 0-50 background vehicles (--quick: 4, 0-20)"),
     "sweep_runs_per_min_2w": ("sweep throughput, 2 workers", "runs/min", None, "the same sweep"),
@@ -259,6 +263,7 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
         "fleet_overhead_10pct_1000": [r["ratio"] for r in flt["overhead"]],
         "fleet_overhead_10pct_1000_cpu": [r["cpu_ratio"] for r in flt["overhead"]],
         "fleet_overhead_10pct_1000_same_speed_cpu": [r["same_speed_cpu_ratio"] for r in flt["overhead"]],
+        "fleet_overhead_10pct_1000_traffic_speed": [r["ratio"] for r in flt["overhead_traffic_speed"]],
         "sweep_runs_per_min_1w": [swp["runs_per_min_1_worker"]],
         "sweep_runs_per_min_2w": [swp["runs_per_min_2_workers"]],
         "sweep_speedup_2w": [swp["speedup_2_workers"]],
@@ -276,7 +281,8 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
     out["sweep"] = swp
     out["fleet_step_us_per_ego"] = {n: statistics.median(r["us_per_ego_step"] for r in runs)
                                     for n, runs in flt["fleet_step"].items()}
-    out["fleet"] = {"per_ego": flt["fleet_step"], "overhead": flt["overhead"], "steps": flt["steps"],
+    out["fleet"] = {"per_ego": flt["fleet_step"], "overhead": flt["overhead"],
+                    "overhead_traffic_speed": flt["overhead_traffic_speed"], "steps": flt["steps"],
                     "overhead_vehicles": flt["overhead_vehicles"], "overhead_duration_s": flt["overhead_duration_s"]}
     if quick:
         out["notes"].append(f"quick: fleet_overhead_10pct_1000 measured with {flt['overhead_vehicles']} background "

@@ -17,7 +17,10 @@
   steps; both with SUMO's close); the planning before the loop is not in either. "Same speed":
   the SUMO-driven run again with the egos' vehicles capped at the egos' set speed (3 m/s: the
   egos slow the traffic behind them, and SUMO's own step costs more with more vehicles on the
-  map), which leaves the fleet's own cost.
+  map), which leaves the fleet's own cost. Both SUMO-driven runs record the egos' vehicles in
+  their fcd-output, as the mixed run records the egos (the same outputs). The pair is run again
+  with the share's egos at the traffic's speed (`--share-speed` 13.89 m/s, the grid's limit):
+  `fleet_overhead_10pct_1000_traffic_speed`.
 
     python tools/bench_fleet.py [--quick]
 """
@@ -44,6 +47,7 @@ from sumo_crossroads.sim.mixed import EGOS_FILE
 from sumo_crossroads.sim.scenario import RunConfig, run_scenario
 
 EGO_COUNTS = (1, 10, 100)
+TRAFFIC_SPEED_MPS = 13.89  # the overhead grid's speed limit: the share's egos driving as the vehicles they took over
 OVERHEAD_GRID = 8
 SUMO_ARGS = ("--step-length", "0.05", "--no-step-log", "--lateral-resolution", "0.8", "--seed", "1")
 
@@ -135,13 +139,14 @@ def overhead_network(size: int = OVERHEAD_GRID) -> tuple[Path, str, str]:
 
 
 def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, share: float = 0.1,
-                        seed: int = 1) -> dict:
+                        seed: int = 1, share_speed_mps: float | None = None) -> dict:
     """Loop wall time of the mixed run over the same steps with SUMO driving every vehicle (the
     same command line and background file; the main ego a SUMO vehicle on its plan, as in
     bench_sim), on the 8 x 8 grid of bench.py (two-lane roads; it holds about 3,200 vehicles)."""
     net_file, origin, destination = overhead_network()
     config = RunConfig(out_dir=str(tmp / "mixed"), net=str(net_file), origin=origin, destination=destination,
-                       traffic=vehicles, traffic_duration_s=duration_s, seed=seed, figures=False, ego_share=share)
+                       traffic=vehicles, traffic_duration_s=duration_s, seed=seed, figures=False, ego_share=share,
+                       share_speed_mps=share_speed_mps)
     loop_cpu: list[float] = []
     real_drive_run = scenario.drive_run
 
@@ -161,14 +166,17 @@ def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 500
     mixed_run_cpu_s = time.process_time() - c0  # this process: planning, SUMO (libsumo), the loop, the outputs
     mixed = result.metrics
     steps = mixed["steps"]
-    plain_cpu: list[float] = []
-    plain_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain", steps, cpu=plain_cpu)
-    # the same traffic: the egos' vehicles SUMO-driven at the egos' set speed (3 m/s egos slow the
-    # traffic behind them, and SUMO's own step costs more with more vehicles on the map at once)
     with open(Path(config.out_dir) / EGOS_FILE, newline="") as fh:
         share = frozenset(row["id"] for row in csv.DictReader(fh))
+    # the same outputs: the egos' vehicles in the fcd-output as the egos are (100 egos' fcd rows
+    # are about 40 of the mixed run's 44 MB of fcd.xml, and SUMO writes them in its step)
+    plain_cpu: list[float] = []
+    plain_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain", steps, cpu=plain_cpu, fcd_ids=share)
+    # the same traffic: the egos' vehicles SUMO-driven at the egos' set speed (3 m/s egos slow the
+    # traffic behind them, and SUMO's own step costs more with more vehicles on the map at once)
     slow_cpu: list[float] = []
-    slow_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain_slow", steps, cpu=slow_cpu, slow=share)
+    slow_s = bench_sim._sumo_driven_loop_s(config, result.plan, tmp / "plain_slow", steps, cpu=slow_cpu, slow=share,
+                                           fcd_ids=share)
     return {"mixed_loop_s": mixed["wall_time_loop_s"], "plain_loop_s": plain_s,
             "ratio": mixed["wall_time_loop_s"] / plain_s, "cpu_ratio": loop_cpu[0] / plain_cpu[0],
             "mixed_cpu_s": loop_cpu[0], "plain_cpu_s": plain_cpu[0], "mixed_run_cpu_s": mixed_run_cpu_s,
@@ -203,8 +211,11 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
             pairs.append(overhead_10pct_1000(Path(tmp) / str(k), vehicles, duration))
             log(f"  ratio {pairs[-1]['ratio']:.3f} (CPU {pairs[-1]['cpu_ratio']:.3f}; the egos' vehicles at their set "
                 f"speed: CPU {pairs[-1]['same_speed_cpu_ratio']:.3f})")
-    return {"fleet_step": per_ego, "overhead": pairs, "overhead_vehicles": vehicles, "overhead_duration_s": duration,
-            "steps": steps}
+        log(f"fleet overhead, {vehicles} vehicles, the egos at the traffic's speed ({TRAFFIC_SPEED_MPS} m/s)")
+        fast = [overhead_10pct_1000(Path(tmp) / "fast", vehicles, duration, share_speed_mps=TRAFFIC_SPEED_MPS)]
+        log(f"  ratio {fast[-1]['ratio']:.3f} (CPU {fast[-1]['cpu_ratio']:.3f})")
+    return {"fleet_step": per_ego, "overhead": pairs, "overhead_traffic_speed": fast, "overhead_vehicles": vehicles,
+            "overhead_duration_s": duration, "steps": steps}
 
 
 def main(argv=None) -> int:
@@ -225,11 +236,13 @@ def main(argv=None) -> int:
         print(f"{n:>12} egos: {statistics.median(us):.1f} us per ego per step ({min(us):.1f}-{max(us):.1f}; CPU "
               f"{statistics.median(cpu):.1f}, {min(cpu):.1f}-{max(cpu):.1f}), "
               f"{samples[0]['mean_egos_stepped']:.0f} stepped on average, SUMO step {samples[0]['sumo_step_us']:.0f} us")
-    for p in r["overhead"]:
-        print(f"overhead ({r['overhead_vehicles']} vehicles, 10% egos): {p['ratio']:.3f} (CPU {p['cpu_ratio']:.3f}; "
-              f"same speed {p['same_speed_ratio']:.3f}, CPU {p['same_speed_cpu_ratio']:.3f}) "
-              f"({p['mixed_loop_s']:.1f} s / {p['plain_loop_s']:.1f} s, {p['steps']} steps; "
-              f"{p['fleet']['egos']} egos, {p['fleet']['arrived']} arrived)")
+    for what, pairs in (("egos at 3 m/s", r["overhead"]), (f"egos at {TRAFFIC_SPEED_MPS} m/s", r["overhead_traffic_speed"])):
+        for p in pairs:
+            print(f"overhead ({r['overhead_vehicles']} vehicles, 10% egos, {what}): {p['ratio']:.3f} (CPU "
+                  f"{p['cpu_ratio']:.3f}; same speed {p['same_speed_ratio']:.3f}, CPU {p['same_speed_cpu_ratio']:.3f}) "
+                  f"({p['mixed_loop_s']:.1f} s / {p['plain_loop_s']:.1f} s, {p['steps']} steps; "
+                  f"{p['fleet']['egos']} egos, {p['fleet']['arrived']} arrived, "
+                  f"{p['fleet']['collisions_any_ego']} collisions involving an ego)")
     return 0
 
 

@@ -19,6 +19,7 @@ import statistics
 import sys
 import tempfile
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from sumo_crossroads.sim.safety import SpeedParams
@@ -37,14 +38,27 @@ def _ego_run(config: RunConfig) -> dict:
             "reached": m["reached_destination"], "collisions": m["collisions_total"], "plan": result.plan}
 
 
+def _with_fcd_device(route_file: Path, veh_ids: frozenset[str], out_file: Path) -> Path:
+    """A copy of `route_file` whose vehicles `veh_ids` carry the fcd device (a vehicle parameter)."""
+    tree = ET.parse(route_file)
+    for el in tree.getroot():
+        if el.tag in ("vehicle", "trip") and el.get("id") in veh_ids:
+            ET.SubElement(el, "param", key=FCD_DEVICE_PARAM, value="true")
+    tree.write(out_file, encoding="UTF-8", xml_declaration=True)
+    return out_file
+
+
 def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int, cpu: list | None = None,
-                        slow: frozenset[str] = frozenset()) -> float:
+                        slow: frozenset[str] = frozenset(), fcd_ids: frozenset[str] = frozenset()) -> float:
     """Wall time of `steps` steps with SUMO driving a vehicle of the ego's body along the ego's
     `plan` (same command line and background traffic as the ego run of `config`), close included;
     the process's CPU time over the same span is appended to `cpu` when given. The background
-    vehicles `slow` drive no faster than the ego's set speed (as the egos that took them over)."""
+    vehicles `slow` drive no faster than the share's set speed (as the egos that took them over);
+    those in `fcd_ids` are recorded in the fcd-output as egos are (the same outputs)."""
     routes = [Path(config.out_dir) / BACKGROUND_FILE] if config.traffic > 0 else []
     run_dir.mkdir(parents=True, exist_ok=True)
+    if fcd_ids and routes:
+        routes = [_with_fcd_device(routes[0], fcd_ids, run_dir / BACKGROUND_FILE)]
     cmd = sumo_command(config.net_path, run_dir, step_length=config.mpc.sampling_period_s, seed=config.seed,
                        routes=routes, fcd=config.fcd, lateral_resolution=config.lateral_resolution_m,
                        extra=config.sumo_args, trips=True)  # the ego run's outputs (ssm.xml into run_dir)
@@ -71,7 +85,7 @@ def _sumo_driven_loop_s(config: RunConfig, plan, run_dir: Path, steps: int, cpu:
             if slow:
                 for veh_id in sim.simulation.getDepartedIDList():
                     if veh_id in slow:
-                        sim.vehicle.setMaxSpeed(veh_id, v)
+                        sim.vehicle.setMaxSpeed(veh_id, config.share_set_speed_mps)
     finally:
         close_sumo(sim)
     if cpu is not None:

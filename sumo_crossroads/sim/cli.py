@@ -156,11 +156,13 @@ def _cmd_run(args) -> int:
         raise ValueError("with --take-over the ego drives the vehicle's route: leave out FROM and TO")
     if args.take_over is not None and args.depart is not None:
         raise ValueError("with --take-over the ego departs at the vehicle's time: leave out --depart")
+    if args.share_speed is not None and not args.ego_share:
+        raise ValueError("--share-speed is the set speed of the --ego-share egos: give --ego-share too")
     name = f"{args.origin}-{args.destination}" if args.take_over is None else f"take-over-{args.take_over}"
     ends = {} if args.take_over is not None else dict(origin=args.origin, destination=args.destination)
     cfg = _config(args, **ends, out_dir=args.out or f"runs/{name}", sumocfg=args.sumocfg,
                   route_files=tuple(args.route_files or ()), additional_files=tuple(args.additional_files or ()),
-                  take_over=args.take_over, ego_share=args.ego_share)
+                  take_over=args.take_over, ego_share=args.ego_share, share_speed_mps=args.share_speed)
     started = _mtime(cfg.out_dir)
     try:
         result = run_scenario(cfg, progress=False if args.quiet else None)
@@ -257,6 +259,9 @@ def register(subparsers) -> None:
                           "each on its own route from its own depart time; a vehicle whose route cannot be planned "
                           "stays SUMO-driven and is counted. The run goes on until every ego has arrived or ended; "
                           "egos.csv gets a row per ego and metrics.json the fleet's totals (default 0)")
+    run.add_argument("--share-speed", type=_positive_float, default=None, metavar="V",
+                     help="the set speed of the --ego-share egos, m/s, at most 70 (default: --speed); e.g. "
+                          "the background's speed, so that the egos drive as the vehicles they took over")
     run.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/FROM-TO)")
     _add_run_options(run, traffic=None, seed=42)
     run.set_defaults(func=_cmd_run)

@@ -101,12 +101,12 @@ def plan_fleet(vehicles: Sequence[DemandVehicle], plan_one) -> FleetPlan:
 
 def make_ego(sim, vehicle: DemandVehicle, p: Plan, network, config, profile_of) -> EgoVehicle:
     """The MPC ego that takes over `vehicle` on plan p (run config `config`: model, vehicle, MPC,
-    speed; `profile_of(plan, network, track)` its speed profile)."""
+    the share's set speed; `profile_of(plan, network, track)` its speed profile)."""
     driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, p.lane_changes)
     track = plan_lane_track(p, network, driver.path_front_offset_m)
     profile = profile_of(p, network, track)
     ego = EgoVehicle(sim, vehicle.veh_id, p.edges, driver, body=config.vehicle,
-                     speed=SpeedParams(set_speed_mps=config.speed_mps), lane_track=track,
+                     speed=SpeedParams(set_speed_mps=config.share_set_speed_mps), lane_track=track,
                      speed_profile=profile, type_id=FLEET_TYPE, color=FLEET_COLOR)
     ego.plan = p
     ego.time_limit_s = 3.0 * profile.driving_time_s + 120.0

@@ -58,7 +58,8 @@ class RunConfig:
     `sumocfg`, a SUMO configuration whose options SUMO reads: routes, additional files, begin,
     end, step length...); `route_files` and `additional_files` are added to the config's.
     `ego_share` (0 to 1): that share of the route files' and the background traffic's vehicles
-    (a seeded choice) is driven by MPC egos on their own routes besides the ego (sim.mixed).
+    (a seeded choice) is driven by MPC egos on their own routes besides the ego (sim.mixed), at
+    the set speed `share_speed_mps` (None: the ego's `speed_mps`).
     `depart_s`: the ego enters at this SUMO time (None: at once); `depart_pos_m`: where on the
     origin road it starts. `take_over`: the ego replaces that vehicle of the route files (its
     route and depart time; the vehicle is not inserted; origin and destination are then its
@@ -93,6 +94,7 @@ class RunConfig:
     depart_pos_m: float | None = None
     take_over: str | None = None
     ego_share: float = 0.0
+    share_speed_mps: float | None = None
     planner: PlannerParams = field(default_factory=PlannerParams)
     mpc: MpcParams = field(default_factory=MpcParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
@@ -126,6 +128,8 @@ class RunConfig:
         if self.take_over is not None and self.depart_s is not None:
             raise ValueError("take_over departs at the vehicle's own time: give take_over or depart, not both")
         object.__setattr__(self, "ego_share", check_share(self.ego_share))
+        if self.share_speed_mps is not None:
+            check_set_speed(self.share_speed_mps)
         if not (math.isfinite(self.traffic_duration_s) and self.traffic_duration_s > 0):
             raise ValueError(f"traffic duration must be positive, got {self.traffic_duration_s!r}")
         if self.planner.kappa_max != self.vehicle.kappa_max:
@@ -136,6 +140,11 @@ class RunConfig:
         d = asdict(self)
         d["net"] = str(self.net_path)
         return d
+
+    @property
+    def share_set_speed_mps(self) -> float:
+        """The set speed of the share's egos: `share_speed_mps`, or the ego's own."""
+        return self.speed_mps if self.share_speed_mps is None else self.share_speed_mps
 
     @property
     def sumo_config(self) -> SumoConfig | None:
@@ -573,10 +582,13 @@ class DriveOutcome:
     fleet: EgoFleet | None = None  # with ego_share > 0: every ego, the main one included
 
 
-def run_speed_profile(config: RunConfig, p: Plan, network: RoadNetwork, track: LaneTrack) -> SpeedProfile:
-    """The ego's speed profile along the plan's path for a run's config (its set speed, lateral
-    acceleration, model, steering rate limit and SUMO's lane speed limits)."""
-    return plan_speed_profile(p, network, track, SpeedParams(set_speed_mps=config.speed_mps), model=config.model,
+def run_speed_profile(config: RunConfig, p: Plan, network: RoadNetwork, track: LaneTrack,
+                      set_speed_mps: float | None = None) -> SpeedProfile:
+    """The ego's speed profile along the plan's path for a run's config (its set speed, or
+    set_speed_mps when given, lateral acceleration, model, steering rate limit and SUMO's lane
+    speed limits)."""
+    v = config.speed_mps if set_speed_mps is None else set_speed_mps
+    return plan_speed_profile(p, network, track, SpeedParams(set_speed_mps=v), model=config.model,
                               vehicle=config.vehicle, lateral_accel_mps2=config.lateral_accel_mps2,
                               actuator=config.actuator)
 
@@ -803,7 +815,8 @@ def _share_fleet(run: StartedRun, sim) -> EgoFleet:
     config, network = run.config, run.network
     for d, p in run.fleet_plan.planned:
         fleet.add_at(d.depart_s, d.veh_id,
-                     lambda d=d, p=p: make_ego(sim, d, p, network, config, functools.partial(run_speed_profile, config)))
+                     lambda d=d, p=p: make_ego(sim, d, p, network, config, functools.partial(
+                         run_speed_profile, config, set_speed_mps=config.share_set_speed_mps)))
     return fleet
 
 
@@ -813,7 +826,8 @@ def _fleet_end_s(run: StartedRun) -> float:
     if run.config.max_time_s is not None:
         return -math.inf
     planned = run.fleet_plan.planned
-    return max((d.depart_s + 3.0 * p.path.length / run.config.speed_mps + 120.0 for d, p in planned), default=-math.inf)
+    v = run.config.share_set_speed_mps
+    return max((d.depart_s + 3.0 * p.path.length / v + 120.0 for d, p in planned), default=-math.inf)
 
 
 def _fleet_rows(run: StartedRun, drive: DriveOutcome) -> list[dict]:
