@@ -222,6 +222,37 @@ def test_a_lane_change_under_way_holds_while_a_vehicle_is_beside(sims, tmp_path)
     assert collisions(tmp_path) == []
 
 
+@pytest.mark.parametrize("ahead_m, waits", [(8.5, True), (14.0, False)])
+def test_a_lane_change_needs_room_to_reach_its_middle_behind_the_target_lanes_leader(sims, tmp_path, ahead_m, waits):
+    """A standing car on the target lane ahead: 8.5 m beyond where the ego's front is at the
+    change's start is more than SUMO's secure gap (about 7 m at 3 m/s) but less than half the
+    16 m change plus the minGap. The ego would stop part way, before SUMO puts it onto the target
+    lane, where that lane's follower does not see it yet: it waits. 14 m ahead: it starts."""
+    net = build_crossroads(tmp_path, lanes=2)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    s_junction = sim.lane.getLength("WC_0") - 5.0
+    change = (30.0, 46.0, +1)
+    ego = _two_lane_ego(sim, net, change, _track(sim, s_junction, s_junction + 12.0, "CE_1"))
+    ego.safety.lane_track = None  # the change is on WC: the target is the neighbour WC_1
+    sim.simulationStep()
+    ego.step()
+    sim.simulationStep()
+    ego.step()
+    front_at_start = sim.vehicle.getLanePosition("ego") + change[0] - ego.state.s
+    sim.route.add("r", ["WC", "CE"])
+    _add_standing(sim, "ahead", "r", departLane="1", departPos=repr(front_at_start + ahead_m + 5.0))
+    for _ in range(600):
+        sim.simulationStep()
+        ego.step()
+    if waits:
+        assert ego.state.s < change[0] and ego.v == 0.0
+        assert ego.safety.reason == "gap" and ego.safety.foe == "ahead"
+    else:  # it starts: the lane change is under way (the test's path itself stays on its lane)
+        assert ego.state.s > change[0] + 5.0 and ego.stop_foes.get("gap", set()) <= {"ahead"}
+    close_sumo(sim)
+    assert collisions(tmp_path) == []
+
+
 def _grid_two_lanes(tmp_path):
     net = tmp_path / "grid2.net.xml"
     subprocess.run([sumolib.checkBinary("netgenerate"), "--grid", "--grid.number", "4", "--default.lanenumber", "2",

@@ -321,7 +321,9 @@ class LongitudinalSafety:
         neighbour query misses some) the gaps are SUMO's own secure gaps, as its lane-change
         model checks them: a follower must have room to brake to the ego's speed behind it
         (vehicle.getSecureGap of the follower), a leader must be a secure gap ahead of the ego
-        (the ego then follows it through the change, its lateral motion tied to its progress);
+        (the ego then follows it through the change, its lateral motion tied to its progress)
+        and, should it brake to a stop, leave the ego room to reach the change's middle, where
+        SUMO puts the ego onto the target lane (its follower there sees the ego from then on);
         no vehicle may be beside. Where the change ends on a road the ego has not reached yet (a
         short road after a junction), no vehicle may stand within the stretch the change needs."""
         p, vehicle, ego = self.params, self.sim.vehicle, self.veh_id
@@ -347,8 +349,16 @@ class LongitudinalSafety:
                     if ego_front - self.length_m - front < secure + max(vehicle.getMinGap(other), _LANE_CHANGE_MARGIN_M):
                         return other
                 elif back >= ego_front:  # ahead
-                    secure = vehicle.getSecureGap(ego, v, v_other, vehicle.getDecel(other), other)
+                    decel_other = vehicle.getDecel(other)
+                    secure = vehicle.getSecureGap(ego, v, v_other, decel_other, other)
                     if back - ego_front < secure + max(p.min_gap_m, _LANE_CHANGE_MARGIN_M):
+                        return other
+                    # room to reach the middle of the change, where SUMO puts the ego onto the
+                    # target lane, with the leader braking to a stop: the target lane's follower
+                    # sees the ego only there, and came up within its minGap of an ego that had
+                    # stopped part way for this leader (a fleet run on Fig. 1)
+                    stop_at = back + 0.5 * v_other * v_other / decel_other
+                    if stop_at - ego_front < 0.5 * (s_end - s_start) + p.min_gap_m:
                         return other
                 else:
                     return other  # beside
