@@ -392,12 +392,49 @@ def test_a_route_through_a_junction_twice_is_matched_to_the_pass_driven(sims, tm
         sim.simulationStep()
         steps += 1
         if ego.departed and not ego.arrived and steps % 20 == 0:
-            held.append(len(sim.vehicle.getRoute("ego")))
+            held.append(sim.vehicle.getRoute("ego")[-1])
     close_sumo(sim)
     sims.remove(sim)
     assert ego.arrived
-    assert min(held) < len(p.edges) and held[-1] == len(p.edges)  # cut before the second pass, then whole
+    assert held[0] != p.edges[-1] and held[-1] == p.edges[-1]  # cut before the second pass, then whole
     assert "implied speed" not in (tmp_path / "sumo.log").read_text()
+
+
+def test_a_junction_crossed_twice_keeps_the_ego_on_the_second_pass(sims, tmp_path):
+    """A route round a block crosses junction C twice, south and then east (one-way roads; the
+    way straight on is the loop). SUMO keeps the edges passed in the vehicle's route and its map
+    matching scans them backwards, where a passed lane as near as the ego's own wins (anywhere on
+    its surface: a tie, broken by the lower numerical id): crossing C the second time SUMO put the
+    ego onto the first pass's internal lane (a 302 m jump, "implied speed" in sumo.log; on
+    game/grid6 and game/bs3d). SUMO's route holds only the road just passed behind the ego: on
+    its second pass SUMO has the ego on the second pass's lanes all the way."""
+    nodes = "<nodes>" + "".join(f'<node id="{n}" x="{x}" y="{y}" type="priority"/>' for n, x, y in (
+        ("N", 0, 100), ("C", 0, 0), ("S", 0, -100), ("SW", -100, -100), ("W", -100, 0), ("E", 100, 0))) + "</nodes>"
+    edges = "<edges>" + "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>' for e, a, b in (
+        ("nc", "N", "C"), ("cs", "C", "S"), ("ssw", "S", "SW"), ("sww", "SW", "W"), ("wc", "W", "C"),
+        ("ce", "C", "E"))) + "</edges>"
+    cons = '<connections><connection from="nc" to="cs"/><connection from="wc" to="ce"/></connections>'
+    network = plain_network(tmp_path, "loop", nodes, edges, "--no-turnarounds", connections=cons)
+    p = plan(network, "nc", "ce")
+    assert p.edges == ("nc", "cs", "ssw", "sww", "wc", "ce")
+    first_pass = network.net.getEdge("nc").getConnections(network.net.getEdge("cs"))[0].getViaLaneID()
+    body = VehicleParams()
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, PathFollower(p.path), body=body,
+                     lane_track=plan_lane_track(p, network, body.front_bumper_offset_m))
+    lanes, steps = [], 0
+    while ego.step() and steps < 4000:
+        sim.simulationStep()
+        steps += 1
+        if ego.departed and not ego.arrived:
+            lanes.append(sim.vehicle.getLaneID("ego"))
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.arrived
+    second = lanes[lanes.index("wc_0"):]
+    assert first_pass not in second and any(lane.startswith(":C_") for lane in second)
+    log = (tmp_path / "sumo.log").read_text()
+    assert "'ego' moved by TraCI" not in log, [ln for ln in log.splitlines() if "implied speed" in ln]
 
 
 @pytest.mark.parametrize("model", ["paper", "bicycle"])

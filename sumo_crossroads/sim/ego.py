@@ -26,6 +26,8 @@ PROGRESS_M = 0.5  # progress along the path that counts as moving on (stuck dete
 STUCK_AT_LIGHT_FACTOR = 5.0  # waiting at a red light counts as stuck only after 5 x stuck_after_s
 DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end
 TURNAROUND_REVEAL_M = 20.0  # SUMO is given the road after a turnaround this far before the front leaves the road before [m]
+ROUTE_BEHIND_M = 20.0  # SUMO's route holds at least this much of the road passed (the body's lanes, a reverse) [m]
+ROUTE_RETRY_M = 1.0  # a route SUMO refused is set again after this much progress (or on the next edge) [m]
 
 
 @dataclass(frozen=True, slots=True)
@@ -252,9 +254,12 @@ class EgoVehicle:
             sim.vehicletype.setParameter(type_id, "has.ssm.device", "true")
         route_id = f"{self.veh_id}__route"
         self._junctions = tuple(sim.edge.getToJunction(e) for e in self.route_edges)
+        self._edge_lengths = tuple(sim.lane.getLength(f"{e}_0") for e in self.route_edges)
         self._reveal_s = self._turnaround_reveal_s(tuple(sim.edge.getFromJunction(e) for e in self.route_edges))
         self._window_end, self._window_until_s = self._route_window(0, self.state.s)
         self._window_from = 0  # the route index the window was last computed from
+        self._sumo_from = 0  # the route index of the first edge of the route SUMO holds
+        self._routes_set = 0
         sim.route.add(route_id, list(self.route_edges[:self._window_end]))
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
         # SUMO refuses for good a departure too fast to stop before the end of the lane (an
@@ -306,22 +311,48 @@ class EgoVehicle:
                 return m + 1, reveal
         return len(self.route_edges), math.inf
 
-    def _extend_route(self) -> None:
-        """Give SUMO more of the route once the ego has passed the first visit of a junction it
-        goes through again, or comes near a turnaround (SUMO keeps the edges passed)."""
-        i = self.sim.vehicle.getRouteIndex(self.veh_id)
+    def _behind_from(self, i: int) -> int:
+        """The first route index SUMO's route keeps while the ego is on route edge i: the edges
+        passed back to ROUTE_BEHIND_M behind the start of edge i (at least one)."""
+        start, behind = i, 0.0
+        while start > 0 and (start == i or behind < ROUTE_BEHIND_M):
+            start -= 1
+            behind += self._edge_lengths[start]
+        return start
+
+    def _update_route(self) -> None:
+        """On a change of edge, the route SUMO holds: from ROUTE_BEHIND_M behind the ego's edge
+        (`_behind_from`) to the end of the window (`_route_window`; more of it once the ego has
+        passed the first visit of a junction it goes through again, or comes near a turnaround).
+        SUMO keeps the edges passed on setRoute and its map matching scans them backwards, where
+        a passed lane as near as the ego's own wins (anywhere on its surface, on a tie the lower
+        numerical id): crossing a junction the second time it put the ego onto the first pass's
+        internal lane there (a 302 m jump on game/grid6). A route set by id drops them."""
+        j = self.sim.vehicle.getRouteIndex(self.veh_id)
+        i = self._sumo_from + j
         if i == self._window_from and self.state.s < self._window_until_s:
             return
         self._window_from = i
         end, self._window_until_s = self._route_window(max(i, 0), self.state.s)
-        if end > self._window_end:
-            self.sim.vehicle.setRoute(self.veh_id, list(self.route_edges[i:end]))
+        end = max(end, self._window_end)
+        start = max(self._behind_from(i), self._sumo_from) if j >= 0 else self._sumo_from
+        if end > self._window_end or start > self._sumo_from:
+            self._routes_set += 1
+            route_id = f"{self.veh_id}__route{self._routes_set}"
+            self.sim.route.add(route_id, list(self.route_edges[start:end]))
+            try:
+                self.sim.vehicle.setRouteID(self.veh_id, route_id)
+            except self._errors:  # refused while SUMO has the ego on a lane leading elsewhere (mid-turnaround)
+                self._window_until_s = min(self._window_until_s, self.state.s + ROUTE_RETRY_M)
+                return
             self.safety.route_changed()
-            self._window_end = end
+            self._sumo_from, self._window_end = start, end
 
     def _place(self, state: EgoState, t: float) -> None:
         xf, yf, angle = front_bumper_scalar(state.x, state.y, state.theta, self.front_offset_m)
         vehicle = self.sim.vehicle
+        if self.departed:  # before the move: SUMO maps it along the route it holds then
+            self._update_route()
         vehicle.moveToXY(self.veh_id, "", -1, xf, yf, angle, KEEP_ROUTE)
         # the driver's own speed where it has one: signed on reverse pieces, 0 at a cusp (SUMO is
         # told its magnitude: it has no reverse gear)
@@ -330,8 +361,6 @@ class EgoVehicle:
         s = state
         self._log.append((t, s.x, s.y, s.theta, s.s, v, s.phi))
         self._t_placed = t
-        if self._window_end < len(self.route_edges):
-            self._extend_route()
 
     def _look_behind(self) -> None:
         """Before a reverse piece stop short of its cusp, and on one stop, while a vehicle is
