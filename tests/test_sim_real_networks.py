@@ -601,3 +601,40 @@ def test_a_turnaround_in_a_junction_looks_out_for_crossing_traffic(sims, tmp_pat
 
     assert car_at(top + 8.0, 12.0) == "car"  # coming fast: in the junction before the ego has backed up
     assert car_at(top + 60.0, 0.0) is None
+
+
+def test_a_two_lane_left_turn_keeps_the_ego_on_its_own_internal_lane(sims, tmp_path):
+    """Two two-way roads of two lanes meeting at a corner: both lanes turn left together, on one
+    internal edge whose lanes are 12.9 m (inner) and 18.1 m long. The corner plan from the inner
+    lane kept within 0.71 m of its internal lane, but the front bumper swung out over the outer
+    lane mid-turn and SUMO mapped it there, at that lane's larger position (a 3.57 m jump, an
+    "implied speed" warning; netgenerate grids). Beside a parallel internal lane the path keeps
+    within PARALLEL_MAX_DEVIATION_M of its own: SUMO has the ego on the inner lane throughout."""
+    from sumo_crossroads.planning.via_check import PARALLEL_MAX_DEVIATION_M, deviation_from_internal_lane
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    nodes = '<nodes><node id="A" x="0" y="-100"/><node id="C" x="0" y="0" type="priority"/><node id="B" x="-100" y="0"/></nodes>'
+    edges = "<edges>" + "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="2" speed="13.89"/>' for e, a, b in (
+        ("in", "A", "C"), ("back", "C", "A"), ("out", "C", "B"), ("come", "B", "C"))) + "</edges>"
+    network = plain_network(tmp_path, "corner", nodes, edges, "--no-turnarounds")
+    inner = network.net.getEdge("in").getConnections(network.net.getEdge("out"))
+    inner = next(c for c in inner if c.getFromLane().getIndex() == 1).getViaLaneID()
+    assert len(network.net.getLane(inner).getEdge().getLanes()) == 2
+    p = plan(network, "in", "out", depart_lane=1)
+    devs = [deviation_from_internal_lane(network, p.path, m) for m in p.maneuvers if m.junction == "C"]
+    assert max(d for d in devs if d is not None) <= PARALLEL_MAX_DEVIATION_M
+    driver = MpcDriver(p.path)
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.path_front_offset_m))
+    lanes, steps = set(), 0
+    while ego.step() and steps < 4000:
+        sim.simulationStep()
+        steps += 1
+        if ego.departed and not ego.arrived:
+            lanes.add(sim.vehicle.getLaneID("ego"))
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.arrived
+    assert {lane for lane in lanes if lane.startswith(":")} == {inner}
+    log = (tmp_path / "sumo.log").read_text()
+    assert "'ego' moved by TraCI" not in log, [ln for ln in log.splitlines() if "implied speed" in ln]

@@ -12,6 +12,11 @@ from .legs import via_shape
 
 _KINDS = ("turn", "s_curve")  # maneuvers through a junction (turnarounds have their own geometry)
 _DS_M = 0.25
+# beside a parallel internal lane (two lanes turning together) SUMO maps the front bumper onto the
+# neighbour's lane once it is nearer that lane's centre, half a lane width away, and the front of
+# a turning car swings up to about 1 m outside its path (2.3 m ahead of the guiding point at
+# kappa 0.2 with the sideslip of Eq. 8): there the path keeps within this of its own lane [m]
+PARALLEL_MAX_DEVIATION_M = 0.5
 
 
 def deviation_from_internal_lane(network, path, maneuver) -> float | None:
@@ -33,12 +38,26 @@ def deviation_from_internal_lane(network, path, maneuver) -> float | None:
     return float(project_to_polyline(np.column_stack([x, y]), shape)[0].max())
 
 
+def has_parallel_internal_lane(network, maneuver) -> bool:
+    """Whether the connection's internal lane has a neighbour on its internal edge (lanes turning
+    together, as a two-lane road's left turn into a two-lane road)."""
+    conns = network.edge(maneuver.from_road).getOutgoing().get(network.edge(maneuver.to_road), [])
+    c = next((c for c in conns if c.getFromLane().getIndex() == maneuver.from_lane
+              and c.getToLane().getIndex() == maneuver.to_lane), None)
+    if c is None or not c.getViaLaneID():
+        return False
+    return len(network.net.getLane(c.getViaLaneID()).getEdge().getLanes()) > 1
+
+
 def junctions_off_their_lanes(network, path, maneuvers, max_deviation_m: float) -> frozenset:
-    """The junctions whose maneuver leaves its internal lane by more than max_deviation_m."""
+    """The junctions whose maneuver leaves its internal lane by more than max_deviation_m (by more
+    than PARALLEL_MAX_DEVIATION_M beside a parallel internal lane)."""
     out = set()
     for m in maneuvers:
         if m.kind in _KINDS and m.junction is not None and m.junction not in out:
             d = deviation_from_internal_lane(network, path, m)
-            if d is not None and d > max_deviation_m:
+            if d is None:
+                continue
+            if d > max_deviation_m or (d > PARALLEL_MAX_DEVIATION_M and has_parallel_internal_lane(network, m)):
                 out.add(m.junction)
     return frozenset(out)
