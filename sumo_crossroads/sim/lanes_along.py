@@ -1,8 +1,10 @@
 """Which SUMO lane (internal lanes of junctions included) the ego's front bumper is on at every
-progress s of its planned path: a `LaneTrack`. The ego passes that lane to moveToXY, so SUMO
-neither maps it onto a neighbour's lane (the path cuts a junction differently from SUMO's
-internal lane shapes) nor onto an earlier pass through the same junction, and its lane position
-advances with it."""
+progress s of its planned path: a `LaneTrack`. The ego departs by it and finds the turnarounds of
+its route by it; the safety layer checks lane-change gaps and the reversing watch the lanes behind
+a reverse by it. SUMO maps the ego by moveToXY on its own: a lane hint there only picks among the
+lanes of the edge SUMO matched (under the sublane model only one within half a lane width of the
+point, the one SUMO picks anyway) and is not used on internal lanes; so sim.ego limits the route
+SUMO holds and the planner keeps turns near their internal lanes instead."""
 
 from __future__ import annotations
 
