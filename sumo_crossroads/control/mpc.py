@@ -265,7 +265,7 @@ class MpcController:
     def __getattr__(self, name):
         # the table as rows (lists) of Python floats for the per-step scalar math, built on first
         # use (a controller stepped by sim.fleet's batch never needs them: tens of thousands of
-        # rows, which slow every later garbage collection); lists: tolist's own, a third cheaper than tuples
+        # rows, which slow every later garbage collection); lists: tolist's own, half the cost of tuples
         table = self.__dict__.get("table")
         if name not in ("_rows", "_drows") or table is None:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
