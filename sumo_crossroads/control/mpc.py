@@ -263,17 +263,17 @@ class MpcController:
         self.last_status: int | None = None
 
     def __getattr__(self, name):
-        # the table as rows (lists) of Python floats for the per-step scalar math, built on first
-        # use (a controller stepped by sim.fleet's batch never needs them: tens of thousands of
-        # rows, which slow every later garbage collection); lists: tolist's own, half the cost of tuples
+        # the table as rows of Python floats for the per-step scalar math, built on first use (a
+        # controller stepped by sim.fleet's batch never needs them: tens of thousands of tuples,
+        # which slow every later garbage collection)
         table = self.__dict__.get("table")
         if name not in ("_rows", "_drows") or table is None:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        self._rows = table.tolist()
-        self._drows = self.table_diff.tolist()
+        self._rows = list(map(tuple, table.tolist()))
+        self._drows = list(map(tuple, self.table_diff.tolist()))
         return self.__dict__[name]
 
-    def _horizon(self, s: float, speed_T: float, n: int) -> list[tuple[list, list, float]]:
+    def _horizon(self, s: float, speed_T: float, n: int) -> list[tuple[tuple, tuple, float]]:
         """The reference at the n points of the horizon, speed_T apart from progress s on (held at
         its end): per point the table row r before it, the step d to the next row and the weight w,
         so that a column K reads r[K] + w * d[K] (linear between the dense samples)."""
