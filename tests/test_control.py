@@ -415,3 +415,16 @@ def test_public_osqp_api_fallback_steers_as_the_extension_call(turn_path, rate):
         s, _e = turn_path.project(state[:2], s_hint=s)
     assert public.failed_solves == fast.failed_solves == 0 and public.solves == 300
     assert np.ptp(phis) > 0.05  # it steered: the comparison covers the turns, not only a straight
+
+
+def test_step_rows_built_at_set_up_steer_as_those_built_at_the_first_step(turn_path):
+    eager, lazy = MpcController(turn_path), MpcController(turn_path)
+    assert "_rows" not in eager.__dict__
+    eager.build_step_rows()
+    assert "_rows" in eager.__dict__ and "_rows" not in lazy.__dict__
+    state, s = np.array([0.2, -0.1, 0.3]), 0.0
+    for _ in range(50):
+        a, b = eager.step(tuple(state), s, 3.0), lazy.step(tuple(state), s, 3.0)
+        assert a == b
+        state = rk4_step(eager.model, state, a, 3.0, eager.mpc.sampling_period_s)
+        s, _e = turn_path.project(state[:2], s_hint=s)

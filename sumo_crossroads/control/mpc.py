@@ -273,6 +273,11 @@ class MpcController:
         self._drows = list(map(tuple, self.table_diff.tolist()))
         return self.__dict__[name]
 
+    def build_step_rows(self) -> None:
+        """Build the per-step rows now (set-up) rather than at the first step."""
+        if "_rows" not in self.__dict__ and "table" in self.__dict__:
+            self.__getattr__("_rows")
+
     def _horizon(self, s: float, speed_T: float, n: int) -> list[tuple[tuple, tuple, float]]:
         """The reference at the n points of the horizon, speed_T apart from progress s on (held at
         its end): per point the table row r before it, the step d to the next row and the weight w,

@@ -72,6 +72,12 @@ class MpcDriver:
             out.append(MpcController(ref, vehicle, mpc_k, model, strict))
         return tuple(out)
 
+    def build_step_rows(self) -> None:
+        """Build the controllers' per-step rows at set-up (an ego stepping alone; a fleet's batch
+        never needs them, so they are otherwise built at a controller's first step of its own)."""
+        for c in self.controllers:
+            c.build_step_rows()
+
     def set_step_length(self, dt: float) -> int:
         """Run k controller periods per step of dt seconds (k >= 1, dt / k the period nearest T
         that divides dt; k = dt / T when dt is a multiple of T), at T' = dt / k (the controllers rebuilt with it when it differs from T; the

@@ -609,6 +609,8 @@ def start_run(config: RunConfig, network: RoadNetwork | None = None) -> StartedR
     taken = find_vehicle(user_routes, config.take_over) if config.take_over is not None else None
     p = _plan_ego(config, network, taken)
     driver = MpcDriver(p.path, config.model, config.vehicle, config.mpc, config.actuator, p.lane_changes)
+    if config.ego_share == 0:  # it steps alone: its per-step tables are set-up, before the loop
+        driver.build_step_rows()
     track = plan_lane_track(p, network, driver.path_front_offset_m)
     profile = run_speed_profile(config, p, network, track)
     if config.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
