@@ -253,6 +253,19 @@ def test_a_lane_change_needs_room_to_reach_its_middle_behind_the_target_lanes_le
     assert collisions(tmp_path) == []
 
 
+def _lanes_driven(sims, sim, ego, max_steps: int = 4000) -> list[str]:
+    """SUMO's lane of the ego at each step it drives (until it arrives), then SUMO closed."""
+    lanes, steps = [], 0
+    while ego.step() and steps < max_steps:
+        sim.simulationStep()
+        steps += 1
+        if ego.departed and not ego.arrived:
+            lanes.append(sim.vehicle.getLaneID("ego"))
+    close_sumo(sim)
+    sims.remove(sim)
+    return lanes
+
+
 def _grid_two_lanes(tmp_path):
     net = tmp_path / "grid2.net.xml"
     subprocess.run([sumolib.checkBinary("netgenerate"), "--grid", "--grid.number", "4", "--default.lanenumber", "2",
@@ -453,14 +466,7 @@ def test_a_junction_crossed_twice_keeps_the_ego_on_the_second_pass(sims, tmp_pat
     sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
     ego = EgoVehicle(sim, "ego", p.edges, PathFollower(p.path), body=body,
                      lane_track=plan_lane_track(p, network, body.front_bumper_offset_m))
-    lanes, steps = [], 0
-    while ego.step() and steps < 4000:
-        sim.simulationStep()
-        steps += 1
-        if ego.departed and not ego.arrived:
-            lanes.append(sim.vehicle.getLaneID("ego"))
-    close_sumo(sim)
-    sims.remove(sim)
+    lanes = _lanes_driven(sims, sim, ego)
     assert ego.arrived
     second = lanes[lanes.index("wc_0"):]
     assert first_pass not in second and any(lane.startswith(":C_") for lane in second)
@@ -657,14 +663,7 @@ def test_a_two_lane_left_turn_keeps_the_ego_on_its_own_internal_lane(sims, tmp_p
     driver = MpcDriver(p.path)
     sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
     ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.path_front_offset_m))
-    lanes, steps = set(), 0
-    while ego.step() and steps < 4000:
-        sim.simulationStep()
-        steps += 1
-        if ego.departed and not ego.arrived:
-            lanes.add(sim.vehicle.getLaneID("ego"))
-    close_sumo(sim)
-    sims.remove(sim)
+    lanes = set(_lanes_driven(sims, sim, ego))
     assert ego.arrived
     assert {lane for lane in lanes if lane.startswith(":")} == {inner}
     log = (tmp_path / "sumo.log").read_text()
