@@ -9,7 +9,6 @@ SUMO holds and the planner keeps turns near their internal lanes instead."""
 from __future__ import annotations
 
 import math
-
 from collections.abc import Sequence
 from dataclasses import dataclass
 
