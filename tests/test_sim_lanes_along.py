@@ -124,3 +124,5 @@ def test_distances_beyond_near_are_not_computed():
     near = full <= 25.0
     np.testing.assert_array_equal(dist[near], full[near])  # within reach: exact
     assert np.all(np.isinf(dist) | (dist == full))
+    far = full > 100.0  # the other road's lanes, well beyond NEAR_M of their bounding boxes
+    assert far.any() and np.all(np.isinf(dist[far]))

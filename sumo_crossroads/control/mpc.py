@@ -266,17 +266,16 @@ class MpcController:
         # the table as rows of Python floats for the per-step scalar math, built on first use (a
         # controller stepped by sim.fleet's batch never needs them: tens of thousands of tuples,
         # which slow every later garbage collection)
-        table = self.__dict__.get("table")
-        if name not in ("_rows", "_drows") or table is None:
+        if name not in ("_rows", "_drows") or "table" not in self.__dict__:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        self._rows = list(map(tuple, table.tolist()))
-        self._drows = list(map(tuple, self.table_diff.tolist()))
+        self.build_step_rows()
         return self.__dict__[name]
 
     def build_step_rows(self) -> None:
         """Build the per-step rows now (set-up) rather than at the first step."""
-        if "_rows" not in self.__dict__ and "table" in self.__dict__:
-            self.__getattr__("_rows")
+        if "_rows" not in self.__dict__:
+            self._rows = list(map(tuple, self.table.tolist()))
+            self._drows = list(map(tuple, self.table_diff.tolist()))
 
     def _horizon(self, s: float, speed_T: float, n: int) -> list[tuple[tuple, tuple, float]]:
         """The reference at the n points of the horizon, speed_T apart from progress s on (held at
