@@ -444,6 +444,45 @@ def test_a_route_through_a_junction_twice_is_matched_to_the_pass_driven(sims, tm
     assert "implied speed" not in (tmp_path / "sumo.log").read_text()
 
 
+def test_sumos_route_index_is_asked_only_near_a_change_of_edge(sims, tmp_path, monkeypatch):
+    """The ego asks SUMO's route index (to re-set the route SUMO holds on a change of edge) only
+    within ROUTE_CHECK_M of a change of edge along its lane track: on game/grid6's route through a
+    junction twice, SUMO holds the same route at every step as when asked every step, with far
+    fewer questions."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim import ego as ego_module
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    network = load_network(sumo_example_networks() / "grid6" / "grid6.net.xml")
+    p = plan(network, "gneE28", "0/0to0/1")
+
+    def drive(check_m):
+        monkeypatch.setattr(ego_module, "ROUTE_CHECK_M", check_m)
+        sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+        asked = []
+        real = sim.vehicle.getRouteIndex
+        monkeypatch.setattr(sim.vehicle, "getRouteIndex", lambda veh_id: asked.append(veh_id) or real(veh_id))
+        driver = MpcDriver(p.path)
+        ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m),
+                         speed=SpeedParams(set_speed_mps=8.0))
+        held = []
+        while ego.step() and len(held) < 8000:
+            sim.simulationStep()
+            if ego.departed and not ego.arrived:
+                held.append((tuple(sim.vehicle.getRoute("ego")), sim.vehicle.getLaneID("ego")))
+        monkeypatch.undo()
+        close_sumo(sim)
+        sims.remove(sim)
+        assert ego.arrived
+        return held, len(asked)
+
+    every_step, asked_every_step = drive(float("inf"))
+    near_changes, asked_near = drive(ego_module.ROUTE_CHECK_M)
+    assert near_changes == every_step
+    assert len({route for route, _lane in every_step}) > 2  # the route was re-set along the way
+    assert asked_near < 0.7 * asked_every_step
+
+
 def test_a_junction_crossed_twice_keeps_the_ego_on_the_second_pass(sims, tmp_path):
     """A route round a block crosses junction C twice, south and then east (one-way roads; the
     way straight on is the loop). SUMO keeps the edges passed in the vehicle's route and its map

@@ -9,7 +9,7 @@ from typing import Callable
 import numpy as np
 
 from .mpc import MpcController, MpcParams
-from .vehicle import ActuatorParams, VehicleParams, rk4_step
+from .vehicle import ActuatorParams, VehicleParams, rk4_scalar, rk4_step
 
 
 @dataclass(frozen=True)
@@ -49,15 +49,19 @@ def advance(ctl: MpcController, path, state, s: float, v: float,
     """One sampling period of the closed loop: the MPC's steering for (state, s, v), the plant
     (RK4, with the actuator if given) over T, and the new progress and lateral offset
     (`progress`: Path.project hinted with s). s is the progress along `path` of the point that
-    follows it (the controller's own progress along its reference is got from it). phi_actual, the wheels' angle, goes to the controller too (its
-    actuator model uses it). Returns (phi, state, phi_actual, s, offset); phi_actual is None
-    without an actuator. `track()` and the SUMO ego's driver both step this."""
-    phi = ctl.step((float(state[0]), float(state[1]), float(state[2])), ctl.reference.from_path_s(s), v, phi_actual)
+    follows it (the controller's own progress along its reference is got from it). phi_actual,
+    the wheels' angle, goes to the controller too (its actuator model uses it). Returns (phi,
+    state, phi_actual, s, offset), the state a tuple of floats (x, y, theta); phi_actual is None
+    without an actuator. `track()` and the SUMO ego's driver both step this (on floats: numpy
+    costs more than the arithmetic of one vehicle)."""
+    x, y, theta = float(state[0]), float(state[1]), float(state[2])
+    phi = ctl.step((x, y, theta), ctl.reference.from_path_s(s), v, phi_actual)
     T = ctl.mpc.sampling_period_s
     if actuator is None:
-        state = rk4_step(ctl.model, state, phi, v, T)
+        state = rk4_scalar(ctl.model, x, y, theta, float(phi), float(v), T)
     else:
-        state, phi_actual = rk4_step(ctl.model, state, phi, v, T, actuator, phi_actual)
+        z, phi_actual = rk4_step(ctl.model, np.array((x, y, theta)), phi, v, T, actuator, phi_actual)
+        state = (float(z[0]), float(z[1]), float(z[2]))
     s, e = progress(ctl.reference, path, state, s)
     return phi, state, phi_actual, s, e
 
@@ -66,10 +70,9 @@ def progress(ref, path, state, s_hint: float) -> tuple[float, float]:
     """(s, offset): the arc length along `path` and the signed lateral offset from it (left
     positive) of the point of a vehicle in `state` (x, y, theta of its guiding point) that follows
     the path (the guiding point itself, or the rear axle of a Reference.following_rear_axle), by
-    Path.project hinted with s_hint."""
-    if not ref.axle_offset_m:
-        return path.project(state[:2], s_hint=s_hint)
-    return path.project(ref.path_point(float(state[0]), float(state[1]), float(state[2])), s_hint=float(s_hint))
+    Path.project_point hinted with s_hint."""
+    x, y = ref.path_point(float(state[0]), float(state[1]), float(state[2]))
+    return path.project_point(x, y, float(s_hint))
 
 
 def track(path, speed: float | Callable[[float, float], float] = 3.0, model: str = "paper",

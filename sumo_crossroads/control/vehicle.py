@@ -221,6 +221,19 @@ def actuator_jacobians(A, B, T, tau):
     return At, Bt
 
 
+def rk4_scalar(model, x: float, y: float, th: float, phi: float, v: float, T: float) -> tuple[float, float, float]:
+    """`rk4_step` without an actuator on floats: (x, y, theta) after one period T with phi held
+    (f depends on theta only: 4 evaluations of the model's f_scalar)."""
+    f = model.f_scalar
+    dx1, dy1, dt1 = f(th, phi, v)
+    dx2, dy2, dt2 = f(th + 0.5 * T * dt1, phi, v)
+    dx3, dy3, dt3 = f(th + 0.5 * T * dt2, phi, v)
+    dx4, dy4, dt4 = f(th + T * dt3, phi, v)
+    c = T / 6.0
+    return (x + c * (dx1 + 2.0 * dx2 + 2.0 * dx3 + dx4), y + c * (dy1 + 2.0 * dy2 + 2.0 * dy3 + dy4),
+            th + c * (dt1 + 2.0 * dt2 + 2.0 * dt3 + dt4))
+
+
 def rk4_step(model, state, phi, v, T, actuator: ActuatorParams | None = None, phi_actual=None):
     """The plant: RK4 of the continuous model over one period with the command phi held.
 
@@ -228,16 +241,8 @@ def rk4_step(model, state, phi, v, T, actuator: ActuatorParams | None = None, ph
     steering angle is a fourth state following phi with a first-order lag and a rate limit, and
     ((x, y, theta), phi_actual_new) is returned.
     """
-    if actuator is None:  # f depends on theta only: RK4 on floats, 4 evaluations
-        x, y, th = float(state[0]), float(state[1]), float(state[2])
-        phi, v, f = float(phi), float(v), model.f_scalar
-        dx1, dy1, dt1 = f(th, phi, v)
-        dx2, dy2, dt2 = f(th + 0.5 * T * dt1, phi, v)
-        dx3, dy3, dt3 = f(th + 0.5 * T * dt2, phi, v)
-        dx4, dy4, dt4 = f(th + T * dt3, phi, v)
-        c = T / 6.0
-        return np.array((x + c * (dx1 + 2.0 * dx2 + 2.0 * dx3 + dx4), y + c * (dy1 + 2.0 * dy2 + 2.0 * dy3 + dy4),
-                         th + c * (dt1 + 2.0 * dt2 + 2.0 * dt3 + dt4)))
+    if actuator is None:
+        return np.array(rk4_scalar(model, float(state[0]), float(state[1]), float(state[2]), float(phi), float(v), T))
     tau, rate = actuator.time_constant_s, actuator.rate_limit_rad_s
 
     def g(z):

@@ -134,6 +134,12 @@ class GearedPath:
         """The gear of each sample of `sample(ds)` (a cusp sample has the gear of the piece it ends)."""
         return self.gear_at(self.sample(ds)[0])
 
+    def project_point(self, px: float, py: float, s_hint: float) -> tuple[float, float]:
+        """Path.project_point on the piece that contains s_hint; s along the whole path."""
+        i = int(self._split(np.asarray(float(s_hint))))
+        s, d = self.pieces[i][0].project_point(px, py, float(s_hint) - self._offsets[i])
+        return s + float(self._offsets[i]), d
+
     def project(self, points, s_hint=None):
         """Path.project on the piece that contains s_hint (on the nearest piece without a hint);
         s along the whole path."""

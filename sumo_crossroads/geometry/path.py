@@ -446,6 +446,11 @@ class Path:
         pick = np.argmin((x - px[:, None]) ** 2 + (y - py[:, None]) ** 2, axis=1)[:, None]
         return np.take_along_axis(s, pick, axis=1)[:, 0], np.take_along_axis(off, pick, axis=1)[:, 0]
 
+    def project_point(self, px: float, py: float, s_hint: float) -> tuple[float, float]:
+        """`project` of one point (px, py) hinted with s_hint, on floats: (s, lateral offset).
+        The per-period call of the closed loop (no array handling)."""
+        return self._project1(px, py, s_hint)
+
     def _project1(self, px: float, py: float, s_hint: float) -> tuple[float, float]:
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(s_hint)):
             raise GeometryError(f"point and s_hint must be finite, got ({px}, {py}), {s_hint}")
@@ -453,9 +458,11 @@ class Path:
         ls, lx, ly, lth, lk = self._dense_lists
         m = len(lx)
         centre = min(max(int(round(s_hint / h)), 0), m - 1)
+        first = max(centre - _WINDOW, 0)
         best, i = math.inf, centre
-        for n in range(max(centre - _WINDOW, 0), min(centre + _WINDOW + 1, m)):
-            d2 = (lx[n] - px) ** 2 + (ly[n] - py) ** 2
+        for n, (qx, qy) in enumerate(zip(lx[first:centre + _WINDOW + 1], ly[first:centre + _WINDOW + 1]), first):
+            dx, dy = qx - px, qy - py
+            d2 = dx * dx + dy * dy
             if d2 < best:
                 best, i = d2, n
         s, x, y, th, k = ls[i], lx[i], ly[i], lth[i], lk[i]

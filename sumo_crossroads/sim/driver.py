@@ -179,11 +179,9 @@ class MpcDriver:
                 phi = self.phi_actual
             return EgoState(state.x, state.y, state.theta, self._offsets[k + 1], phi)
         signed = gear * self._speed(v, s_local)
-        phi, xyz, self.phi_actual, s, _offset = advance(
-            self.controller, piece, np.array((state.x, state.y, state.theta)), s_local, signed,
-            self.actuator, self.phi_actual)
+        phi, (x, y, theta), self.phi_actual, s, _offset = advance(
+            self.controller, piece, (state.x, state.y, state.theta), s_local, signed, self.actuator, self.phi_actual)
         if not last:
             s = min(s, self._lengths[k])
         self.speed_mps = signed
-        return EgoState(float(xyz[0]), float(xyz[1]), float(xyz[2]), float(s) + self._offsets[k],
-                        float(phi if self.phi_actual is None else self.phi_actual))
+        return EgoState(x, y, theta, s + self._offsets[k], float(phi if self.phi_actual is None else self.phi_actual))

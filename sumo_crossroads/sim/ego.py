@@ -3,6 +3,7 @@ SUMO's knowledge, asks its driver for the next state and places the ego with mov
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -28,13 +29,16 @@ DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far b
 TURNAROUND_REVEAL_M = 20.0  # SUMO is given the road after a turnaround this far before the front leaves the road before [m]
 ROUTE_BEHIND_M = 20.0  # SUMO's route holds at least this much of the road passed (the body's lanes, a reverse) [m]
 ROUTE_RETRY_M = 1.0  # a route SUMO refused is set again after this much progress (or on the next edge) [m]
+ROUTE_CHECK_M = 5.0  # SUMO's route index of the ego is asked only this near a change of edge along its lane track [m]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class EgoState:
     """Guiding point x, y [m] (the driver model's reference point: midway between the axles for
     the paper's model, the middle of the rear axle otherwise), yaw theta [rad], progress s along
-    the path [m], steering phi [rad]."""
+    the path [m], steering phi [rad]. A plain value: drivers return a new one each period rather
+    than change one (not frozen: one is built per ego and period, and a frozen dataclass takes
+    five times as long to build)."""
 
     x: float
     y: float
@@ -260,6 +264,10 @@ class EgoVehicle:
         self._window_from = 0  # the route index the window was last computed from
         self._sumo_from = 0  # the route index of the first edge of the route SUMO holds
         self._routes_set = 0
+        track = self.lane_track  # the progress at which the front bumper changes edge (no track: ask every step)
+        self._edge_changes = None if track is None else [
+            float(track.s_start[k]) for k in range(1, len(track.edge_ids)) if track.edge_ids[k] != track.edge_ids[k - 1]]
+        self._route_quiet_until_s = -math.inf  # SUMO's edge of the ego cannot change before this progress
         sim.route.add(route_id, list(self.route_edges[:self._window_end]))
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
         # SUMO refuses for good a departure too fast to stop before the end of the lane (an
@@ -320,6 +328,18 @@ class EgoVehicle:
             behind += self._edge_lengths[start]
         return start
 
+    def _route_quiet_s(self, s: float) -> float:
+        """The progress up to which, from s on, the front bumper stays more than ROUTE_CHECK_M
+        from any change of edge along the lane track (s itself when it is that near one; -inf
+        without a track: SUMO is asked every step)."""
+        changes = self._edge_changes
+        if changes is None:
+            return -math.inf
+        k = bisect.bisect_right(changes, s - ROUTE_CHECK_M)
+        if k == len(changes):
+            return math.inf
+        return max(changes[k] - ROUTE_CHECK_M, s)
+
     def _update_route(self) -> None:
         """On a change of edge, the route SUMO holds: from ROUTE_BEHIND_M behind the ego's edge
         (`_behind_from`) to the end of the window (`_route_window`; more of it once the ego has
@@ -327,7 +347,14 @@ class EgoVehicle:
         SUMO keeps the edges passed on setRoute and its map matching scans them backwards, where
         a passed lane as near as the ego's own wins (anywhere on its surface, on a tie the lower
         numerical id): crossing a junction the second time it put the ego onto the first pass's
-        internal lane there (a 302 m jump on game/grid6). A route set by id drops them."""
+        internal lane there (a 302 m jump on game/grid6). A route set by id drops them.
+
+        SUMO's route index is asked only within ROUTE_CHECK_M of a change of edge along the lane
+        track (`_route_quiet_s`): elsewhere SUMO's edge of the ego is the one it had."""
+        s = self.state.s
+        if s < self._route_quiet_until_s and s < self._window_until_s:
+            return
+        self._route_quiet_until_s = self._route_quiet_s(s)
         j = self.sim.vehicle.getRouteIndex(self.veh_id)
         i = self._sumo_from + j
         if i == self._window_from and self.state.s < self._window_until_s:
