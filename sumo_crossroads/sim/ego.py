@@ -13,6 +13,7 @@ from traci import constants as tc
 
 from ..errors import SimulationError
 from ..control.vehicle import VehicleParams
+from ..geometry.polyline import project_to_polyline
 from .placement import front_bumper_scalar
 from .reversing import ReverseWatch
 from .safety import LongitudinalSafety, SpeedParams
@@ -28,6 +29,8 @@ DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far b
 TURNAROUND_REVEAL_M = 20.0  # SUMO is given the road after a turnaround this far before the front leaves the road before [m]
 ROUTE_BEHIND_M = 20.0  # SUMO's route holds at least this much of the road passed (the body's lanes, a reverse) [m]
 ROUTE_RETRY_M = 1.0  # a route SUMO refused is set again after this much progress (or on the next edge) [m]
+TURNAROUND_AFTER_M = 10.0  # a turnaround's lane positions are watched this far past the front's last entry to the road after it [m]
+LEAP_SLACK_M = 1.0  # SUMO's lane position of the front this much further along the route than the front moved is a leap [m]
 
 
 @dataclass(frozen=True, slots=True)
@@ -256,6 +259,8 @@ class EgoVehicle:
         self._junctions = tuple(sim.edge.getToJunction(e) for e in self.route_edges)
         self._edge_lengths = tuple(sim.lane.getLength(f"{e}_0") for e in self.route_edges)
         self._reveal_s = self._turnaround_reveal_s(tuple(sim.edge.getFromJunction(e) for e in self.route_edges))
+        self._leap_watch = self._turnaround_lanes(sim.vehicletype.getVehicleClass(type_id))
+        self._front_xy: tuple[float, float] | None = None
         self._window_end, self._window_until_s = self._route_window(0, self.state.s)
         self._window_from = 0  # the route index the window was last computed from
         self._sumo_from = 0  # the route index of the first edge of the route SUMO holds
@@ -292,6 +297,76 @@ class EgoVehicle:
             if from_junctions[m + 1] == self._junctions[m] and self._junctions[m + 1] == from_junctions[m]:
                 out[m] = float(track.s_start[k + 1]) - TURNAROUND_REVEAL_M
         return out
+
+    def _turnaround_lanes(self, vclass: str) -> list[tuple[float, float, dict]]:
+        """(s0, s1, lanes) for each turnaround of `_turnaround_reveal_s`: from progress s0 (where
+        SUMO is given the reverse edge) to s1 (TURNAROUND_AFTER_M past the front's last entry to
+        the reverse edge there, by the lane track) SUMO's lanes of the turnaround, {lane id:
+        (offset [m] of its start along the route from the incoming edge's start, length [m],
+        shape, half width [m], internal)}: the incoming edge's lanes, the internal lanes of its
+        connections to the reverse edge and the reverse edge's lanes that allow `vclass` (SUMO's
+        map matching skips the others: a sidewalk) (see `_relocate_leap`)."""
+        track, edges, sim, out = self.lane_track, self.route_edges, self.sim, []
+        for m, s0 in sorted(self._reveal_s.items()):
+            edge_in, edge_out = edges[m], edges[m + 1]
+            length_in = sim.lane.getLength(f"{edge_in}_0")
+            vias = {link[4] for i in range(sim.edge.getLaneNumber(edge_in)) for link in sim.lane.getLinks(f"{edge_in}_{i}")
+                    if link[4] and link[0].rsplit("_", 1)[0] == edge_out}
+            length_via = max((sim.lane.getLength(v) for v in vias), default=0.0)
+            offsets = {v: length_in for v in vias}
+            for edge, offset in ((edge_in, 0.0), (edge_out, length_in + length_via)):
+                offsets.update((f"{edge}_{i}", offset) for i in range(sim.edge.getLaneNumber(edge)))
+            lanes = {}
+            for lane, offset in offsets.items():
+                shape = np.asarray(sim.lane.getShape(lane), float)[:, :2]
+                if len(shape) >= 2 and vclass in sim.lane.getAllowed(lane):
+                    lanes[lane] = (offset, sim.lane.getLength(lane), shape, 0.5 * sim.lane.getWidth(lane),
+                                   lane.startswith(":"))
+            k = next((k for k, e in enumerate(track.edge_ids) if e == edge_out and track.s_start[k] >= s0), None)
+            if k is None:
+                continue
+            j = k  # the front's last entry to edge_out among the runs on the turnaround's lanes
+            while j + 1 < len(track.lane_ids) and track.lane_ids[j + 1] in lanes:
+                j += 1
+                if track.edge_ids[j] == edge_out and track.edge_ids[j - 1] != edge_out:
+                    k = j
+            out.append((s0, float(track.s_start[k]) + TURNAROUND_AFTER_M, lanes))
+        return out
+
+    def _relocate_leap(self, xf: float, yf: float, s: float) -> None:
+        """Around a turnaround, place the ego at once (moveTo) where SUMO's map matching will put
+        the front bumper (xf, yf) when that is further along the route than the front moved.
+        SUMO's turnaround lane is a U round the lanes' ends, and its lane position of a point is
+        that of the nearest point of the lane's shape (the nearest lane of the route, within half
+        a lane width counting as 0, the lower numerical id, internal lanes first, on a tie): where
+        a multi-point turn's front crosses between the U's arms, or from the incoming lane to the
+        outgoing one, that position leaps by up to the length of the U while the front moves a
+        few centimetres, and moveToXY took the leap for a move (3.3 m in a 0.05 s step, an
+        "implied speed" warning, on game/DRT's dead end). Placed there first, the ego's moveToXY
+        is the few centimetres the front moved. The ego is placed as ever otherwise (a leap
+        backwards SUMO takes for a relocation anyway)."""
+        watch = next((w for s0, s1, w in self._leap_watch if s0 <= s <= s1), None)
+        if watch is None or self._front_xy is None:
+            return
+        vehicle = self.sim.vehicle
+        lane = vehicle.getLaneID(self.veh_id)
+        if lane not in watch:
+            return
+        now = watch[lane][0] + float(vehicle.getLanePosition(self.veh_id))
+        best = None
+        for cand, (offset, length, shape, half_width, internal) in watch.items():
+            dist, along = project_to_polyline(np.array([[xf, yf]]), shape)
+            total = float(np.hypot(*np.diff(shape, axis=0).T).sum())
+            key = (max(float(dist[0]) - half_width, 0.0), not internal, cand)
+            if best is None or key < best[0]:
+                best = (key, cand, float(along[0]) * (length / total if total > 0 else 0.0), offset)
+        _key, cand, pos, offset = best
+        moved = math.hypot(xf - self._front_xy[0], yf - self._front_xy[1])
+        if offset + pos - now > moved + LEAP_SLACK_M:
+            try:
+                vehicle.moveTo(self.veh_id, cand, pos)
+            except self._errors:  # not on the route SUMO holds: moveToXY as ever
+                pass
 
     def _route_window(self, i: int, s: float) -> tuple[int, float]:
         """The end (exclusive index) of the route SUMO holds while the ego is on route edge i at
@@ -353,7 +428,10 @@ class EgoVehicle:
         vehicle = self.sim.vehicle
         if self.departed:  # before the move: SUMO maps it along the route it holds then
             self._update_route()
+            if self._leap_watch:
+                self._relocate_leap(xf, yf, state.s)
         vehicle.moveToXY(self.veh_id, "", -1, xf, yf, angle, KEEP_ROUTE)
+        self._front_xy = (xf, yf)
         # the driver's own speed where it has one: signed on reverse pieces, 0 at a cusp (SUMO is
         # told its magnitude: it has no reverse gear)
         v = getattr(self.driver, "speed_mps", self.v) if self.departed and state.s > 0.0 else self.v
