@@ -531,6 +531,37 @@ def test_a_dead_end_turnaround_has_no_jump_and_its_follower_keeps_clear(sims, tm
     assert collisions(tmp_path) == []
 
 
+@pytest.mark.parametrize("sidewalk_m", [2.0, 3.0])
+def test_a_dead_end_turnaround_with_sidewalks_has_no_jump(sims, tmp_path, sidewalk_m):
+    """A dead end whose roads have sidewalks (game/DRT's): the car lanes are lane 1, and no
+    three-point turn as deep as SUMO's turnaround lane fits within the lanes, so the turn crosses
+    that U (and, with wider sidewalks, the road's centre line) before its arc: SUMO's lane
+    position of the front bumper leaps from one arm of the U to the other (3.3 m in a 0.05 s
+    step), or from the incoming lane to the outgoing one (6.6 m), while it moves centimetres. The
+    ego is placed there at once: no "implied speed" warning."""
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    nodes = ('<nodes><node id="S" x="-60" y="0"/><node id="J0" x="0" y="0" type="priority"/>'
+             '<node id="J1" x="60" y="0" type="dead_end"/></nodes>')
+    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="8.33" sidewalkWidth="{sidewalk_m}"/>'
+                    for e, a, b in (("side", "S", "J0"), ("in", "J0", "J1"), ("out", "J1", "J0")))
+    network = plain_network(tmp_path, "sidewalks", nodes, f"<edges>{edges}</edges>")
+    p = plan(network, "in", "out")
+    assert p.path.gears == (1, -1, 1) and network.edge("in").getLanes()[0].getPermissions() == {"pedestrian"}
+    driver = MpcDriver(p.path)
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.path_front_offset_m))
+    steps = 0
+    while ego.step() and steps < 3000:
+        sim.simulationStep()
+        steps += 1
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.arrived
+    log = (tmp_path / "sumo.log").read_text()
+    assert "'ego' moved by TraCI" not in log, [ln for ln in log.splitlines() if "implied speed" in ln]
+
+
 def _through_street(tmp_path, lanes: int = 1):
     """A two-way street J0 - J1 and a one-way road on from J0 to S: from `out` (J1 -> J0) the way
     on is `away` (J0 -> S) or SUMO's turnaround at J0 onto `in`."""
