@@ -7,6 +7,7 @@ import math
 import random
 
 import numpy as np
+import pytest
 from hypothesis import given, strategies as st
 
 from sumo_crossroads.network import load_network
@@ -126,3 +127,26 @@ def test_distances_beyond_near_are_not_computed():
     assert np.all(np.isinf(dist) | (dist == full))
     far = full > 100.0  # the other road's lanes, well beyond NEAR_M of their bounding boxes
     assert far.any() and np.all(np.isinf(dist[far]))
+
+
+def test_lane_pos_stays_on_the_lane_of_its_run():
+    """Between a run's last sample and the next run's first (on another lane, its positions from
+    that lane's start) the front's lane position goes on along its own run's lane: on Fig. 1's
+    r11 -> r15 (lane changes and junctions), at every run boundary, the position just before it
+    continues the run's last step and the one at it is the next run's first sample's."""
+    network = load_network()
+    p = plan(network, "r11", "r15")
+    track = plan_lane_track(p, network, 2.0)
+    ss, pos = track.sample_s, track.sample_lane_pos
+    assert len(track.s_start) > 4
+    for start in track.s_start[1:]:
+        j = int(np.searchsorted(ss, start))  # the next run's first sample
+        assert ss[j] == start
+        rate = (pos[j - 1] - pos[j - 2]) / (ss[j - 1] - ss[j - 2])
+        s = 0.5 * (ss[j - 1] + ss[j])
+        assert track.lane_pos(s) == pytest.approx(pos[j - 1] + rate * (s - ss[j - 1]), abs=1e-9)
+        assert track.lane_pos(start) == pytest.approx(pos[j], abs=1e-9)
+    for k in range(0, len(ss) - 1, 7):  # inside a run: linear between its samples
+        if track.index_at(ss[k]) == track.index_at(ss[k + 1]):
+            s = ss[k] + 0.25 * (ss[k + 1] - ss[k])
+            assert track.lane_pos(s) == pytest.approx(pos[k] + 0.25 * (pos[k + 1] - pos[k]), abs=1e-9)

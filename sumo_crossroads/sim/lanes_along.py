@@ -33,9 +33,21 @@ class LaneTrack:
     sample_lane_pos: np.ndarray  # [m] on the lane of its run
 
     def lane_pos(self, s: float) -> float:
-        """The front bumper's position [m] on its lane at progress s (linear between samples of
-        the same run)."""
-        return float(np.interp(s, self.sample_s, self.sample_lane_pos))
+        """The front bumper's position [m] on its lane at progress s: linear between the samples
+        of its run (the run that holds s), extrapolated from its last two beyond its last sample
+        (before the next run's first: that one is on another lane)."""
+        ss, pos = self.sample_s, self.sample_lane_pos
+        j = min(max(int(np.searchsorted(ss, s, side="right")) - 1, 0), len(ss) - 1)  # ss[j] <= s
+        i = self.index_at(s)
+        end = self.s_start[i + 1] if i + 1 < len(self.s_start) else math.inf
+        if j + 1 < len(ss) and ss[j + 1] < end:
+            k = j  # s between two samples of its run
+        elif j > 0 and ss[j - 1] >= self.s_start[i]:
+            k = j - 1  # beyond its run's last sample
+        else:
+            return float(pos[j])  # a run of one sample
+        rate = (pos[k + 1] - pos[k]) / (ss[k + 1] - ss[k])
+        return float(pos[k] + rate * (s - ss[k]))
 
     def index_at(self, s: float, hint: int = 0) -> int:
         """Index of the run that holds progress s; `hint` (the last index) makes it O(1) for a
