@@ -19,7 +19,7 @@ from sumo_crossroads.planning import plan
 from sumo_crossroads.control import VehicleParams
 from sumo_crossroads.sim.ego import EgoVehicle, PathFollower
 from sumo_crossroads.sim.lanes_along import plan_lane_track
-from sumo_crossroads.sim.safety import SpeedParams
+from sumo_crossroads.sim.safety import _LANE_CHANGE_STOP_INTO_M, SpeedParams
 from sumo_crossroads.sim.sumo import COLLISION_FILE, close_sumo, start_sumo, sumo_command
 from sumo_crossroads.sim.traffic import background_traffic, read_background
 
@@ -189,7 +189,8 @@ def test_a_lane_change_on_the_next_road_waits_for_its_target_lane(sims, tmp_path
     for _ in range(1200):
         sim.simulationStep()
         ego.step()
-    assert ego.state.s < lane_change[0] and ego.v == 0.0  # it waits before the change: the lane is taken
+    # it waits at the change's start (at most _LANE_CHANGE_STOP_INTO_M into it): the lane is taken
+    assert ego.state.s < lane_change[0] + _LANE_CHANGE_STOP_INTO_M and ego.v == 0.0
     assert ego.safety.reason == "gap" and ego.safety.foe == "stopped"
     assert ego.stop_foes["gap"] == {"stopped"}
 
@@ -245,12 +246,50 @@ def test_a_lane_change_needs_room_to_reach_its_middle_behind_the_target_lanes_le
         sim.simulationStep()
         ego.step()
     if waits:
-        assert ego.state.s < change[0] and ego.v == 0.0
+        assert ego.state.s < change[0] + _LANE_CHANGE_STOP_INTO_M and ego.v == 0.0
         assert ego.safety.reason == "gap" and ego.safety.foe == "ahead"
     else:  # it starts: the lane change is under way (the test's path itself stays on its lane)
         assert ego.state.s > change[0] + 5.0 and ego.stop_foes.get("gap", set()) <= {"ahead"}
     close_sumo(sim)
     assert collisions(tmp_path) == []
+
+
+def test_a_lane_change_blocked_just_before_its_start_needs_no_emergency_braking(sims, tmp_path):
+    """A car that turns up on the target lane beside the change's start when the ego, at 3 m/s,
+    is 0.5 m before it: stopping there took an emergency stop (SUMO's "emergency braking"
+    warning). The ego may
+    stop up to _LANE_CHANGE_STOP_INTO_M into the change, where its path is still on its lane:
+    it brakes within its decel, waits there, and changes once the car has gone."""
+    net = build_crossroads(tmp_path, lanes=2)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    s_junction = sim.lane.getLength("WC_0") - 5.0
+    change = (30.0, 46.0, +1)
+    ego = _two_lane_ego(sim, net, change, _track(sim, s_junction, s_junction + 12.0, "CE_1"))
+    ego.safety.lane_track = None  # the change is on WC: the target is the neighbour WC_1
+    sim.route.add("r", ["WC", "CE"])
+    speeds, added = [], False
+    for _ in range(600):
+        sim.simulationStep()
+        ego.step()
+        speeds.append(ego.v)
+        if not added and ego.state.s >= change[0] - 0.5:
+            assert ego.v == pytest.approx(3.0)
+            _add_standing(sim, "late", "r", departLane="1",
+                          departPos=repr(sim.vehicle.getLanePosition("ego") + change[0] - ego.state.s))
+            added = True
+    decel = max(a - b for a, b in zip(speeds, speeds[1:])) / sim.simulation.getDeltaT()
+    assert decel <= SpeedParams().decel_mps2 + 1e-6
+    assert added and ego.safety.reason == "gap" and ego.safety.foe == "late" and ego.v == 0.0
+    assert ego.state.s < change[0] + _LANE_CHANGE_STOP_INTO_M
+    sim.vehicle.setSpeed("late", 13.0)  # it leaves: the change goes on
+    for _ in range(400):
+        sim.simulationStep()
+        ego.step()
+    assert ego.state.s > change[1]
+    close_sumo(sim)
+    sims.remove(sim)
+    assert collisions(tmp_path) == []
+    assert "Vehicle 'ego' performs emergency braking" not in (tmp_path / "sumo.log").read_text()
 
 
 def _lanes_driven(sims, sim, ego, max_steps: int = 4000) -> list[str]:

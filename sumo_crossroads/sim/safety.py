@@ -10,8 +10,17 @@ from dataclasses import dataclass
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
 _LANE_CHANGE_OFFSET_M = 0.3  # lateral offset from the lane centre that means a lane change
-_LANE_CHANGE_COMMIT_M = 0.3  # past its start by this much a lane change is under way: no more waiting
+# waiting for its gap the ego stops up to this far past a lane change's start, where its path is
+# still within a few centimetres of its lane's centre (the body within about 0.1 m): a blocker that
+# turns up just before the start then takes normal braking, not an emergency stop (SUMO's
+# "emergency braking" warnings, about four a run on Fig. 1 among 150-300 vehicles)
+_LANE_CHANGE_STOP_INTO_M = 1.5
+_LANE_CHANGE_COMMIT_M = _LANE_CHANGE_STOP_INTO_M + 0.3  # past its start by this much a lane change is under way: no more waiting
 _LANE_CHANGE_GAP_M = 3.0  # room kept free on a target lane the ego has not reached yet
+# below this speed the ego brakes for a lane change's gap at its decel, not at once: where the gap
+# came and went (a creeping queue's follower's secure gap grows with its speed) after the ego had
+# set off from its stop, it overshoots by a few centimetres instead of an emergency stop
+_LANE_CHANGE_CREEP_MPS = 1.0
 _LANE_CHANGE_MARGIN_M = 1.0  # beyond SUMO's secure gaps to the target lane's follower and leader
 _V_STOP = 1e-6  # m/s: slower than this is standing
 _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
@@ -108,7 +117,7 @@ class LongitudinalSafety:
         """The speed for the next step from speed v, never above the speed profile (`profile`,
         when set) over the stretch the step covers; `s` is the ego's progress along its path and
         `lane_changes` the path's lane changes as (s_start, s_end, side), side +1 left, -1 right:
-        the ego waits before one until the target lane has a gap."""
+        the ego waits at the start of one (at most _LANE_CHANGE_STOP_INTO_M into it) until the target lane has a gap."""
         p = self.params
         vehicle = self.sim.vehicle
         ego = self.veh_id
@@ -164,7 +173,10 @@ class LongitudinalSafety:
         for s_start, s_end, side in lane_changes:
             # (each check below only when its speed would lower v_next: its blocker is then looked for)
             if s - _LANE_CHANGE_COMMIT_M < s_start <= s + p.lookahead_m:
-                v_stop = vehicle.getStopSpeed(ego, v, max(s_start - s, 0.0)) if s_start - s < reach else math.inf
+                to_stop = s_start + _LANE_CHANGE_STOP_INTO_M - s
+                v_stop = vehicle.getStopSpeed(ego, v, max(to_stop, 0.0)) if to_stop < reach else math.inf
+                if v <= _LANE_CHANGE_CREEP_MPS:
+                    v_stop = max(v_stop, v - p.decel_mps2 * dt)
                 if v_stop < v_next:
                     blocker = self._gap_blocker(v, s_start, s_end, side)
                     if blocker is not None:
