@@ -19,7 +19,7 @@ from sumo_crossroads.planning import plan
 from sumo_crossroads.control import VehicleParams
 from sumo_crossroads.sim.ego import EgoVehicle, PathFollower
 from sumo_crossroads.sim.lanes_along import plan_lane_track
-from sumo_crossroads.sim.safety import _LANE_CHANGE_STOP_INTO_M, SpeedParams
+from sumo_crossroads.sim.safety import _LANE_CHANGE_COMMIT_M, _LANE_CHANGE_STOP_INTO_M, SpeedParams
 from sumo_crossroads.sim.sumo import COLLISION_FILE, close_sumo, start_sumo, sumo_command
 from sumo_crossroads.sim.traffic import background_traffic, read_background
 
@@ -176,6 +176,17 @@ def _track(sim, s_junction, s_next, target):
                      np.array([0.0, s_next, s_next + 100.0]), np.array([0.0, 0.0, 100.0]))
 
 
+def _ego_before_a_lane_change(sims, tmp_path, change):
+    """SUMO on a two-lane crossroads, and the ego on WC_0 with a lane change `change` (s_start,
+    s_end, side) on WC itself: its target lane is the neighbour WC_1."""
+    net = build_crossroads(tmp_path, lanes=2)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    s_junction = sim.lane.getLength("WC_0") - 5.0
+    ego = _two_lane_ego(sim, net, change, _track(sim, s_junction, s_junction + 12.0, "CE_1"))
+    ego.safety.lane_track = None  # the target is the neighbour on WC, not the track's lane
+    return sim, ego
+
+
 def test_a_lane_change_on_the_next_road_waits_for_its_target_lane(sims, tmp_path):
     net = build_crossroads(tmp_path, lanes=2)
     sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
@@ -196,14 +207,10 @@ def test_a_lane_change_on_the_next_road_waits_for_its_target_lane(sims, tmp_path
 
 
 def test_a_lane_change_under_way_holds_while_a_vehicle_is_beside(sims, tmp_path):
-    net = build_crossroads(tmp_path, lanes=2)
-    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
-    s_junction = sim.lane.getLength("WC_0") - 5.0
-    ego = _two_lane_ego(sim, net, (20.0, 35.0, +1), _track(sim, s_junction, s_junction + 12.0, "CE_1"))
-    ego.safety.lane_track = None  # the change is on WC: the target is the neighbour WC_1
+    sim, ego = _ego_before_a_lane_change(sims, tmp_path, (20.0, 35.0, +1))
     sim.simulationStep()
     ego.step()
-    while ego.state.s < 21.0:  # the change is under way
+    while ego.state.s < 20.0 + _LANE_CHANGE_COMMIT_M + 0.2:  # the change is under way (past waiting for its gap)
         sim.simulationStep()
         ego.step()
     sim.route.add("r", ["WC", "CE"])
@@ -229,12 +236,8 @@ def test_a_lane_change_needs_room_to_reach_its_middle_behind_the_target_lanes_le
     change's start is more than SUMO's secure gap (about 7 m at 3 m/s) but less than half the
     16 m change plus the minGap. The ego would stop part way, before SUMO puts it onto the target
     lane, where that lane's follower does not see it yet: it waits. 14 m ahead: it starts."""
-    net = build_crossroads(tmp_path, lanes=2)
-    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
-    s_junction = sim.lane.getLength("WC_0") - 5.0
     change = (30.0, 46.0, +1)
-    ego = _two_lane_ego(sim, net, change, _track(sim, s_junction, s_junction + 12.0, "CE_1"))
-    ego.safety.lane_track = None  # the change is on WC: the target is the neighbour WC_1
+    sim, ego = _ego_before_a_lane_change(sims, tmp_path, change)
     sim.simulationStep()
     ego.step()
     sim.simulationStep()
@@ -257,15 +260,11 @@ def test_a_lane_change_needs_room_to_reach_its_middle_behind_the_target_lanes_le
 def test_a_lane_change_blocked_just_before_its_start_needs_no_emergency_braking(sims, tmp_path):
     """A car that turns up on the target lane beside the change's start when the ego, at 3 m/s,
     is 0.5 m before it: stopping there took an emergency stop (SUMO's "emergency braking"
-    warning). The ego may
-    stop up to _LANE_CHANGE_STOP_INTO_M into the change, where its path is still on its lane:
-    it brakes within its decel, waits there, and changes once the car has gone."""
-    net = build_crossroads(tmp_path, lanes=2)
-    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
-    s_junction = sim.lane.getLength("WC_0") - 5.0
+    warning). The ego may stop up to _LANE_CHANGE_STOP_INTO_M into the change, where its path
+    is still on its lane: it brakes within its decel, waits there, and changes once the car has
+    gone."""
     change = (30.0, 46.0, +1)
-    ego = _two_lane_ego(sim, net, change, _track(sim, s_junction, s_junction + 12.0, "CE_1"))
-    ego.safety.lane_track = None  # the change is on WC: the target is the neighbour WC_1
+    sim, ego = _ego_before_a_lane_change(sims, tmp_path, change)
     sim.route.add("r", ["WC", "CE"])
     speeds, added = [], False
     for _ in range(600):
@@ -617,8 +616,6 @@ def test_a_dead_end_turnaround_with_sidewalks_has_no_jump(sims, tmp_path, sidewa
     position of the front bumper leaps from one arm of the U to the other (3.3 m in a 0.05 s
     step), or from the incoming lane to the outgoing one (6.6 m), while it moves centimetres. The
     ego is placed there at once: no "implied speed" warning."""
-    from sumo_crossroads.sim.driver import MpcDriver
-
     nodes = ('<nodes><node id="S" x="-60" y="0"/><node id="J0" x="0" y="0" type="priority"/>'
              '<node id="J1" x="60" y="0" type="dead_end"/></nodes>')
     edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="8.33" sidewalkWidth="{sidewalk_m}"/>'
@@ -626,6 +623,13 @@ def test_a_dead_end_turnaround_with_sidewalks_has_no_jump(sims, tmp_path, sidewa
     network = plain_network(tmp_path, "sidewalks", nodes, f"<edges>{edges}</edges>")
     p = plan(network, "in", "out")
     assert p.path.gears == (1, -1, 1) and network.edge("in").getLanes()[0].getPermissions() == {"pedestrian"}
+    _arrives_without_a_jump(sims, tmp_path, network, p)
+
+
+def _arrives_without_a_jump(sims, tmp_path, network, p):
+    """Drive plan p with the MPC alone in SUMO: the ego arrives, and SUMO logs no jump of it."""
+    from sumo_crossroads.sim.driver import MpcDriver
+
     driver = MpcDriver(p.path)
     sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
     ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.path_front_offset_m))
@@ -655,24 +659,11 @@ def test_a_turnaround_at_a_junction_with_another_way_on_has_no_jump(sims, tmp_pa
     the three-point turn reaches as deep as it does there too (kept before the lane's end, SUMO
     mapped the front bumper from one arm of the U to the other: 3.4 m in a step, an "implied
     speed" warning, on game/square's junctions)."""
-    from sumo_crossroads.sim.driver import MpcDriver
-
     network = _through_street(tmp_path)
     p = plan(network, "out", "in")
     assert p.route.roads == ("out", "in") and p.path.gears == (1, -1, 1)
     assert min(p.path.sample(0.1)[1]) < float(network.edge("out").getLane(0).getShape()[-1][0])  # into J0
-    driver = MpcDriver(p.path)
-    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
-    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.path_front_offset_m))
-    steps = 0
-    while ego.step() and steps < 3000:
-        sim.simulationStep()
-        steps += 1
-    close_sumo(sim)
-    sims.remove(sim)
-    assert ego.arrived
-    log = (tmp_path / "sumo.log").read_text()
-    assert "'ego' moved by TraCI" not in log, [ln for ln in log.splitlines() if "implied speed" in ln]
+    _arrives_without_a_jump(sims, tmp_path, network, p)
 
 
 @pytest.mark.parametrize("with_fleet", [False, True])
