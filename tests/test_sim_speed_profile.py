@@ -105,9 +105,23 @@ def test_cap_is_never_above_the_profile_over_the_stretch(fig1_plan, uniform):
         s = prof.s + 0.1 * np.sin(np.arange(prof.s.size)) * (np.arange(prof.s.size) % 3 == 1)
         prof = SpeedProfile(s, prof.v)
     rng = np.random.default_rng(3)
-    for a, r in zip(rng.uniform(-1.0, prof.s[-1] + 1.0, 500), rng.uniform(0.0, 4.0, 500)):
-        stretch = np.interp(np.linspace(a, a + r, 64), prof.s, prof.v)
-        assert prof.cap(a, r) <= stretch.min() + 1e-12
-        near = prof.v[(prof.s >= a - 0.6) & (prof.s <= a + r + 0.6)]  # and no lower than its samples nearby
-        if near.size:
-            assert prof.cap(a, r) >= near.min() - 1e-12
+    starts = np.r_[rng.uniform(-1.0, prof.s[-1] + 1.0, 500), prof.s[rng.integers(0, prof.s.size, 100)]]
+    for a, r in zip(starts, np.r_[rng.uniform(0.0, 4.0, 500), rng.uniform(0.0, 0.3, 100)]):
+        # the profile (linear between samples) over the stretch: its ends and the samples inside
+        inside = prof.s[(prof.s > a) & (prof.s < a + r)]
+        stretch = np.interp(np.r_[np.linspace(a, a + r, 64), inside], prof.s, prof.v)
+        assert prof.cap(a, r) == pytest.approx(stretch.min(), abs=1e-12)
+
+
+def test_following_the_cap_brakes_no_harder_than_the_profile(fig1_plan):
+    """Driving at the cap step by step (0.05 s), the speed falls no faster than the profile's
+    braking allows (its decel, 0.9 x 3 m/s^2, and a little for the step): taking the samples that
+    bracket each step's stretch whole, it fell by a 0.25 m step of the profile at once at low
+    speeds, up to 7.5 m/s^2."""
+    prof = speed_profile(fig1_plan[1].path, 3.0)
+    s, v, dt, worst = 0.0, prof.at(0.0), 0.05, 0.0
+    while s < prof.s[-1] - 1.0:
+        v_next = prof.cap(s, max(v, 0.5) * dt)
+        worst = max(worst, (v - v_next) / dt)
+        s, v = s + v_next * dt, v_next
+    assert 0.5 < worst <= 0.9 * 3.0 * 1.1

@@ -12,6 +12,7 @@ traffic."""
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -51,6 +52,7 @@ class SpeedProfile:
         d = np.diff(self.s)
         uniform = d.size > 0 and d[0] > 0 and np.allclose(d[:-1], d[0], rtol=1e-9, atol=1e-12) and d[-1] <= d[0] * (1 + 1e-9)
         object.__setattr__(self, "_speeds", [float(x) for x in self.v])
+        object.__setattr__(self, "_grid", [float(x) for x in self.s])
         object.__setattr__(self, "_ds", float(d[0]) if uniform else None)
         object.__setattr__(self, "_s0", float(self.s[0]) if self.s.size else 0.0)
 
@@ -59,18 +61,38 @@ class SpeedProfile:
         return float(np.interp(s, self.s, self.v))
 
     def cap(self, s: float, reach: float) -> float:
-        """The least target speed over [s, s + reach], taken over the samples from the one at or
-        before s to the one at or after s + reach (so never above the profile anywhere in
-        between): the speed the ego may keep while it covers the next `reach` metres."""
-        speeds, ds, s0 = self._speeds, self._ds, self._s0
+        """The least target speed over [s, s + reach]: the speed the ego may keep while it covers
+        the next `reach` metres (the profile linear between its samples, as `at`). The samples
+        bracketing the stretch were taken whole before: at low speeds, where the profile brakes
+        steeply, each new sample lowered the cap by as much as a 0.25 m step of the profile in
+        one simulation step (7.5 m/s^2 stair steps, SUMO's emergency braking warnings)."""
+        speeds = self._speeds
+        end = s + max(reach, 0.0)
+        lo, hi = self._after(s), self._after(end)  # the samples strictly inside (s, end]
+        least = min(self._at(s, lo), self._at(end, hi))
+        return min(least, min(speeds[lo:hi])) if hi > lo else least
+
+    def _after(self, s: float) -> int:
+        """The index of the first sample beyond s (len on or beyond the last)."""
+        grid, ds = self._grid, self._ds
         if ds is not None:
-            lo = int((s - s0) // ds)
-            hi = int((s + max(reach, 0.0) - s0) // ds) + 2
-        else:
-            lo = int(np.searchsorted(self.s, s, side="right")) - 1
-            hi = int(np.searchsorted(self.s, s + max(reach, 0.0), side="left")) + 1
-        lo = min(max(lo, 0), len(speeds) - 1)
-        return min(speeds[lo:max(hi, lo + 1)])
+            i = min(max(int((s - self._s0) // ds) + 1, 0), len(grid))
+            while i < len(grid) and grid[i] <= s:  # the last interval may be shorter; rounding
+                i += 1
+            while i > 0 and grid[i - 1] > s:
+                i -= 1
+            return i
+        return bisect.bisect_right(grid, s)
+
+    def _at(self, s: float, after: int) -> float:
+        """The profile at s on floats, `after` = _after(s)."""
+        grid, speeds = self._grid, self._speeds
+        if after == 0:
+            return speeds[0]
+        if after == len(grid):
+            return speeds[-1]
+        a, b = grid[after - 1], grid[after]
+        return speeds[after - 1] + (speeds[after] - speeds[after - 1]) * ((s - a) / (b - a))
 
     @property
     def driving_time_s(self) -> float:
