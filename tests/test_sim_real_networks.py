@@ -768,3 +768,50 @@ def test_a_two_lane_left_turn_keeps_the_ego_on_its_own_internal_lane(sims, tmp_p
     assert {lane for lane in lanes if lane.startswith(":")} == {inner}
     log = (tmp_path / "sumo.log").read_text()
     assert "'ego' moved by TraCI" not in log, [ln for ln in log.splitlines() if "implied speed" in ln]
+
+
+def test_a_left_turn_waits_at_its_internal_waiting_point_and_clears_when_the_light_turns(sims, tmp_path):
+    """A permissive left turn ('g') against a steady oncoming stream: the ego drives into the
+    junction up to the turn's internal waiting point while its light is green (as SUMO's drivers
+    do), lets the stream pass there without making it brake, and turns when the stream's light
+    turns red, in the same cycle. Waiting at the stop line it found no gap in the whole green and
+    stood a further red phase."""
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    net_file = build_crossroads(tmp_path, tls=True, arm_m=150.0)
+    network = load_network(net_file)
+    p = plan(network, "WC", "CN", depart_pos=100.0)
+    driver = MpcDriver(p.path)
+    sims.append(sim := start_sumo(sumo_command(net_file, tmp_path, fcd="none")))
+    tls = sim.trafficlight.getIDList()[0]
+    state = sim.trafficlight.getRedYellowGreenState(tls)
+    ego_link = next(i for i, group in enumerate(sim.trafficlight.getControlledLinks(tls))
+                    if group and group[0][0] == "WC_0" and group[0][1] == "CN_0")
+    assert state[ego_link] == "g"  # the first phase: a permissive left turn
+    green_s = sim.trafficlight.getNextSwitch(tls)
+    sim.route.add("oncoming", ["EC", "CW"])
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
+    waited_inside, turned_at, k = 0.0, None, 0
+    oncoming_min_v_in_green = 1e9
+    while ego.step() and sim.simulation.getTime() < 200.0:
+        t = sim.simulation.getTime()
+        if t < green_s + 20.0 and round(t * 20) % 40 == 0:  # one every 2 s, on into the red
+            sim.vehicle.add(f"on{k}", "oncoming", depart="now", departSpeed="max")
+            k += 1
+        sim.simulationStep()
+        lane = sim.vehicle.getLaneID("ego") if ego.departed and not ego.arrived else ""
+        if lane.startswith(":") and sim.vehicle.getSpeed("ego") < 0.05:
+            waited_inside += ego.dt
+        if turned_at is None and lane == "CN_0":
+            turned_at = sim.simulation.getTime()
+        if sim.simulation.getTime() < green_s:
+            for veh in sim.vehicle.getIDList():
+                if veh.startswith("on") and sim.vehicle.getLaneID(veh).startswith(":"):
+                    oncoming_min_v_in_green = min(oncoming_min_v_in_green, sim.vehicle.getSpeed(veh))
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.arrived and k >= 10
+    assert waited_inside > 5.0  # it waited at the point, in the junction
+    assert turned_at is not None and turned_at < green_s + 15.0  # in the same cycle (the next green is 45 s on)
+    assert oncoming_min_v_in_green > 10.0  # the stream was not slowed by the ego waiting at the point
+    assert collisions(tmp_path) == []

@@ -26,6 +26,9 @@ _V_STOP = 1e-6  # m/s: slower than this is standing
 _FOE_MARGIN_M = 3.0  # a prioritised vehicle this close to the line counts as due even at rest
 _FOE_STANDING_MPS = 0.1  # a foe slower than this, facing a link with priority, is not coming
 _TURNS = frozenset("lrLR")  # SUMO link directions of turns
+# a left turn's internal waiting point: the ego waits this far before it (its body swings out
+# beyond the internal lane it follows) [m]
+WAITING_POINT_BACK_M = 1.0
 _STRADDLE_MARGIN_M = 0.2  # lateral clearance kept to a vehicle beside that reaches over into the ego's lane
 # getNextTLS is asked again only once the ego may have come within the lookahead of the first
 # light beyond it: SUMO's distance along its lanes shrinks at most _TLS_SKIP_RATE times as fast as
@@ -92,7 +95,8 @@ class LongitudinalSafety:
         self.veh_id = veh_id
         self.params = params
         self.length_m = length_m
-        self._prio_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
+        # (lane, to_lane) -> the link's foes (_junction_foes); also the waiting points (_waiting_point)
+        self._prio_lanes: dict[tuple[str, str], tuple] = {}
         self._lane_length: dict[str, float] = {}
         self._side_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
         self._widths: dict[str, float] = {}  # vehicle widths (vType's, cached per vehicle)
@@ -415,6 +419,26 @@ class LongitudinalSafety:
                 return ()
         return tuple(lanes.getFoes(lane, to_lane))
 
+    def _junction_foes(self, lane: str, to_lane: str, via: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """The foe lanes (lane.getFoes) and crossing internal lanes (lane.getInternalFoes of `via`)
+        the ego yields to on its link from `lane` to `to_lane`. A left turn with an internal
+        waiting point (its internal lane `via` leads to a second one) yields at the stop line only
+        to those of the part before that point; the rest (the oncoming traffic) it yields to at the
+        point, inside the junction, as SUMO's drivers do: from there it crosses only the oncoming
+        lanes, and when their light turns it clears the junction."""
+        sim = self.sim
+        foe_lanes = self._foe_lanes(lane, to_lane) if lane[0] != ":" else tuple(sim.lane.getFoes(lane, to_lane))
+        crossing = tuple(sim.lane.getInternalFoes(via)) if via else ()
+        after = next((link for link in sim.lane.getLinks(via) if link[0] == to_lane), None) if via else None
+        if after is not None and after[4]:  # via ends at a waiting point; after[4] is the part after it
+            # the foes there, and the internal lanes their vehicles cross the junction on
+            later_foes = set(sim.lane.getFoes(via, to_lane))
+            later_crossing = {f for f in later_foes if f[0] == ":"} | {
+                link[4] for f in later_foes if f[0] != ":" for link in sim.lane.getLinks(f) if link[4]}
+            foe_lanes = tuple(f for f in foe_lanes if f not in later_foes)
+            crossing = tuple(c for c in crossing if c not in later_crossing)
+        return foe_lanes, crossing
+
     def _held(self, foe_lane: str, crossing_lanes: tuple[str, ...]) -> bool:
         """Whether every link from `foe_lane` that crosses the ego's link shows red: a vehicle
         there waits at its own light and is not due."""
@@ -425,33 +449,76 @@ class LongitudinalSafety:
 
     def _yield_speed(self, v: float, v_next: float = math.inf, at: tuple[str, float] | None = None
                      ) -> tuple[float, str] | None:
-        """Stop speed at the next stop line while the junction is not clear for the ego, when it
-        is below `v_next` (the speed chosen so far: the junction is only looked at then), else
-        None: a vehicle is on a crossing lane of the junction (lane.getInternalFoes of the link),
-        or a vehicle on a foe lane (lane.getFoes) is due before the ego has crossed: any such
-        vehicle on a link without priority (yield), one that can no longer stop on a link with
-        priority (a foe clearing on yellow); in a turn also a vehicle coming up on the lane beside
-        on the outside, which the body's front swings over (SUMO does not see that conflict: the
-        two links are not foes). `at`: the ego's lane and lane position (asked when not given)."""
-        sim, p, ego = self.sim, self.params, self.veh_id
-        lane = at[0] if at is not None else sim.vehicle.getLaneID(ego)
-        if not lane or lane[0] == ":":
+        """(stop speed, foe) while the junction ahead is not clear for the ego, when that speed is
+        below `v_next` (the speed chosen so far: the junction is only looked at then), else None.
+        The ego stops at the stop line while a vehicle is on a crossing lane of the junction
+        (lane.getInternalFoes of the link) or one on a foe lane (lane.getFoes) is due before the
+        ego has crossed: any such vehicle on a link without priority (yield), one that can no
+        longer stop on a link with priority (a foe clearing on yellow); in a turn also a vehicle
+        coming up on the lane beside on the outside, which the body's front swings over (SUMO does
+        not see that conflict: the two links are not foes). A left turn with an internal waiting
+        point yields at the line only for the part before the point, and for the rest at the
+        point, WAITING_POINT_BACK_M before it, inside the junction (see _junction_foes); past
+        where it can stop for the point it is committed. `at`: the ego's lane and lane position
+        (asked when not given)."""
+        sim, p = self.sim, self.params
+        lane = at[0] if at is not None else sim.vehicle.getLaneID(self.veh_id)
+        if not lane:
             return None
-        dist = self._lane_len(lane) - (at[1] if at is not None else sim.vehicle.getLanePosition(ego))
+        dist = self._lane_len(lane) - (at[1] if at is not None else sim.vehicle.getLanePosition(self.veh_id))
+        if lane[0] == ":":  # in a junction: an internal lane has one link on (SUMO names none for a moveToXY vehicle)
+            key = ("inside", lane)
+            if key not in self._prio_lanes:
+                links = sim.lane.getLinks(lane)
+                self._prio_lanes[key] = links[0] if links and links[0][4] and links[0][4][0] == ":" else None
+            after = self._prio_lanes[key]
+            return None if after is None else self._point_speed(v, v_next, dist - WAITING_POINT_BACK_M, lane, after)
         if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
             return None
-        v_stop = sim.vehicle.getStopSpeed(ego, v, max(dist, 0.0))  # every answer below stops at the line
-        if v_stop >= v_next:
+        v_stop = sim.vehicle.getStopSpeed(self.veh_id, v, max(dist, 0.0))
+        if v_stop >= v_next:  # (and so is its stop speed for a waiting point beyond the line)
             return None
-        links = sim.vehicle.getNextLinks(ego)
+        links = sim.vehicle.getNextLinks(self.veh_id)
         if not links:
             return None
         to_lane, has_prio, _open, _has_foe, via, _state, direction, length = links[0]
+        due = self._due(v, dist, v_stop, lane, to_lane, via, has_prio, direction, length)
+        if due is not None or not via:
+            return due
+        after = self._waiting_point(via, to_lane)
+        if after is None:
+            return None
+        return self._point_speed(v, v_next, max(dist + self._lane_len(via) - WAITING_POINT_BACK_M, dist), via, after)
+
+    def _point_speed(self, v: float, v_next: float, d_point: float, first: str, after: tuple):
+        """_yield_speed's answer for the waiting point at the end of internal lane `first`, `d_point`
+        m ahead, and `after`, the link on from there (to the part after the point)."""
+        if d_point + WAITING_POINT_BACK_M < v * v / (2.0 * self.params.emergency_decel_mps2):
+            return None  # past where it can stop for SUMO's point: committed
+        v_point = self.sim.vehicle.getStopSpeed(self.veh_id, v, max(d_point, 0.0))
+        if v_point >= v_next:
+            return None
+        to_lane, _prio, _open, _foe, via, _state, direction, length = after
+        return self._due(v, d_point, v_point, first, to_lane, via, False, direction, length)
+
+    def _waiting_point(self, via: str, to_lane: str):
+        """The link on from internal lane `via` (to `to_lane`) when it leads to a second internal
+        lane (a left turn's internal waiting point at via's end), else None."""
+        key = ("point", via, to_lane)
+        if key not in self._prio_lanes:
+            after = next((link for link in self.sim.lane.getLinks(via) if link[0] == to_lane), None)
+            self._prio_lanes[key] = after if after is not None and after[4] else None
+        return self._prio_lanes[key]
+
+    def _due(self, v: float, dist: float, v_stop: float, lane: str, to_lane: str, via: str, has_prio: bool,
+             direction: str, length: float) -> tuple[float, str] | None:
+        """(v_stop, foe) when a foe of the link from `lane` to `to_lane` (through internal lane
+        `via`, `length` m) is due before the ego, `dist` m before its start, has crossed; else None."""
+        sim, p = self.sim, self.params
         key = (lane, to_lane)
         foes = self._prio_lanes.get(key)
         if foes is None:
-            foes = self._prio_lanes[key] = (self._foe_lanes(lane, to_lane),
-                                            tuple(sim.lane.getInternalFoes(via)) if via else ())
+            foes = self._prio_lanes[key] = self._junction_foes(lane, to_lane, via)
         foe_lanes, crossing_lanes = foes
         for crossing in crossing_lanes:
             if sim.lane.getLastStepVehicleNumber(crossing):
@@ -475,7 +542,7 @@ class LongitudinalSafety:
                     if foe_v < _FOE_STANDING_MPS or foe_v * foe_v / (2.0 * sim.vehicle.getDecel(foe)) < foe_dist - _FOE_MARGIN_M:
                         continue
                 return v_stop, foe
-        if direction in _TURNS:  # in a turn the body's front swings out over the lane beside it
+        if direction in _TURNS and lane[0] != ":":  # in a turn the body's front swings out over the lane beside it
             for side_lane in self._outer_lanes(lane, direction):
                 side_length = self._lane_len(side_lane)
                 for other in sim.lane.getLastStepVehicleIDs(side_lane):
