@@ -79,3 +79,25 @@ def test_a_left_turn_with_a_waiting_point_follows_all_its_internal_lanes(tmp_pat
     along, _ = distance_to_polyline(np.c_[x, y], np.vstack([lane_in, sumo_points, lane_out]))
     assert along.max() <= 0.25 * width
     check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+
+
+def test_a_junction_whose_internal_lane_cannot_be_followed_leaves_the_others_to_follow_theirs():
+    """game/A10KW, 26216780#1 -> 256366928#0: five junctions of the corner plan leave their
+    internal lanes by more than max_via_deviation_m; following one of them fails (its connector is
+    too short for its turns), and that had kept all five on the corner plan, one of them 2.8 m
+    from its internal lane (SUMO lost the ego's lane position there and its follower drove into
+    it). The failing junction keeps its corner turn; the others follow their internal lanes."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.planning.via_check import deviation_from_internal_lane
+
+    network = load_network(sumo_example_networks() / "A10KW" / "osm.net.xml")
+    p = plan(network, "26216780#1", "256366928#0")
+    left = "cluster_1643085231_21432440_32500280_32500282"
+    devs = {m.junction: deviation_from_internal_lane(network, p.path, m) for m in p.maneuvers
+            if m.junction and m.kind in ("turn", "s_curve")}
+    assert devs[left] <= p.params.max_via_deviation_m, devs[left]
+    corner = plan(network, "26216780#1", "256366928#0", PlannerParams(max_via_deviation_m=1e9))
+    before = {m.junction: deviation_from_internal_lane(network, corner.path, m) for m in corner.maneuvers
+              if m.junction == left}
+    assert before[left] > 2.0  # the corner turn there is far from its lane
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)

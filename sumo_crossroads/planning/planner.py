@@ -198,15 +198,23 @@ def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_la
                           around=frozenset(), shift=None) -> Plan:
     """`p`, or where its path crosses a junction more than params.max_via_deviation_m from the
     connection's internal lane (a wide left turn, a skewed junction), the plan that follows the
-    internal lanes there, when that can be planned."""
+    internal lanes there, when that can be planned: a junction where following them fails keeps
+    its corner turn and the others are tried again without it (one such junction had left the
+    other four of a route at 2.8 m from their lanes, where SUMO loses the ego's position and its
+    follower drove into it)."""
     far = (junctions_off_their_lanes(network, p.path, p.maneuvers, params.max_via_deviation_m) - via - wide - around
            - frozenset(shift or ()))
-    if not far:
-        return p
-    try:
-        return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far, wide, around, shift)
-    except PlanningError:  # the internal lane cannot be followed there: the corner plan stands
-        return p
+    while far:
+        try:
+            return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far, wide, around, shift)
+        except PlanningAt as exc:  # the internal lane cannot be followed there: the corner turn stays
+            failed = _via_junctions(network, route, exc) & far
+            if not failed:
+                return p
+            far -= failed
+        except PlanningError:
+            return p
+    return p
 
 
 _VIA_ROUNDS = 2
