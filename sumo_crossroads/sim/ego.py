@@ -33,6 +33,7 @@ ROUTE_RETRY_M = 1.0  # a route SUMO refused is set again after this much progres
 ROUTE_CHECK_M = 5.0  # SUMO's route index of the ego is asked only this near a change of edge along its lane track [m]
 TURNAROUND_AFTER_M = 10.0  # a turnaround's lane positions are watched this far past the front's last entry to the road after it [m]
 LEAP_SLACK_M = 1.0  # SUMO's lane position of the front this much further along the route than the front moved is a leap [m]
+JUNCTION_LEAP_WATCH_M = 10.0  # a junction where SUMO's lane position leaps is watched this far around the leap [m]
 
 
 @dataclass(slots=True)
@@ -263,7 +264,8 @@ class EgoVehicle:
         self._junctions = tuple(sim.edge.getToJunction(e) for e in self.route_edges)
         self._edge_lengths = tuple(sim.lane.getLength(f"{e}_0") for e in self.route_edges)
         self._reveal_s = self._turnaround_reveal_s(tuple(sim.edge.getFromJunction(e) for e in self.route_edges))
-        self._leap_watch = self._turnaround_lanes(sim.vehicletype.getVehicleClass(type_id))
+        vclass = sim.vehicletype.getVehicleClass(type_id)
+        self._leap_watch = self._turnaround_lanes(vclass) + self._junction_leaps(vclass)
         self._front_xy: tuple[float, float] | None = None
         self._window_end, self._window_until_s = self._route_window(0, self.state.s)
         self._window_from = 0  # the route index the window was last computed from
@@ -339,6 +341,73 @@ class EgoVehicle:
                 if track.edge_ids[j] == edge_out and track.edge_ids[j - 1] != edge_out:
                     k = j
             out.append((s0, float(track.s_start[k]) + TURNAROUND_AFTER_M, lanes))
+        return out
+
+    def _connection_lanes(self, edge_in: str, edge_out: str, vclass: str) -> dict:
+        """`_turnaround_lanes`' lanes dict of the junction from route edge edge_in to edge_out:
+        edge_in's lanes, the internal lanes of its connections to edge_out (both parts of a left
+        turn's with a waiting point) and edge_out's lanes, those that allow `vclass`."""
+        sim = self.sim
+        length_in = sim.lane.getLength(f"{edge_in}_0")
+        offsets = {f"{edge_in}_{i}": 0.0 for i in range(sim.edge.getLaneNumber(edge_in))}
+        length_via = 0.0
+        for i in range(sim.edge.getLaneNumber(edge_in)):
+            for link in sim.lane.getLinks(f"{edge_in}_{i}"):
+                via, along = link[4], length_in
+                if not via or link[0].rsplit("_", 1)[0] != edge_out:
+                    continue
+                while via and via not in offsets:  # the internal lanes of the connection, in turn
+                    offsets[via] = along
+                    along += sim.lane.getLength(via)
+                    nxt = sim.lane.getLinks(via)
+                    via = nxt[0][4] if nxt else ""
+                length_via = max(length_via, along - length_in)
+        offsets.update((f"{edge_out}_{i}", length_in + length_via) for i in range(sim.edge.getLaneNumber(edge_out)))
+        lanes = {}
+        for lane, offset in offsets.items():
+            shape = np.asarray(sim.lane.getShape(lane), float)[:, :2]
+            if len(shape) >= 2 and vclass in sim.lane.getAllowed(lane):
+                lanes[lane] = (offset, sim.lane.getLength(lane), shape, 0.5 * sim.lane.getWidth(lane), lane.startswith(":"))
+        return lanes
+
+    def _junction_leaps(self, vclass: str) -> list[tuple[float, float, dict]]:
+        """(s0, s1, lanes) as `_turnaround_lanes` gives them, around each junction where the lane
+        track's lane positions of the front leap: from one sample to the next, SUMO's distance
+        along the lanes exceeds the path's by more than LEAP_SLACK_M (an internal lane that runs
+        away from the path: game/DRT's junction 1685653005, whose straight connection goes 4.7 m
+        sideways to a road that starts behind the incoming one's end; SUMO's lane position
+        crept back while the ego drove on, then leapt 8.4 m, an "implied speed" warning), watched
+        from JUNCTION_LEAP_WATCH_M before the leap to as far past it (see `_relocate_leap`)."""
+        track, out = self.lane_track, []
+        if track is None:
+            return out
+        ss, pos = track.sample_s, track.sample_lane_pos
+        runs = np.searchsorted(track.s_start, ss, side="right") - 1
+        lengths = {lane: self.sim.lane.getLength(lane) for lane in dict.fromkeys(track.lane_ids)}
+        edges = list(self.route_edges)
+        for j in range(len(ss) - 1):
+            a, b = int(runs[j]), int(runs[j + 1])
+            if b == a or track.edge_ids[b] == track.edge_ids[a]:  # on one lane, or a lane change
+                along = pos[j + 1] - pos[j]
+            elif b == a + 1:
+                along = lengths[track.lane_ids[a]] - pos[j] + pos[j + 1]
+            else:
+                continue
+            if along - (ss[j + 1] - ss[j]) <= LEAP_SLACK_M:
+                continue
+            k_in = next((k for k in range(a, -1, -1) if track.edge_ids[k] in edges), None)
+            k_out = next((k for k in range(b, len(track.edge_ids)) if track.edge_ids[k] in edges and k != k_in), None)
+            if k_in is None or k_out is None:
+                continue
+            edge_in, edge_out = track.edge_ids[k_in], track.edge_ids[k_out]
+            i = edges.index(edge_in)
+            if i + 1 >= len(edges) or edges[i + 1] != edge_out:
+                continue
+            s0, s1 = float(ss[j]) - JUNCTION_LEAP_WATCH_M, float(ss[j + 1]) + JUNCTION_LEAP_WATCH_M
+            if out and out[-1][1] >= s0 and out[-1][2] is not None and edge_in + "_0" in out[-1][2]:
+                out[-1] = (out[-1][0], s1, out[-1][2])  # the same junction: one window
+                continue
+            out.append((s0, s1, self._connection_lanes(edge_in, edge_out, vclass)))
         return out
 
     def _relocate_leap(self, xf: float, yf: float, s: float) -> None:
