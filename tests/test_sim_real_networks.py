@@ -790,7 +790,7 @@ def test_a_left_turn_waits_at_its_internal_waiting_point_and_clears_when_the_lig
     assert state[ego_link] == "g"  # the first phase: a permissive left turn
     green_s = sim.trafficlight.getNextSwitch(tls)
     sim.route.add("oncoming", ["EC", "CW"])
-    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.path_front_offset_m))
     waited_inside, turned_at, k = 0.0, None, 0
     oncoming_min_v_in_green = 1e9
     while ego.step() and sim.simulation.getTime() < 200.0:
@@ -824,20 +824,8 @@ def test_a_junction_whose_internal_lane_runs_away_from_the_path_has_no_jump(sims
     (an "implied speed" warning in sumo.log). The ego watches such a junction (from its lane
     track's positions) and is placed there first, as around turnarounds."""
     from sumo_crossroads.network import sumo_example_networks
-    from sumo_crossroads.sim.driver import MpcDriver
 
     network = load_network(sumo_example_networks() / "DRT" / "osm.net.xml")
     p = plan(network, "142575690#0", "-142575659#2")
     assert p.route.roads == ("142575690#0", "-543074338", "-142575659#2")
-    driver = MpcDriver(p.path)
-    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
-    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
-    assert any(":1685653005_3_0" in lanes for _s0, _s1, lanes in ego._leap_watch)
-    steps = 0
-    while ego.step() and steps < 4000:
-        sim.simulationStep()
-        steps += 1
-    close_sumo(sim)
-    sims.remove(sim)
-    assert ego.arrived
-    assert "implied speed" not in (tmp_path / "sumo.log").read_text()
+    _arrives_without_a_jump(sims, tmp_path, network, p)
