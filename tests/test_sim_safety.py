@@ -159,3 +159,34 @@ def test_beyond_reach_no_stop_or_follow_speed_is_below_the_cap(crossroads_sim):
                     assert vehicle.getFollowSpeed("ego", v, reach + extra, v_leader, 7.5, "") >= v_cap
     # above the step's own reach SUMO caps the stop speed: nothing is skipped
     assert safety._reach_m(v + 2.0 * ego.params.accel_mps2 * dt, v, dt) == float("inf")
+
+
+def test_a_minor_road_crossing_yields_to_each_foe_only_until_its_path_is_cleared(tmp_path):
+    """Crossing a four-lane priority road from the minor road, the ego clears the near lane long
+    before the far side: a stream on the near lane with 10 s headways (139 m gaps at 13.89 m/s)
+    leaves it room to go, without making the stream brake hard. Counting every foe as due until
+    the ego had crossed the whole junction, it found no gap and ended stuck after 120 s."""
+    net = build_crossroads(tmp_path, lanes=2, arm_m=200.0)
+    sim = start_sumo(sumo_command(net, tmp_path, fcd="none"))
+    try:
+        ego = EgoVehicle(sim, "ego", ["SC", "CN"], PathFollower(lane_path(net, ["SC", "CN"], start_m=150.0, end_m=30.0)))
+        sim.route.add("major", ["WC", "CE"])
+        stream_until_s, k, crossed_at, stream_min_v = 150.0, 0, None, 1e9
+        while ego.step() and sim.simulation.getTime() < 400.0:
+            t = sim.simulation.getTime()
+            if t < stream_until_s and round(t * 20) % 200 == 0:  # one every 10 s on the near lane
+                sim.vehicle.add(f"m{k}", "major", depart="now", departLane="0", departSpeed="max")
+                k += 1
+            sim.simulationStep()
+            if crossed_at is None and sim.vehicle.getLaneID("ego") == "CN_0":
+                crossed_at = sim.simulation.getTime()
+            for veh in sim.vehicle.getIDList():
+                if veh.startswith("m") and sim.vehicle.getLanePosition(veh) > 20.0 and sim.vehicle.getLaneID(veh) != "CE_0":
+                    stream_min_v = min(stream_min_v, sim.vehicle.getSpeed(veh))
+    finally:
+        close_sumo(sim)
+    assert ego.arrived and k >= 3
+    assert crossed_at is not None and crossed_at < stream_until_s  # within the stream
+    assert stream_min_v > 11.0  # nobody in it had to brake hard for the ego (SUMO's slow down a little)
+    assert "emergency braking" not in (tmp_path / "sumo.log").read_text()
+    assert collisions(tmp_path) == []

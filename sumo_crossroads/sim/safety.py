@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
 _LANE_CHANGE_OFFSET_M = 0.3  # lateral offset from the lane centre that means a lane change
@@ -29,6 +31,7 @@ _TURNS = frozenset("lrLR")  # SUMO link directions of turns
 # a left turn's internal waiting point: the ego waits this far before it (its body swings out
 # beyond the internal lane it follows) [m]
 WAITING_POINT_BACK_M = 1.0
+_CROSS_MARGIN_M = 1.0  # kept beyond a crossing foe's half width when the ego's back clears its path [m]
 _STRADDLE_MARGIN_M = 0.2  # lateral clearance kept to a vehicle beside that reaches over into the ego's lane
 # getNextTLS is asked again only once the ego may have come within the lookahead of the first
 # light beyond it: SUMO's distance along its lanes shrinks at most _TLS_SKIP_RATE times as fast as
@@ -89,6 +92,7 @@ class LongitudinalSafety:
 
     # False: every check asks SUMO every step (the reference the skips are tested against)
     skip_out_of_reach = True
+    _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path it occupies [m]
 
     def __init__(self, sim, veh_id: str, params: SpeedParams = SpeedParams(), length_m: float = 4.5):
         self.sim = sim
@@ -419,9 +423,10 @@ class LongitudinalSafety:
                 return ()
         return tuple(lanes.getFoes(lane, to_lane))
 
-    def _junction_foes(self, lane: str, to_lane: str, via: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    def _junction_foes(self, lane: str, to_lane: str, via: str) -> tuple[tuple[str, ...], tuple[str, ...], tuple[float, ...]]:
         """The foe lanes (lane.getFoes) and crossing internal lanes (lane.getInternalFoes of `via`)
-        the ego yields to on its link from `lane` to `to_lane`. A left turn with an internal
+        the ego yields to on its link from `lane` to `to_lane`, and for each foe lane how far along
+        `via` its vehicles' path is cleared (`_clear_along`). A left turn with an internal
         waiting point (its internal lane `via` leads to a second one) yields at the stop line only
         to those of the part before that point; the rest (the oncoming traffic) it yields to at the
         point, inside the junction, as SUMO's drivers do: from there it crosses only the oncoming
@@ -437,7 +442,60 @@ class LongitudinalSafety:
                 link[4] for f in later_foes if f[0] != ":" for link in sim.lane.getLinks(f) if link[4]}
             foe_lanes = tuple(f for f in foe_lanes if f not in later_foes)
             crossing = tuple(c for c in crossing if c not in later_crossing)
-        return foe_lanes, crossing
+        foe_lanes = tuple(dict.fromkeys(foe_lanes))  # (getFoes names a lane once per link)
+        return foe_lanes, crossing, tuple(self._clear_along(via, f, crossing) for f in foe_lanes)
+
+    def _clear_along(self, via: str, foe_lane: str, crossing: tuple[str, ...]) -> float:
+        """How far along internal lane `via` [m] the ego's front must come before its back has
+        cleared the paths of the vehicles from `foe_lane` (minus the ego's length): the last
+        crossing of via's centre line with those of the foe's internal lanes (the ones among
+        `crossing`, a waiting point's part after it too; a foe lane that is internal itself: its
+        own), plus a foe's half width across it and _CROSS_MARGIN_M; via's whole length where no
+        centre lines cross (a merge, say)."""
+        sim = self.sim
+        if not via:
+            return 0.0
+        length = self._lane_len(via)
+        if foe_lane[0] == ":":
+            foes = [foe_lane]
+        else:
+            vias = [link[4] for link in sim.lane.getLinks(foe_lane) if link[4]]
+            foes = [v for v in vias if v in crossing] or vias
+        chain = list(foes)
+        for f in foes:  # a left turn's part after its waiting point
+            nxt = sim.lane.getLinks(f)
+            if nxt and nxt[0][4]:
+                chain.append(nxt[0][4])
+        ego = np.asarray(sim.lane.getShape(via), float)[:, :2]
+        if not chain or len(ego) < 2:
+            return length
+        seg = np.diff(ego, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        total = float(seg_len.sum())
+        if total <= 0.0:
+            return length
+        starts = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
+        last = -1.0
+        for f in chain:
+            other = np.asarray(sim.lane.getShape(f), float)[:, :2]
+            if len(other) < 2:
+                return length
+            for a0, a1 in zip(other[:-1], other[1:]):
+                d = a1 - a0
+                den = seg[:, 0] * d[1] - seg[:, 1] * d[0]
+                ok = np.abs(den) > 1e-9
+                rel = a0 - ego[:-1]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t = (rel[:, 0] * d[1] - rel[:, 1] * d[0]) / den
+                    u = (rel[:, 0] * seg[:, 1] - rel[:, 1] * seg[:, 0]) / den
+                hit = ok & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+                for i in np.flatnonzero(hit):
+                    sin = abs(float(den[i])) / max(float(seg_len[i]) * math.hypot(d[0], d[1]), 1e-9)
+                    across = 0.5 * self._FOE_WIDTH_M / max(sin, 0.5) + _CROSS_MARGIN_M
+                    last = max(last, float(starts[i] + t[i] * seg_len[i]) + across)
+        if last < 0.0:
+            return length
+        return min(length, last * length / total)
 
     def _held(self, foe_lane: str, crossing_lanes: tuple[str, ...]) -> bool:
         """Whether every link from `foe_lane` that crosses the ego's link shows red: a vehicle
@@ -519,20 +577,23 @@ class LongitudinalSafety:
         foes = self._prio_lanes.get(key)
         if foes is None:
             foes = self._prio_lanes[key] = self._junction_foes(lane, to_lane, via)
-        foe_lanes, crossing_lanes = foes
+        foe_lanes, crossing_lanes, clear_along = foes
         for crossing in crossing_lanes:
             if sim.lane.getLastStepVehicleNumber(crossing):
                 ids = sim.lane.getLastStepVehicleIDs(crossing)
                 return v_stop, ids[0] if ids else ""
         t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
         horizon = t_clear + p.yield_margin_s
-        for foe_lane in foe_lanes:
+        for foe_lane, along in zip(foe_lanes, clear_along):
             foe_lane_length = self._lane_len(foe_lane)
             held = None
+            # by when the ego's back has cleared this foe's path (not the whole junction)
+            foe_horizon = (_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2, p.set_speed_mps)
+                           + p.yield_margin_s)
             for foe in sim.lane.getLastStepVehicleIDs(foe_lane):
                 foe_dist = foe_lane_length - sim.vehicle.getLanePosition(foe)
                 foe_v = sim.vehicle.getSpeed(foe)
-                if foe_dist > 1.2 * foe_v * horizon + _FOE_MARGIN_M:
+                if foe_dist > 1.2 * foe_v * foe_horizon + _FOE_MARGIN_M:
                     continue
                 if held is None:
                     held = self._held(foe_lane, crossing_lanes)
