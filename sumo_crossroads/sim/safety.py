@@ -448,26 +448,22 @@ class LongitudinalSafety:
     def _clear_along(self, via: str, foe_lane: str, crossing: tuple[str, ...]) -> float:
         """How far along internal lane `via` [m] the ego's front must come before its back has
         cleared the paths of the vehicles from `foe_lane` (minus the ego's length): the last
-        crossing of via's centre line with those of the foe's internal lanes (the ones among
-        `crossing`, a waiting point's part after it too; a foe lane that is internal itself: its
-        own), plus a foe's half width across it and _CROSS_MARGIN_M; via's whole length where no
-        centre lines cross (a merge, say)."""
+        crossing of via's centre line with those of the foe's connections (their internal lanes
+        among `crossing`, with the part after a left turn's waiting point; a foe lane that is
+        internal itself: its own), plus a foe's half width across it and _CROSS_MARGIN_M. Via's
+        whole length where a connection's centre line does not cross via's (a merge into the same
+        lane, say)."""
         sim = self.sim
         if not via:
             return 0.0
         length = self._lane_len(via)
         if foe_lane[0] == ":":
-            foes = [foe_lane]
+            firsts = [foe_lane]
         else:
             vias = [link[4] for link in sim.lane.getLinks(foe_lane) if link[4]]
-            foes = [v for v in vias if v in crossing] or vias
-        chain = list(foes)
-        for f in foes:  # a left turn's part after its waiting point
-            nxt = sim.lane.getLinks(f)
-            if nxt and nxt[0][4]:
-                chain.append(nxt[0][4])
+            firsts = [v for v in vias if v in crossing] or vias
         ego = np.asarray(sim.lane.getShape(via), float)[:, :2]
-        if not chain or len(ego) < 2:
+        if not firsts or len(ego) < 2:
             return length
         seg = np.diff(ego, axis=0)
         seg_len = np.hypot(seg[:, 0], seg[:, 1])
@@ -475,26 +471,30 @@ class LongitudinalSafety:
         if total <= 0.0:
             return length
         starts = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
-        last = -1.0
-        for f in chain:
-            other = np.asarray(sim.lane.getShape(f), float)[:, :2]
-            if len(other) < 2:
-                return length
-            for a0, a1 in zip(other[:-1], other[1:]):
-                d = a1 - a0
-                den = seg[:, 0] * d[1] - seg[:, 1] * d[0]
-                ok = np.abs(den) > 1e-9
-                rel = a0 - ego[:-1]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    t = (rel[:, 0] * d[1] - rel[:, 1] * d[0]) / den
-                    u = (rel[:, 0] * seg[:, 1] - rel[:, 1] * seg[:, 0]) / den
-                hit = ok & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
-                for i in np.flatnonzero(hit):
-                    sin = abs(float(den[i])) / max(float(seg_len[i]) * math.hypot(d[0], d[1]), 1e-9)
-                    across = 0.5 * self._FOE_WIDTH_M / max(sin, 0.5) + _CROSS_MARGIN_M
-                    last = max(last, float(starts[i] + t[i] * seg_len[i]) + across)
-        if last < 0.0:
-            return length
+        last = 0.0
+        for first in firsts:
+            parts = [first]
+            nxt = sim.lane.getLinks(first)
+            if nxt and nxt[0][4]:  # a left turn's part after its waiting point
+                parts.append(nxt[0][4])
+            crossed = -1.0
+            for part in parts:
+                other = np.asarray(sim.lane.getShape(part), float)[:, :2]
+                for a0, a1 in zip(other[:-1], other[1:]):
+                    d = a1 - a0
+                    den = seg[:, 0] * d[1] - seg[:, 1] * d[0]
+                    rel = a0 - ego[:-1]
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        t = (rel[:, 0] * d[1] - rel[:, 1] * d[0]) / den
+                        u = (rel[:, 0] * seg[:, 1] - rel[:, 1] * seg[:, 0]) / den
+                    hit = (np.abs(den) > 1e-9) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+                    for i in np.flatnonzero(hit):
+                        sin = abs(float(den[i])) / max(float(seg_len[i]) * math.hypot(d[0], d[1]), 1e-9)
+                        across = 0.5 * self._FOE_WIDTH_M / max(sin, 0.5) + _CROSS_MARGIN_M
+                        crossed = max(crossed, float(starts[i] + t[i] * seg_len[i]) + across)
+            if crossed < 0.0:
+                return length  # no crossing: the conflict may lie anywhere (a merge)
+            last = max(last, crossed)
         return min(length, last * length / total)
 
     def _held(self, foe_lane: str, crossing_lanes: tuple[str, ...]) -> bool:
