@@ -32,6 +32,7 @@ _TURNS = frozenset("lrLR")  # SUMO link directions of turns
 # beyond the internal lane it follows) [m]
 WAITING_POINT_BACK_M = 1.0
 _CROSS_MARGIN_M = 1.0  # kept beyond a crossing foe's half width when the ego's back clears its path [m]
+_FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path it occupies [m]
 _STRADDLE_MARGIN_M = 0.2  # lateral clearance kept to a vehicle beside that reaches over into the ego's lane
 # getNextTLS is asked again only once the ego may have come within the lookahead of the first
 # light beyond it: SUMO's distance along its lanes shrinks at most _TLS_SKIP_RATE times as fast as
@@ -92,15 +93,15 @@ class LongitudinalSafety:
 
     # False: every check asks SUMO every step (the reference the skips are tested against)
     skip_out_of_reach = True
-    _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path it occupies [m]
 
     def __init__(self, sim, veh_id: str, params: SpeedParams = SpeedParams(), length_m: float = 4.5):
         self.sim = sim
         self.veh_id = veh_id
         self.params = params
         self.length_m = length_m
-        # (lane, to_lane) -> the link's foes (_junction_foes); also the waiting points (_waiting_point)
-        self._prio_lanes: dict[tuple[str, str], tuple] = {}
+        # (lane, to_lane) -> the link's foes (_junction_foes); also ("point", via, to_lane) and
+        # ("inside", lane) -> a waiting point's link on (_waiting_point, _yield_speed), or None
+        self._prio_lanes: dict[tuple, tuple | None] = {}
         self._lane_length: dict[str, float] = {}
         self._side_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
         self._widths: dict[str, float] = {}  # vehicle widths (vType's, cached per vehicle)
@@ -490,7 +491,7 @@ class LongitudinalSafety:
                     hit = (np.abs(den) > 1e-9) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
                     for i in np.flatnonzero(hit):
                         sin = abs(float(den[i])) / max(float(seg_len[i]) * math.hypot(d[0], d[1]), 1e-9)
-                        across = 0.5 * self._FOE_WIDTH_M / max(sin, 0.5) + _CROSS_MARGIN_M
+                        across = 0.5 * _FOE_WIDTH_M / max(sin, 0.5) + _CROSS_MARGIN_M
                         crossed = max(crossed, float(starts[i] + t[i] * seg_len[i]) + across)
             if crossed < 0.0:
                 return length  # no crossing: the conflict may lie anywhere (a merge)
