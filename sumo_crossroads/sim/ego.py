@@ -384,7 +384,7 @@ class EgoVehicle:
         ss, pos = track.sample_s, track.sample_lane_pos
         runs = np.searchsorted(track.s_start, ss, side="right") - 1
         lengths = {lane: self.sim.lane.getLength(lane) for lane in dict.fromkeys(track.lane_ids)}
-        edges = list(self.route_edges)
+        edges, last = list(self.route_edges), None
         for j in range(len(ss) - 1):
             a, b = int(runs[j]), int(runs[j + 1])
             if b == a or track.edge_ids[b] == track.edge_ids[a]:  # on one lane, or a lane change
@@ -404,15 +404,17 @@ class EgoVehicle:
             if i + 1 >= len(edges) or edges[i + 1] != edge_out:
                 continue
             s0, s1 = float(ss[j]) - JUNCTION_LEAP_WATCH_M, float(ss[j + 1]) + JUNCTION_LEAP_WATCH_M
-            if out and out[-1][1] >= s0 and out[-1][2] is not None and edge_in + "_0" in out[-1][2]:
+            if out and last == (edge_in, edge_out) and out[-1][1] >= s0:
                 out[-1] = (out[-1][0], s1, out[-1][2])  # the same junction: one window
                 continue
             out.append((s0, s1, self._connection_lanes(edge_in, edge_out, vclass)))
+            last = (edge_in, edge_out)
         return out
 
     def _relocate_leap(self, xf: float, yf: float, s: float) -> None:
-        """Around a turnaround, place the ego at once (moveTo) where SUMO's map matching will put
-        the front bumper (xf, yf) when that is further along the route than the front moved.
+        """Around a turnaround (and a junction of `_junction_leaps`), place the ego at once (moveTo)
+        where SUMO's map matching will put the front bumper (xf, yf) when that is further along the
+        route than the front moved.
         SUMO's turnaround lane is a U round the lanes' ends, and its lane position of a point is
         that of the nearest point of the lane's shape (the nearest lane of the route, within half
         a lane width counting as 0, the lower numerical id, internal lanes first, on a tie): where
