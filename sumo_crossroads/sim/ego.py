@@ -316,22 +316,10 @@ class EgoVehicle:
         shape, half width [m], internal)}: the incoming edge's lanes, the internal lanes of its
         connections to the reverse edge and the reverse edge's lanes that allow `vclass` (SUMO's
         map matching skips the others: a sidewalk) (see `_relocate_leap`)."""
-        track, edges, sim, out = self.lane_track, self.route_edges, self.sim, []
+        track, edges, out = self.lane_track, self.route_edges, []
         for m, s0 in sorted(self._reveal_s.items()):
             edge_in, edge_out = edges[m], edges[m + 1]
-            length_in = sim.lane.getLength(f"{edge_in}_0")
-            vias = {link[4] for i in range(sim.edge.getLaneNumber(edge_in)) for link in sim.lane.getLinks(f"{edge_in}_{i}")
-                    if link[4] and link[0].rsplit("_", 1)[0] == edge_out}
-            length_via = max((sim.lane.getLength(v) for v in vias), default=0.0)
-            offsets = {v: length_in for v in vias}
-            for edge, offset in ((edge_in, 0.0), (edge_out, length_in + length_via)):
-                offsets.update((f"{edge}_{i}", offset) for i in range(sim.edge.getLaneNumber(edge)))
-            lanes = {}
-            for lane, offset in offsets.items():
-                shape = np.asarray(sim.lane.getShape(lane), float)[:, :2]
-                if len(shape) >= 2 and vclass in sim.lane.getAllowed(lane):
-                    lanes[lane] = (offset, sim.lane.getLength(lane), shape, 0.5 * sim.lane.getWidth(lane),
-                                   lane.startswith(":"))
+            lanes = self._connection_lanes(edge_in, edge_out, vclass)
             k = next((k for k, e in enumerate(track.edge_ids) if e == edge_out and track.s_start[k] >= s0), None)
             if k is None:
                 continue
@@ -344,9 +332,11 @@ class EgoVehicle:
         return out
 
     def _connection_lanes(self, edge_in: str, edge_out: str, vclass: str) -> dict:
-        """`_turnaround_lanes`' lanes dict of the junction from route edge edge_in to edge_out:
-        edge_in's lanes, the internal lanes of its connections to edge_out (both parts of a left
-        turn's with a waiting point) and edge_out's lanes, those that allow `vclass`."""
+        """The lanes of the junction from route edge edge_in to edge_out that SUMO may match the
+        front onto, {lane id: (offset [m] of its start along the route from edge_in's start,
+        length [m], shape, half width [m], internal)}: edge_in's lanes, the internal lanes of its
+        connections to edge_out (both parts of a left turn's with a waiting point) and edge_out's
+        lanes, those that allow `vclass` (SUMO's map matching skips the others: a sidewalk)."""
         sim = self.sim
         length_in = sim.lane.getLength(f"{edge_in}_0")
         offsets = {f"{edge_in}_{i}": 0.0 for i in range(sim.edge.getLaneNumber(edge_in))}
@@ -383,18 +373,16 @@ class EgoVehicle:
             return out
         ss, pos = track.sample_s, track.sample_lane_pos
         runs = np.searchsorted(track.s_start, ss, side="right") - 1
-        lengths = {lane: self.sim.lane.getLength(lane) for lane in dict.fromkeys(track.lane_ids)}
+        run_a, run_b = runs[:-1], runs[1:]
+        edge_of = np.asarray(track.edge_ids, dtype=object)
+        length_of = np.array([self.sim.lane.getLength(lane) for lane in track.lane_ids])
+        # SUMO's distance along the lanes between neighbouring samples: on one lane or across a
+        # lane change the positions' difference, into the next run the rest of the lane and on
+        along = np.where((run_a == run_b) | (edge_of[run_a] == edge_of[run_b]), pos[1:] - pos[:-1],
+                         np.where(run_b == run_a + 1, length_of[run_a] - pos[:-1] + pos[1:], -np.inf))
         edges, last = list(self.route_edges), None
-        for j in range(len(ss) - 1):
+        for j in np.flatnonzero(along - np.diff(ss) > LEAP_SLACK_M):
             a, b = int(runs[j]), int(runs[j + 1])
-            if b == a or track.edge_ids[b] == track.edge_ids[a]:  # on one lane, or a lane change
-                along = pos[j + 1] - pos[j]
-            elif b == a + 1:
-                along = lengths[track.lane_ids[a]] - pos[j] + pos[j + 1]
-            else:
-                continue
-            if along - (ss[j + 1] - ss[j]) <= LEAP_SLACK_M:
-                continue
             k_in = next((k for k in range(a, -1, -1) if track.edge_ids[k] in edges), None)
             k_out = next((k for k in range(b, len(track.edge_ids)) if track.edge_ids[k] in edges and k != k_in), None)
             if k_in is None or k_out is None:

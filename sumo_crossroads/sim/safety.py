@@ -99,8 +99,8 @@ class LongitudinalSafety:
         self.veh_id = veh_id
         self.params = params
         self.length_m = length_m
-        # (lane, to_lane) -> the link's foes (_junction_foes); also ("point", via, to_lane) and
-        # ("inside", lane) -> a waiting point's link on (_waiting_point, _yield_speed), or None
+        # (lane, to_lane) -> the link's foes (_junction_foes); also ("point", via, to_lane) -> a
+        # waiting point's link on, or None (_waiting_point)
         self._prio_lanes: dict[tuple, tuple | None] = {}
         self._lane_length: dict[str, float] = {}
         self._side_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
@@ -526,11 +526,7 @@ class LongitudinalSafety:
             return None
         dist = self._lane_len(lane) - (at[1] if at is not None else sim.vehicle.getLanePosition(self.veh_id))
         if lane[0] == ":":  # in a junction: an internal lane has one link on (SUMO names none for a moveToXY vehicle)
-            key = ("inside", lane)
-            if key not in self._prio_lanes:
-                links = sim.lane.getLinks(lane)
-                self._prio_lanes[key] = links[0] if links and links[0][4] and links[0][4][0] == ":" else None
-            after = self._prio_lanes[key]
+            after = self._waiting_point(lane)
             return None if after is None else self._point_speed(v, v_next, dist - WAITING_POINT_BACK_M, lane, after)
         if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
             return None
@@ -560,12 +556,12 @@ class LongitudinalSafety:
         to_lane, _prio, _open, _foe, via, _state, direction, length = after
         return self._due(v, d_point, v_point, first, to_lane, via, False, direction, length)
 
-    def _waiting_point(self, via: str, to_lane: str):
-        """The link on from internal lane `via` (to `to_lane`) when it leads to a second internal
-        lane (a left turn's internal waiting point at via's end), else None."""
+    def _waiting_point(self, via: str, to_lane: str | None = None):
+        """The link on from internal lane `via` (to `to_lane`; its only one without) when it leads
+        to a second internal lane (a left turn's internal waiting point at via's end), else None."""
         key = ("point", via, to_lane)
         if key not in self._prio_lanes:
-            after = next((link for link in self.sim.lane.getLinks(via) if link[0] == to_lane), None)
+            after = next((link for link in self.sim.lane.getLinks(via) if to_lane is None or link[0] == to_lane), None)
             self._prio_lanes[key] = after if after is not None and after[4] else None
         return self._prio_lanes[key]
 
@@ -586,12 +582,15 @@ class LongitudinalSafety:
         t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
         horizon = t_clear + p.yield_margin_s
         for foe_lane, along in zip(foe_lanes, clear_along):
+            foes_there = sim.lane.getLastStepVehicleIDs(foe_lane)
+            if not foes_there:
+                continue
             foe_lane_length = self._lane_len(foe_lane)
             held = None
             # by when the ego's back has cleared this foe's path (not the whole junction)
             foe_horizon = (_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2, p.set_speed_mps)
                            + p.yield_margin_s)
-            for foe in sim.lane.getLastStepVehicleIDs(foe_lane):
+            for foe in foes_there:
                 foe_dist = foe_lane_length - sim.vehicle.getLanePosition(foe)
                 foe_v = sim.vehicle.getSpeed(foe)
                 if foe_dist > 1.2 * foe_v * foe_horizon + _FOE_MARGIN_M:
