@@ -125,3 +125,23 @@ def test_following_the_cap_brakes_no_harder_than_the_profile(fig1_plan):
         worst = max(worst, (v - v_next) / dt)
         s, v = s + v_next * dt, v_next
     assert 0.5 < worst <= 0.9 * 3.0 * 1.1
+
+
+def test_time_between_two_points_agrees_with_a_simulated_drive(fig1_plan):
+    """SpeedProfile.time_s against an independent count: driving the profile's speed in 1 ms
+    steps from s0 until s1 takes that long; it is additive and 0 backwards, and from start to end
+    it is driving_time_s."""
+    _net, p = fig1_plan
+    prof = speed_profile(p.path, 3.0)
+    rng = np.random.default_rng(5)
+    for s0, s1 in np.sort(rng.uniform(0.0, float(prof.s[-1]), (6, 2)), axis=1):
+        s, t, dt = float(s0), 0.0, 1e-3
+        while s < s1:
+            s += prof.at(s) * dt
+            t += dt
+        assert prof.time_s(s0, s1) == pytest.approx(t, rel=1e-3, abs=5e-3)
+        mid = 0.5 * (s0 + s1)
+        assert prof.time_s(s0, s1) == pytest.approx(prof.time_s(s0, mid) + prof.time_s(mid, s1))
+        assert prof.time_s(s1, s0) == 0.0
+    assert prof.time_s(0.0, float(prof.s[-1])) == pytest.approx(prof.driving_time_s)
+    assert prof.time_s(0.0, float("inf")) == pytest.approx(prof.driving_time_s)  # clipped to the profile

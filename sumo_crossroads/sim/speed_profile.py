@@ -55,6 +55,10 @@ class SpeedProfile:
         object.__setattr__(self, "_grid", [float(x) for x in self.s])
         object.__setattr__(self, "_ds", float(d[0]) if uniform else None)
         object.__setattr__(self, "_s0", float(self.s[0]) if self.s.size else 0.0)
+        # the time to each sample from the first, the profile linear in speed between samples
+        mean = 0.5 * (self.v[1:] + self.v[:-1]) if self.s.size > 1 else np.zeros(0)
+        object.__setattr__(self, "_t", np.r_[0.0, np.cumsum(np.diff(self.s) / np.maximum(mean, 1e-9))]
+                           if self.s.size else np.zeros(0))
 
     def at(self, s: float) -> float:
         """The target speed at progress s (linear between samples)."""
@@ -97,10 +101,15 @@ class SpeedProfile:
     @property
     def driving_time_s(self) -> float:
         """The time the profile takes from start to end."""
-        if self.s.size < 2:
+        return float(self._t[-1]) if self.s.size > 1 else 0.0
+
+    def time_s(self, s0: float, s1: float) -> float:
+        """The time the profile takes from progress s0 to s1 (>= s0; clipped to the profile, the
+        time linear in s between samples)."""
+        if self.s.size < 2 or s1 <= s0:
             return 0.0
-        mean = 0.5 * (self.v[1:] + self.v[:-1])
-        return float(np.sum(np.diff(self.s) / np.maximum(mean, 1e-9)))
+        t0, t1 = np.interp((s0, s1), self.s, self._t)
+        return float(t1 - t0)
 
 
 def speed_profile(path, set_speed_mps: float, *, model: str = "paper", vehicle: VehicleParams = VehicleParams(),
