@@ -740,6 +740,57 @@ def test_a_turnaround_in_a_junction_looks_out_for_crossing_traffic(sims, tmp_pat
     assert car_at(top + 60.0, 0.0) is None
 
 
+def test_a_turnaround_across_a_stream_yields_at_the_line_for_the_whole_turn(tmp_path):
+    """A three-point turn at a junction a priority stream goes straight through (SUMO's
+    turnaround link from `out` onto `in`, minor, has an internal waiting point; the stream from
+    `inw` merges onto `in`): the turn sweeps the stream's path forward, back and forward again for
+    about 7 s, where SUMO's link is 2.3 m. The ego waits before the line, not at SUMO's waiting
+    point inside the junction, until the stream leaves it time for the whole turn. (It had yielded
+    at the line only to the foes before the waiting point, driven in and braked hard there for the
+    stream, which braked for it to 4.5 m/s.)"""
+    import sumo_crossroads
+    from sumo_crossroads.sim.safety import TURN_STOP_BACK_M
+
+    nodes = ('<nodes><node id="W" x="-400" y="0"/><node id="J0" x="0" y="0" type="priority"/>'
+             '<node id="E" x="150" y="0"/></nodes>')
+    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
+                    for e, a, b in (("inw", "W", "J0"), ("outw", "J0", "W"), ("in", "J0", "E"), ("out", "E", "J0")))
+    network = plain_network(tmp_path, "street", nodes, f"<edges>{edges}</edges>",
+                            connections='<connections><connection from="out" to="in" fromLane="0" toLane="0"/></connections>')
+    turnaround = network.net.getEdge("out").getConnections(network.net.getEdge("in"))[0]
+    assert turnaround.getDirection() == "t" and turnaround.getState() == "m"
+    via = network.net.getLane(turnaround.getViaLaneID())
+    assert any(c.getViaLaneID() for c in via.getOutgoing())  # an internal waiting point
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=60.0)
+        assert ego.driver.path.gears == (1, -1, 1)
+        sim.route.add("through", ["inw", "in"])
+        k, stream_min_v, waited_on = 0, 1e9, set()
+        while sim.simulation.getTime() < 300.0:
+            t = sim.simulation.getTime()
+            if t < 60.0 and round(t * 20) % 180 == 0:  # one every 9 s
+                sim.vehicle.add(f"m{k}", "through", depart="now", departSpeed="max")
+                k += 1
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if ego.safety.reason == "yield" and ego.v < 0.05:
+                waited_on.add(round(ego.state.s, 2))
+            for veh in sim.vehicle.getIDList():
+                if veh.startswith("m") and sim.vehicle.getRoadID(veh) == "inw" and sim.vehicle.getLanePosition(veh) > 30.0:
+                    stream_min_v = min(stream_min_v, sim.vehicle.getSpeed(veh))
+    track = ego.lane_track
+    entry = float(track.s_start[next(k for k, lane in enumerate(track.lane_ids) if lane.startswith(":J0_"))])
+    assert ego.arrived and k >= 5 and ego.stopped_s.get("yield", 0.0) > 5.0
+    # before the line (the front where the lane track enters the junction), not inside
+    assert waited_on and entry - TURN_STOP_BACK_M - 1.0 <= min(waited_on) and max(waited_on) <= entry - 0.5
+    text = log.read_text()
+    assert "emergency braking" not in text and "collision" not in text
+    assert stream_min_v > 6.0
+
+
 def test_a_two_lane_left_turn_keeps_the_ego_on_its_own_internal_lane(sims, tmp_path):
     """Two two-way roads of two lanes meeting at a corner: both lanes turn left together, on one
     internal edge whose lanes are 12.9 m (inner) and 18.1 m long. The corner plan from the inner

@@ -165,6 +165,7 @@ class EgoVehicle:
         self.safety.lane_track = lane_track
         self.reverse_watch = ReverseWatch(sim, veh_id, getattr(driver, "path", None), self.path_front_offset_m,
                                           body.length_m, body.width_m, lane_track)
+        self.safety.reverse_s = tuple((span[0], span[1]) for span in self.reverse_watch.spans)
         self.stopped_s: dict[str, float] = {}
         self.stop_foes: dict[str, set[str]] = {}
         if stuck_after_s is not None and not (math.isfinite(stuck_after_s) and stuck_after_s > 0):

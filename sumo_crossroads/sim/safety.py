@@ -31,8 +31,12 @@ _TURNS = frozenset("lrLR")  # SUMO link directions of turns
 # a left turn's internal waiting point: the ego waits this far before it (its body swings out
 # beyond the internal lane it follows) [m]
 WAITING_POINT_BACK_M = 1.0
+TURN_STOP_BACK_M = 1.0  # a multi-point turn through a junction yields this far before the line [m]
+_TURN_AHEAD_SLACK_M = 2.0  # the lane track's entry to a junction and SUMO's line may differ this much [m]
+_TURN_LOOK_M = 2.0  # a multi-point turn's foes are looked at this far before its braking distance [m]
 _CROSS_MARGIN_M = 1.0  # kept beyond a crossing foe's half width when the ego's back clears its path [m]
 _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path it occupies [m]
+_JUNCTION_REENTRY_M = 30.0  # the front back in a junction within this much of leaving it: the same crossing [m]
 _STRADDLE_MARGIN_M = 0.2  # lateral clearance kept to a vehicle beside that reaches over into the ego's lane
 # getNextTLS is asked again only once the ego may have come within the lookahead of the first
 # light beyond it: SUMO's distance along its lanes shrinks at most _TLS_SKIP_RATE times as fast as
@@ -108,11 +112,14 @@ class LongitudinalSafety:
         self._lane_widths: dict[str, float] = {}
         self._edge_lanes: dict[str, int] = {}  # lane -> the number of lanes of its edge
         self._next_lanes: dict[str, tuple[str, ...]] = {}  # lane -> the lanes its links lead to
+        self._turns: tuple[tuple[float, float, str], ...] | None = None  # (_turn_crossings)
         self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
         self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
         self.profile = None  # sim.speed_profile.SpeedProfile: the target speed v_target(s) along the path
+        self.reverse_s: tuple[tuple[float, float], ...] = ()  # the path's reverse pieces (progress from, to)
         self._s = 0.0  # the ego's progress at the last speed() call
+        self._dt = 0.05  # and its step [s]
         self._tls_far: tuple[float, int] | None = None  # (progress, steps) to ask getNextTLS again
         self._stop_terms: tuple | None = None  # the ego's decel, tau, accel and max speed (SUMO's)
 
@@ -130,7 +137,7 @@ class LongitudinalSafety:
         p = self.params
         vehicle = self.sim.vehicle
         ego = self.veh_id
-        self._s = s
+        self._s, self._dt = s, dt
         v_next = min(p.set_speed_mps, v + p.accel_mps2 * dt)
         if self.profile is not None:  # no faster than the target speed over the stretch this step covers
             v_next = min(v_next, self.profile.cap(s, v_next * dt))
@@ -424,19 +431,23 @@ class LongitudinalSafety:
                 return ()
         return tuple(lanes.getFoes(lane, to_lane))
 
-    def _junction_foes(self, lane: str, to_lane: str, via: str) -> tuple[tuple[str, ...], tuple[str, ...], tuple[float, ...]]:
+    def _junction_foes(self, lane: str, to_lane: str, via: str, split: bool = True
+                       ) -> tuple[tuple[str, ...], tuple[str, ...], tuple[float, ...]]:
         """The foe lanes (lane.getFoes) and crossing internal lanes (lane.getInternalFoes of `via`)
         the ego yields to on its link from `lane` to `to_lane`, and for each foe lane how far along
         `via` its vehicles' path is cleared (`_clear_along`). A left turn with an internal
         waiting point (its internal lane `via` leads to a second one) yields at the stop line only
         to those of the part before that point; the rest (the oncoming traffic) it yields to at the
         point, inside the junction, as SUMO's drivers do: from there it crosses only the oncoming
-        lanes, and when their light turns it clears the junction."""
+        lanes, and when their light turns it clears the junction. Without `split` the foes of both
+        parts are yielded to at the line."""
         sim = self.sim
         foe_lanes = self._foe_lanes(lane, to_lane) if lane[0] != ":" else tuple(sim.lane.getFoes(lane, to_lane))
         crossing = tuple(sim.lane.getInternalFoes(via)) if via else ()
         after = next((link for link in sim.lane.getLinks(via) if link[0] == to_lane), None) if via else None
-        if after is not None and after[4]:  # via ends at a waiting point; after[4] is the part after it
+        if not split and after is not None and after[4]:
+            crossing += tuple(sim.lane.getInternalFoes(after[4]))
+        elif after is not None and after[4]:  # via ends at a waiting point; after[4] is the part after it
             # the foes there, and the internal lanes their vehicles cross the junction on
             later_foes = set(sim.lane.getFoes(via, to_lane))
             later_crossing = {f for f in later_foes if f[0] == ":"} | {
@@ -518,14 +529,21 @@ class LongitudinalSafety:
         not see that conflict: the two links are not foes). A left turn with an internal waiting
         point yields at the line only for the part before the point, and for the rest at the
         point, WAITING_POINT_BACK_M before it, inside the junction (see _junction_foes); past
-        where it can stop for the point it is committed. `at`: the ego's lane and lane position
-        (asked when not given)."""
+        where it can stop for the point it is committed. A multi-point turn through the junction
+        yields before the line for the whole turn (`_turn_speed`). `at`: the ego's lane and lane
+        position (asked when not given)."""
         sim, p = self.sim, self.params
         lane = at[0] if at is not None else sim.vehicle.getLaneID(self.veh_id)
         if not lane:
             return None
         dist = self._lane_len(lane) - (at[1] if at is not None else sim.vehicle.getLanePosition(self.veh_id))
-        if lane[0] == ":":  # in a junction: an internal lane has one link on (SUMO names none for a moveToXY vehicle)
+        junction = lane[1:].rsplit("_", 2)[0] if lane[0] == ":" else None
+        turn = self._turn_ahead(dist + TURN_STOP_BACK_M + _TURN_AHEAD_SLACK_M)
+        if turn is not None and junction is not None and junction != turn[2]:
+            turn = None  # (the ego is in the junction before it)
+        if turn is not None:
+            return None if junction is not None else self._turn_speed(v, v_next, dist, lane, turn)
+        if junction is not None:  # in a junction: an internal lane has one link on (SUMO names none for a moveToXY vehicle)
             after = self._waiting_point(lane)
             return None if after is None else self._point_speed(v, v_next, dist - WAITING_POINT_BACK_M, lane, after)
         if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
@@ -544,6 +562,32 @@ class LongitudinalSafety:
         if after is None:
             return None
         return self._point_speed(v, v_next, max(dist + self._lane_len(via) - WAITING_POINT_BACK_M, dist), via, after)
+
+    def _turn_speed(self, v: float, v_next: float, dist: float, lane: str, turn: tuple):
+        """_yield_speed's answer before a multi-point turn through the junction at the end of
+        `lane`, `dist` m ahead: it stops TURN_STOP_BACK_M before the line (its path cuts into the
+        junction; with its front past the line SUMO has it on the internal lane, where the
+        vehicle behind it does not see its back) while a foe of the whole link (those after a
+        waiting point too) is due before the ego has left the junction (`turn`'s exit), and the
+        foes are looked at from _TURN_LOOK_M before its braking distance on, so that one coming
+        due there still leaves room to stop. Committed once it could not stop before the line."""
+        p = self.params
+        if dist < v * v / (2.0 * p.emergency_decel_mps2):
+            return None
+        d_stop = dist - TURN_STOP_BACK_M
+        if d_stop > v * v / (2.0 * p.decel_mps2) + _TURN_LOOK_M:
+            return None
+        if d_stop >= v * v / (2.0 * p.decel_mps2):
+            v_stop = self.sim.vehicle.getStopSpeed(self.veh_id, v, d_stop)
+        else:  # late: brake as hard as it takes (the emergency deceleration bounds it)
+            v_stop = max(v - v * v / (2.0 * max(d_stop, 0.01)) * self._dt, 0.0)
+        if v_stop >= v_next:
+            return None
+        links = self.sim.vehicle.getNextLinks(self.veh_id)
+        if not links:
+            return None
+        to_lane, has_prio, _open, _has_foe, via, _state, direction, length = links[0]
+        return self._due(v, d_stop, v_stop, lane, to_lane, via, has_prio, direction, length, turn=turn)
 
     def _point_speed(self, v: float, v_next: float, d_point: float, first: str, after: tuple):
         """_yield_speed's answer for the waiting point at the end of internal lane `first`, `d_point`
@@ -566,20 +610,27 @@ class LongitudinalSafety:
         return self._prio_lanes[key]
 
     def _due(self, v: float, dist: float, v_stop: float, lane: str, to_lane: str, via: str, has_prio: bool,
-             direction: str, length: float) -> tuple[float, str] | None:
+             direction: str, length: float, turn: tuple | None = None) -> tuple[float, str] | None:
         """(v_stop, foe) when a foe of the link from `lane` to `to_lane` (through internal lane
-        `via`, `length` m) is due before the ego, `dist` m before its start, has crossed; else None."""
+        `via`, `length` m) is due before the ego, `dist` m before its start, has crossed; else None.
+        `turn`: the multi-point turn the link is crossed by (`_turn_crossings`): the foes of the
+        whole link, those after a waiting point too, are due until the ego has left the junction."""
         sim, p = self.sim, self.params
-        key = (lane, to_lane)
+        key = (lane, to_lane, turn is not None)
         foes = self._prio_lanes.get(key)
         if foes is None:
-            foes = self._prio_lanes[key] = self._junction_foes(lane, to_lane, via)
+            foes = self._prio_lanes[key] = self._junction_foes(lane, to_lane, via, split=turn is None)
         foe_lanes, crossing_lanes, clear_along = foes
         for crossing in crossing_lanes:
             if sim.lane.getLastStepVehicleNumber(crossing):
                 ids = sim.lane.getLastStepVehicleIDs(crossing)
                 return v_stop, ids[0] if ids else ""
         t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
+        # a multi-point turn through the junction crosses its foes' paths forward and back: each
+        # foe is due until the ego has left the junction, by the path's own time (its cusps'
+        # stops and reverse pieces), not SUMO's link
+        t_turn = self._path_time(v, turn[1]) if turn is not None else 0.0
+        t_clear = max(t_clear, t_turn)
         horizon = t_clear + p.yield_margin_s
         for foe_lane, along in zip(foe_lanes, clear_along):
             foes_there = sim.lane.getLastStepVehicleIDs(foe_lane)
@@ -588,8 +639,8 @@ class LongitudinalSafety:
             foe_lane_length = self._lane_len(foe_lane)
             held = None
             # by when the ego's back has cleared this foe's path (not the whole junction)
-            foe_horizon = (_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2, p.set_speed_mps)
-                           + p.yield_margin_s)
+            foe_horizon = max(_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2,
+                                             p.set_speed_mps), t_turn) + p.yield_margin_s
             for foe in foes_there:
                 foe_dist = foe_lane_length - sim.vehicle.getLanePosition(foe)
                 foe_v = sim.vehicle.getSpeed(foe)
@@ -614,6 +665,49 @@ class LongitudinalSafety:
                             o_dist <= 1.2 * o_v * horizon + _FOE_MARGIN_M:
                         return v_stop, other
         return None
+
+    def _turn_crossings(self) -> tuple[tuple[float, float, str], ...]:
+        """(entry, exit, junction) of each multi-point turn through a junction: the ego's progress
+        where its front first enters the junction's internal lanes and where it leaves them for
+        the last time (back on them within _JUNCTION_REENTRY_M of leaving them is the same
+        crossing), by the lane track, for each junction crossing a reverse piece (`reverse_s`)
+        lies in. Worked out once."""
+        if self._turns is not None:
+            return self._turns
+        track, crossings = self.lane_track, []
+        if track is not None and self.reverse_s:
+            lanes, starts = track.lane_ids, [float(x) for x in track.s_start] + [math.inf]
+            for k, lane in enumerate(lanes):
+                if lane[0] != ":":
+                    continue
+                junction = lane[1:].rsplit("_", 2)[0]
+                if crossings and crossings[-1][2] == junction and starts[k] - crossings[-1][1] <= _JUNCTION_REENTRY_M:
+                    crossings[-1] = (crossings[-1][0], starts[k + 1], junction)
+                else:
+                    crossings.append((starts[k], starts[k + 1], junction))
+        self._turns = tuple(c for c in crossings if any(r0 < c[1] and r1 > c[0] for r0, r1 in self.reverse_s))
+        return self._turns
+
+    def _turn_ahead(self, within: float) -> tuple[float, float, str] | None:
+        """The multi-point turn through a junction the ego is in, or whose entry lies within
+        `within` metres ahead of its progress, or None."""
+        s = self._s
+        for crossing in self._turn_crossings():
+            if crossing[1] > s:
+                return crossing if crossing[0] <= s + within else None
+        return None
+
+    def _path_time(self, v: float, s_front: float) -> float:
+        """The time the ego takes from its progress now until its back is past progress
+        `s_front` of the front (its length beyond), by the speed profile (0 without one), starting
+        from speed v (plus the lag of reaching the profile's speed at the ego's acceleration)."""
+        profile = self.profile
+        if profile is None:
+            return 0.0
+        s = self._s
+        v_prof = profile.at(s)
+        lag = (v_prof - v) ** 2 / (2.0 * self.params.accel_mps2 * v_prof) if v < v_prof else 0.0
+        return profile.time_s(s, s_front + self.length_m) + lag
 
     def _outer_lanes(self, lane: str, direction: str) -> tuple[str, ...]:
         """The lane beside `lane` on the outside of a turn (left of a right turn, right of a
