@@ -93,6 +93,9 @@ ROWS = {
     "fleet_overhead_10pct_1000_traffic_speed": ("the same, egos at the traffic's speed", "x", None,
                                                 "loop wall time; the share's egos at 13.89 m/s (--share-speed), "
                                                 "the grid's limit, as the vehicles they took over"),
+    "fleet_overhead_placement_floor": ("mixed traffic overhead, placement alone", "x", None,
+                                       "the same demand, 10% of the vehicles moved by moveToXY and setSpeed to where "
+                                       "SUMO drove them (a fleet whose control costs nothing) over all SUMO-driven"),
     "sweep_runs_per_min_1w": ("sweep throughput, 1 worker", "runs/min", None,
                               "tools/bench_sweep.py: 12 Fig. 1 runs at 3 m/s, 0-50 background vehicles (--quick: 4, 0-20)"),
     "sweep_runs_per_min_2w": ("sweep throughput, 2 workers", "runs/min", None, "the same sweep"),
@@ -264,6 +267,7 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
         "fleet_overhead_10pct_1000_cpu": [r["cpu_ratio"] for r in flt["overhead"]],
         "fleet_overhead_10pct_1000_same_speed_cpu": [r["same_speed_cpu_ratio"] for r in flt["overhead"]],
         "fleet_overhead_10pct_1000_traffic_speed": [r["ratio"] for r in flt["overhead_traffic_speed"]],
+        "fleet_overhead_placement_floor": [r["ratio"] for r in flt["placement_floor"]],
         "sweep_runs_per_min_1w": [swp["runs_per_min_1_worker"]],
         "sweep_runs_per_min_2w": [swp["runs_per_min_2_workers"]],
         "sweep_speedup_2w": [swp["speedup_2_workers"]],
@@ -282,7 +286,8 @@ def gather(quick: bool, log=lambda msg: None) -> tuple[dict, dict]:
     out["fleet_step_us_per_ego"] = {n: statistics.median(r["us_per_ego_step"] for r in runs)
                                     for n, runs in flt["fleet_step"].items()}
     out["fleet"] = {"per_ego": flt["fleet_step"], "overhead": flt["overhead"],
-                    "overhead_traffic_speed": flt["overhead_traffic_speed"], "steps": flt["steps"],
+                    "overhead_traffic_speed": flt["overhead_traffic_speed"], "placement_floor": flt["placement_floor"],
+                    "steps": flt["steps"],
                     "overhead_vehicles": flt["overhead_vehicles"], "overhead_duration_s": flt["overhead_duration_s"]}
     if quick:
         out["notes"].append(f"quick: fleet_overhead_10pct_1000 measured with {flt['overhead_vehicles']} background "

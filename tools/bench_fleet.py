@@ -186,6 +186,74 @@ def overhead_10pct_1000(tmp: Path, vehicles: int = 1000, duration_s: float = 500
             "mixed_wall_s": mixed["wall_time_s"], "collisions_total": mixed["collisions_total"]}
 
 
+def placement_floor(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, share: float = 0.1, seed: int = 1,
+                    steps: int | None = None) -> dict:
+    """The floor of fleet_overhead_10pct_1000 that placement alone sets: the overhead run's
+    network and demand with SUMO driving every vehicle (`steps` steps, by default until the last
+    has arrived), and again with the share's vehicles (a seeded choice, as `--ego-share` makes it)
+    moved every step by moveToXY and setSpeed, as an ego is placed, to where SUMO had driven them
+    in the first run (recorded by a third run): the same traffic with a fleet whose own control
+    costs nothing. Returns the loop times (close included) and their ratio, and the time in the
+    placement calls per placed vehicle and step."""
+    from sumo_crossroads.sim.ego import KEEP_ROUTE
+    from sumo_crossroads.sim.mixed import choose
+    from sumo_crossroads.sim.sumo import close_sumo, start_sumo, sumo_command
+    from sumo_crossroads.sim.traffic import background_traffic
+
+    net_file, _origin, _destination = overhead_network()
+    tmp.mkdir(parents=True, exist_ok=True)
+    routes = background_traffic(net_file, tmp, vehicles, seed=seed, duration_s=duration_s)
+    placed = frozenset(d.veh_id for d in choose([routes], share, seed))
+
+    def drive(name: str, record: list | None = None, replay: list | None = None) -> dict:
+        (tmp / name).mkdir(exist_ok=True)
+        sim = start_sumo(sumo_command(net_file, tmp / name, seed=seed, routes=[routes], fcd="none"))
+        vehicle, simulation = sim.vehicle, sim.simulation
+        from libsumo import constants as tc
+        variables = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED)
+        live: set[str] = set()
+        calls_s, moves, k = 0.0, 0, 0
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            while (k < steps) if steps is not None else (k == 0 or simulation.getMinExpectedNumber() > 0):
+                if replay is not None and k < len(replay):
+                    a = time.perf_counter()
+                    for veh_id, (x, y, angle, v) in replay[k].items():
+                        if veh_id in live:  # as EgoVehicle._place: moveToXY on its route, then its speed
+                            vehicle.moveToXY(veh_id, "", -1, x, y, angle, KEEP_ROUTE)
+                            vehicle.setSpeed(veh_id, v)
+                            moves += 1
+                    calls_s += time.perf_counter() - a
+                sim.simulationStep()
+                k += 1
+                if record is None and replay is None:
+                    continue
+                for veh_id in simulation.getDepartedIDList():
+                    if veh_id in placed:
+                        live.add(veh_id)
+                        if record is not None:
+                            vehicle.subscribe(veh_id, variables)
+                live.difference_update(simulation.getArrivedIDList())
+                if record is not None:
+                    record.append({veh_id: (r[tc.VAR_POSITION][0], r[tc.VAR_POSITION][1], r[tc.VAR_ANGLE], r[tc.VAR_SPEED])
+                                   for veh_id, r in vehicle.getAllSubscriptionResults().items()})
+        finally:
+            close_sumo(sim)
+        return {"loop_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "steps": k,
+                "calls_s": calls_s, "moves": moves}
+
+    trace: list = []
+    drive("record", record=trace)
+    steps = len(trace)  # (drive reads it) both timed runs as many steps as the recorded one
+    plain = drive("plain")
+    placed_run = drive("placed", replay=trace[1:] + [{}])  # where it was after step k + 1, before it
+    return {"plain_loop_s": plain["loop_s"], "placed_loop_s": placed_run["loop_s"],
+            "ratio": placed_run["loop_s"] / plain["loop_s"], "cpu_ratio": placed_run["cpu_s"] / plain["cpu_s"],
+            "steps": steps, "placed": len(placed), "moves": placed_run["moves"],
+            "us_per_move": 1e6 * placed_run["calls_s"] / max(placed_run["moves"], 1),
+            "calls_share": placed_run["calls_s"] / plain["loop_s"]}
+
+
 def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -> dict:
     """Raw samples (one per repeat) of the figures: the per-ego cost with 1, 10 and 100 egos
     alone on the map, and of 1 ego among 99 SUMO-driven vehicles at the same places; the
@@ -214,8 +282,11 @@ def run(quick: bool = False, repeats: int | None = None, log=lambda msg: None) -
         log(f"fleet overhead, {vehicles} vehicles, the egos at the traffic's speed ({TRAFFIC_SPEED_MPS} m/s)")
         fast = [overhead_10pct_1000(Path(tmp) / "fast", vehicles, duration, share_speed_mps=TRAFFIC_SPEED_MPS)]
         log(f"  ratio {fast[-1]['ratio']:.3f} (CPU {fast[-1]['cpu_ratio']:.3f})")
-    return {"fleet_step": per_ego, "overhead": pairs, "overhead_traffic_speed": fast, "overhead_vehicles": vehicles,
-            "overhead_duration_s": duration, "steps": steps}
+        log(f"placement floor, {vehicles} vehicles, 10% placed by moveToXY where SUMO drove them")
+        floor = [placement_floor(Path(tmp) / "floor", vehicles, duration)]
+        log(f"  ratio {floor[-1]['ratio']:.3f} (CPU {floor[-1]['cpu_ratio']:.3f})")
+    return {"fleet_step": per_ego, "overhead": pairs, "overhead_traffic_speed": fast, "placement_floor": floor,
+            "overhead_vehicles": vehicles, "overhead_duration_s": duration, "steps": steps}
 
 
 def main(argv=None) -> int:
@@ -225,9 +296,18 @@ def main(argv=None) -> int:
     parser.add_argument("--vehicles", type=int, default=None,
                         help="with --egos: this many vehicles at the places, the ones beyond the egos SUMO-driven")
     parser.add_argument("--unbatched", action="store_true", help="with --egos: every driver alone")
+    parser.add_argument("--floor", action="store_true",
+                        help="only the placement floor of the overhead (with --quick: 100 vehicles over 60 s)")
     args = parser.parse_args(argv)
     if args.egos is not None:
         print(fleet_step_us(args.egos, batched=not args.unbatched, vehicles=args.vehicles))
+        return 0
+    if args.floor:
+        with tempfile.TemporaryDirectory(prefix="bench-fleet-") as tmp:
+            f = placement_floor(Path(tmp), *((100, 60.0) if args.quick else (1000, 500.0)))
+        print(f"placement floor: {f['ratio']:.3f} (CPU {f['cpu_ratio']:.3f}) ({f['placed_loop_s']:.1f} s / "
+              f"{f['plain_loop_s']:.1f} s, {f['steps']} steps; {f['placed']} vehicles placed, {f['us_per_move']:.1f} us "
+              f"per moveToXY + setSpeed, {f['calls_share']:.3f} of the SUMO-driven loop in those calls)")
         return 0
     r = run(args.quick, log=lambda msg: print(f"[bench_fleet] {msg}", file=sys.stderr, flush=True))
     for n, samples in r["fleet_step"].items():
@@ -243,6 +323,9 @@ def main(argv=None) -> int:
                   f"({p['mixed_loop_s']:.1f} s / {p['plain_loop_s']:.1f} s, {p['steps']} steps; "
                   f"{p['fleet']['egos']} egos, {p['fleet']['arrived']} arrived, "
                   f"{p['fleet']['collisions_any_ego']} collisions involving an ego)")
+    for f in r["placement_floor"]:
+        print(f"placement floor ({r['overhead_vehicles']} vehicles, 10% placed where SUMO drove them): {f['ratio']:.3f} "
+              f"(CPU {f['cpu_ratio']:.3f}; {f['us_per_move']:.1f} us per moveToXY + setSpeed)")
     return 0
 
 
