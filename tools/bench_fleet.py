@@ -193,8 +193,9 @@ def placement_floor(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, 
     has arrived), and again with the share's vehicles (a seeded choice, as `--ego-share` makes it)
     moved every step by moveToXY and setSpeed, as an ego is placed, to where SUMO had driven them
     in the first run (recorded by a third run): the same traffic with a fleet whose own control
-    costs nothing. Returns the loop times (close included) and their ratio, and the time in the
-    placement calls per placed vehicle and step."""
+    costs nothing. Returns the loop times (close included) and their ratio, the time in the
+    placement calls per placed vehicle and step, and the arrivals of both runs (a placed vehicle
+    whose last recorded step is before its arrival stays there: one fewer may arrive)."""
     from sumo_crossroads.sim.ego import KEEP_ROUTE
     from sumo_crossroads.sim.mixed import choose
     from sumo_crossroads.sim.sumo import close_sumo, start_sumo, sumo_command
@@ -212,7 +213,7 @@ def placement_floor(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, 
         from libsumo import constants as tc
         variables = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED)
         live: set[str] = set()
-        calls_s, moves, k = 0.0, 0, 0
+        calls_s, moves, k, arrived = 0.0, 0, 0, 0
         t0, c0 = time.perf_counter(), time.process_time()
         try:
             while (k < steps) if steps is not None else (k == 0 or simulation.getMinExpectedNumber() > 0):
@@ -226,6 +227,7 @@ def placement_floor(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, 
                     calls_s += time.perf_counter() - a
                 sim.simulationStep()
                 k += 1
+                arrived += simulation.getArrivedNumber()
                 if record is None and replay is None:
                     continue
                 for veh_id in simulation.getDepartedIDList():
@@ -240,7 +242,7 @@ def placement_floor(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, 
         finally:
             close_sumo(sim)
         return {"loop_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "steps": k,
-                "calls_s": calls_s, "moves": moves}
+                "calls_s": calls_s, "moves": moves, "arrived": arrived}
 
     trace: list = []
     drive("record", record=trace)
@@ -250,6 +252,7 @@ def placement_floor(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, 
     return {"plain_loop_s": plain["loop_s"], "placed_loop_s": placed_run["loop_s"],
             "ratio": placed_run["loop_s"] / plain["loop_s"], "cpu_ratio": placed_run["cpu_s"] / plain["cpu_s"],
             "steps": steps, "placed": len(placed), "moves": placed_run["moves"],
+            "arrived_plain": plain["arrived"], "arrived_placed": placed_run["arrived"],
             "us_per_move": 1e6 * placed_run["calls_s"] / max(placed_run["moves"], 1),
             "calls_share": placed_run["calls_s"] / plain["loop_s"]}
 
@@ -307,7 +310,8 @@ def main(argv=None) -> int:
             f = placement_floor(Path(tmp), *((100, 60.0) if args.quick else (1000, 500.0)))
         print(f"placement floor: {f['ratio']:.3f} (CPU {f['cpu_ratio']:.3f}) ({f['placed_loop_s']:.1f} s / "
               f"{f['plain_loop_s']:.1f} s, {f['steps']} steps; {f['placed']} vehicles placed, {f['us_per_move']:.1f} us "
-              f"per moveToXY + setSpeed, {f['calls_share']:.3f} of the SUMO-driven loop in those calls)")
+              f"per moveToXY + setSpeed, {f['calls_share']:.3f} of the SUMO-driven loop in those calls; "
+              f"{f['arrived_plain']} and {f['arrived_placed']} vehicles arrived)")
         return 0
     r = run(args.quick, log=lambda msg: print(f"[bench_fleet] {msg}", file=sys.stderr, flush=True))
     for n, samples in r["fleet_step"].items():
