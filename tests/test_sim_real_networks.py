@@ -880,3 +880,29 @@ def test_a_junction_whose_internal_lane_runs_away_from_the_path_has_no_jump(sims
     p = plan(network, "142575690#0", "-142575659#2")
     assert p.route.roads == ("142575690#0", "-543074338", "-142575659#2")
     _arrives_without_a_jump(sims, tmp_path, network, p)
+
+
+def test_every_turnaround_of_a_route_is_watched_past_its_last_cusp(sims, tmp_path):
+    """game/DRT 142575688#2 -> -334308447#2 turns round twice, with road 143308542#13 between
+    (short enough that the lane track never has the front on it). The search for turnarounds
+    along the lane track ended at that road, so the last turnaround was neither given to SUMO
+    late nor watched; and a multi-point turn's watch ended 10 m past the front's entry to the
+    road after it, before its last cusp, where the front stands between the turnaround's arms
+    and SUMO matched it back onto the road before for a step (a 6.4 m "implied speed" jump
+    among 80 vehicles, seed 43). Each turnaround is watched until 10 m past its last cusp."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim.driver import MpcDriver
+    from sumo_crossroads.sim.ego import TURNAROUND_AFTER_M
+
+    network = load_network(sumo_example_networks() / "DRT" / "osm.net.xml")
+    p = plan(network, "142575688#2", "-334308447#2")
+    driver = MpcDriver(p.path)
+    track = plan_lane_track(p, network, driver.path_front_offset_m)
+    assert "143308542#13" in p.edges and "143308542#13" not in track.edge_ids
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=track)
+    last = len(p.edges) - 2  # 334308447#2, followed by its reverse
+    assert sorted(ego._reveal_s) == [1, last]
+    cusp = max(span[1] for span in ego.reverse_watch.spans)
+    assert any(s0 < cusp and s1 >= cusp + TURNAROUND_AFTER_M and "334308447#2_1" in lanes
+               for s0, s1, lanes in ego._leap_watch)

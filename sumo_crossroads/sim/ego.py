@@ -291,19 +291,24 @@ class EgoVehicle:
     def _turnaround_reveal_s(self, from_junctions: tuple[str, ...]) -> dict[int, float]:
         """{m: s} for each route edge m followed by its own reverse (a turnaround): SUMO is given
         the reverse edge from progress s on, TURNAROUND_REVEAL_M before the front bumper leaves
-        edge m (by the lane track; nothing without one). Its lanes lie beside edge m's all along,
+        edge m (by the lane track; nothing without one; an edge the track never has the front on is
+        passed over, not the end of the search). Its lanes lie beside edge m's all along,
         and SUMO's map matching, which scans the route ahead for the nearest lane, had put the ego
         onto it at edge m's start for a step (a 179 m jump on game/A10KW)."""
         track, edges, out = self.lane_track, self.route_edges, {}
         if track is None:
             return out
-        k = 0
+        k, runs = 0, track.edge_ids
         for m in range(len(edges) - 1):
-            while k < len(track.edge_ids) and track.edge_ids[k] != edges[m]:
+            j = k
+            while j < len(runs) and runs[j] != edges[m]:
+                j += 1
+            if j == len(runs):  # an edge too short for the front to be on it at any sample
+                continue
+            k = j
+            while k + 1 < len(runs) and runs[k + 1] == edges[m]:
                 k += 1
-            while k + 1 < len(track.edge_ids) and track.edge_ids[k + 1] == edges[m]:
-                k += 1
-            if k + 1 >= len(track.edge_ids):
+            if k + 1 >= len(runs):
                 break
             if from_junctions[m + 1] == self._junctions[m] and self._junctions[m + 1] == from_junctions[m]:
                 out[m] = float(track.s_start[k + 1]) - TURNAROUND_REVEAL_M
@@ -312,7 +317,8 @@ class EgoVehicle:
     def _turnaround_lanes(self, vclass: str) -> list[tuple[float, float, dict]]:
         """(s0, s1, lanes) for each turnaround of `_turnaround_reveal_s`: from progress s0 (where
         SUMO is given the reverse edge) to s1 (TURNAROUND_AFTER_M past the front's last entry to
-        the reverse edge there, by the lane track) SUMO's lanes of the turnaround, {lane id:
+        the reverse edge there, by the lane track, and past the last cusp of a multi-point turn
+        there: SUMO may match the front back onto the road before at a cusp) SUMO's lanes of the turnaround, {lane id:
         (offset [m] of its start along the route from the incoming edge's start, length [m],
         shape, half width [m], internal)}: the incoming edge's lanes, the internal lanes of its
         connections to the reverse edge and the reverse edge's lanes that allow `vclass` (SUMO's
@@ -329,7 +335,11 @@ class EgoVehicle:
                 j += 1
                 if track.edge_ids[j] == edge_out and track.edge_ids[j - 1] != edge_out:
                     k = j
-            out.append((s0, float(track.s_start[k]) + TURNAROUND_AFTER_M, lanes))
+            s1 = float(track.s_start[k]) + TURNAROUND_AFTER_M
+            for r0, r1, *_rest in self.reverse_watch.spans:  # and past the turn's last cusp
+                if s0 <= r0 <= s1:
+                    s1 = max(s1, r1 + TURNAROUND_AFTER_M)
+            out.append((s0, s1, lanes))
         return out
 
     def _connection_lanes(self, edge_in: str, edge_out: str, vclass: str) -> dict:
