@@ -196,6 +196,8 @@ def placement_floor(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, 
     costs nothing. Returns the loop times (close included) and their ratio, the time in the
     placement calls per placed vehicle and step, and the arrivals of both runs (a placed vehicle
     whose last recorded step is before its arrival stays there: one fewer may arrive)."""
+    from libsumo import constants as tc
+
     from sumo_crossroads.sim.ego import KEEP_ROUTE
     from sumo_crossroads.sim.mixed import choose
     from sumo_crossroads.sim.sumo import close_sumo, start_sumo, sumo_command
@@ -206,12 +208,14 @@ def placement_floor(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, 
     routes = background_traffic(net_file, tmp, vehicles, seed=seed, duration_s=duration_s)
     placed = frozenset(d.veh_id for d in choose([routes], share, seed))
 
-    def drive(name: str, record: list | None = None, replay: list | None = None) -> dict:
+    variables = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED)
+
+    def drive(name: str, steps: int | None, record: list | None = None, replay: list | None = None) -> dict:
+        """`steps` steps (None: until every vehicle has arrived), recording or replaying the placed
+        vehicles' positions."""
         (tmp / name).mkdir(exist_ok=True)
         sim = start_sumo(sumo_command(net_file, tmp / name, seed=seed, routes=[routes], fcd="none"))
         vehicle, simulation = sim.vehicle, sim.simulation
-        from libsumo import constants as tc
-        variables = (tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED)
         live: set[str] = set()
         calls_s, moves, k, arrived = 0.0, 0, 0, 0
         t0, c0 = time.perf_counter(), time.process_time()
@@ -245,10 +249,10 @@ def placement_floor(tmp: Path, vehicles: int = 1000, duration_s: float = 500.0, 
                 "calls_s": calls_s, "moves": moves, "arrived": arrived}
 
     trace: list = []
-    drive("record", record=trace)
-    steps = len(trace)  # (drive reads it) both timed runs as many steps as the recorded one
-    plain = drive("plain")
-    placed_run = drive("placed", replay=trace[1:] + [{}])  # where it was after step k + 1, before it
+    drive("record", steps, record=trace)
+    steps = len(trace)  # both timed runs as many steps as the recorded one
+    plain = drive("plain", steps)
+    placed_run = drive("placed", steps, replay=trace[1:] + [{}])  # where it was after step k + 1, before it
     return {"plain_loop_s": plain["loop_s"], "placed_loop_s": placed_run["loop_s"],
             "ratio": placed_run["loop_s"] / plain["loop_s"], "cpu_ratio": placed_run["cpu_s"] / plain["cpu_s"],
             "steps": steps, "placed": len(placed), "moves": placed_run["moves"],

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .sumo import traci_errors
+from .sumo import internal_lane_junction, traci_errors
 
 REVERSE_MARGIN_M = 1.0  # kept clear between the ego's swept area and any other body [m]
 LOOK_AHEAD_M = 3.0  # from this far before a cusp into a reverse piece the ego looks behind [m]
@@ -63,7 +63,7 @@ class ReverseWatch:
         hi = track.index_at(s1 + _LANE_REACH_M)
         lanes = dict.fromkeys(track.lane_ids[lo:hi + 1])
         junctions = dict.fromkeys(
-            lane[1:].rsplit("_", 2)[0] if lane.startswith(":") else sim.edge.getToJunction(edge)
+            internal_lane_junction(lane) if lane.startswith(":") else sim.edge.getToJunction(edge)
             for lane, edge in zip(track.lane_ids[lo:hi + 1], track.edge_ids[lo:hi + 1]))
         for junction in junctions:
             try:

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .sumo import internal_lane_junction
+
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
 _LANE_CHANGE_OFFSET_M = 0.3  # lateral offset from the lane centre that means a lane change
@@ -537,13 +539,13 @@ class LongitudinalSafety:
         if not lane:
             return None
         dist = self._lane_len(lane) - (at[1] if at is not None else sim.vehicle.getLanePosition(self.veh_id))
-        junction = lane[1:].rsplit("_", 2)[0] if lane[0] == ":" else None
-        turn = self._turn_ahead(dist + TURN_STOP_BACK_M + _TURN_AHEAD_SLACK_M)
-        if turn is not None and junction is not None and junction != turn[2]:
-            turn = None  # (the ego is in the junction before it)
+        turn = self._turn_ahead(dist + TURN_STOP_BACK_M + _TURN_AHEAD_SLACK_M) if self.reverse_s else None
         if turn is not None:
-            return None if junction is not None else self._turn_speed(v, v_next, dist, lane, turn)
-        if junction is not None:  # in a junction: an internal lane has one link on (SUMO names none for a moveToXY vehicle)
+            if lane[0] != ":":
+                return self._turn_speed(v, v_next, dist, lane, turn)
+            if internal_lane_junction(lane) == turn[2]:
+                return None  # inside the turn's junction: committed
+        if lane[0] == ":":  # in a junction: an internal lane has one link on (SUMO names none for a moveToXY vehicle)
             after = self._waiting_point(lane)
             return None if after is None else self._point_speed(v, v_next, dist - WAITING_POINT_BACK_M, lane, after)
         if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
@@ -680,7 +682,7 @@ class LongitudinalSafety:
             for k, lane in enumerate(lanes):
                 if lane[0] != ":":
                     continue
-                junction = lane[1:].rsplit("_", 2)[0]
+                junction = internal_lane_junction(lane)
                 if crossings and crossings[-1][2] == junction and starts[k] - crossings[-1][1] <= _JUNCTION_REENTRY_M:
                     crossings[-1] = (crossings[-1][0], starts[k + 1], junction)
                 else:

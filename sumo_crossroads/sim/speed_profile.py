@@ -56,9 +56,8 @@ class SpeedProfile:
         object.__setattr__(self, "_ds", float(d[0]) if uniform else None)
         object.__setattr__(self, "_s0", float(self.s[0]) if self.s.size else 0.0)
         # the time to each sample from the first, the profile linear in speed between samples
-        mean = 0.5 * (self.v[1:] + self.v[:-1]) if self.s.size > 1 else np.zeros(0)
-        object.__setattr__(self, "_t", np.r_[0.0, np.cumsum(np.diff(self.s) / np.maximum(mean, 1e-9))]
-                           if self.s.size else np.zeros(0))
+        mean = 0.5 * (self.v[1:] + self.v[:-1])
+        object.__setattr__(self, "_t", np.r_[0.0, np.cumsum(np.diff(self.s) / np.maximum(mean, 1e-9))])
 
     def at(self, s: float) -> float:
         """The target speed at progress s (linear between samples)."""

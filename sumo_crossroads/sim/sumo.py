@@ -449,6 +449,11 @@ def _forget_connection(sim) -> None:
         pass
 
 
+def internal_lane_junction(lane_id: str) -> str:
+    """The junction of a SUMO internal lane (":<junction>_<link>_<index>")."""
+    return lane_id[1:].rsplit("_", 2)[0]
+
+
 def traci_errors(sim) -> tuple[type[BaseException], ...]:
     """The exception types a SUMO call on `sim` raises on a SUMO-side error."""
     if getattr(sim, "__name__", "") == "libsumo":
