@@ -749,7 +749,7 @@ def test_a_turnaround_across_a_stream_yields_at_the_line_for_the_whole_turn(tmp_
     at the line only to the foes before the waiting point, driven in and braked hard there for the
     stream, which braked for it to 4.5 m/s.)"""
     import sumo_crossroads
-    from sumo_crossroads.sim.safety import TURN_STOP_BACK_M
+    from sumo_crossroads.sim.safety import turn_stop_back_m
 
     nodes = ('<nodes><node id="W" x="-400" y="0"/><node id="J0" x="0" y="0" type="priority"/>'
              '<node id="E" x="150" y="0"/></nodes>')
@@ -785,10 +785,50 @@ def test_a_turnaround_across_a_stream_yields_at_the_line_for_the_whole_turn(tmp_
     entry = float(track.s_start[next(k for k, lane in enumerate(track.lane_ids) if lane.startswith(":J0_"))])
     assert ego.arrived and k >= 5 and ego.stopped_s.get("yield", 0.0) > 5.0
     # before the line (the front where the lane track enters the junction), not inside
-    assert waited_on and entry - TURN_STOP_BACK_M - 1.0 <= min(waited_on) and max(waited_on) <= entry - 0.5
+    back = turn_stop_back_m(network.net.getLane("out_0").getWidth())
+    assert waited_on and entry - back - 1.0 <= min(waited_on) and max(waited_on) <= entry - 0.5
     text = log.read_text()
     assert "emergency braking" not in text and "collision" not in text
     assert stream_min_v > 6.0
+
+
+def test_a_turnaround_at_a_red_light_waits_before_the_line_until_green(tmp_path):
+    """A three-point turn at a signalised junction, its light red for the first 60 s, no other
+    traffic: the ego stops before the line and enters the junction only on green. The turn's
+    first arc swings the front bumper forward faster than the rear axle the speed is set for, so
+    creeping up to the line on SUMO's stop speed carried the front over it; SUMO then had the ego
+    on the internal lane, no light ahead, and it made its turn on red (game/square)."""
+    import sumo_crossroads
+    from sumo_crossroads.sim.safety import turn_stop_back_m
+
+    nodes = ('<nodes><node id="W" x="-400" y="0"/><node id="J0" x="0" y="0" type="traffic_light"/>'
+             '<node id="E" x="150" y="0"/></nodes>')
+    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
+                    for e, a, b in (("inw", "W", "J0"), ("outw", "J0", "W"), ("in", "J0", "E"), ("out", "E", "J0")))
+    network = plain_network(tmp_path, "lit", nodes, f"<edges>{edges}</edges>",
+                            connections='<connections><connection from="out" to="in" fromLane="0" toLane="0"/></connections>')
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        n_links = len(sim.trafficlight.getRedYellowGreenState("J0"))
+        sim.trafficlight.setRedYellowGreenState("J0", "r" * n_links)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=100.0)
+        assert ego.driver.path.gears == (1, -1, 1)
+        in_junction_on_red, stood = [], []
+        while sim.simulation.getTime() < 200.0:
+            t = sim.simulation.getTime()
+            if t >= 60.0 and sim.trafficlight.getRedYellowGreenState("J0")[0] == "r":
+                sim.trafficlight.setRedYellowGreenState("J0", "G" * n_links)
+            sim.simulationStep()
+            if not ego.step():
+                break
+            lane = sim.vehicle.getLaneID("ego")
+            if t < 60.0:
+                if lane.startswith(":"):
+                    in_junction_on_red.append(round(t, 2))
+                elif ego.v == 0.0 and t > 30.0:
+                    stood.append(sim.lane.getLength(lane) - sim.vehicle.getLanePosition("ego"))
+    assert not in_junction_on_red, in_junction_on_red[:3]
+    assert stood and min(stood) >= turn_stop_back_m(network.net.getLane("out_0").getWidth()) - 0.2
+    assert ego.arrived and ego.stopped_s.get("light", 0.0) > 20.0
 
 
 def test_a_two_lane_left_turn_keeps_the_ego_on_its_own_internal_lane(sims, tmp_path):

@@ -33,11 +33,19 @@ _TURNS = frozenset("lrLR")  # SUMO link directions of turns
 # a left turn's internal waiting point: the ego waits this far before it (its body swings out
 # beyond the internal lane it follows) [m]
 WAITING_POINT_BACK_M = 1.0
-TURN_STOP_BACK_M = 1.0  # a multi-point turn through a junction yields this far before the line [m]
+# a multi-point turn through a junction yields (and stops for a light) this far beyond half the
+# lane's width before the line: SUMO's map matching puts a front bumper within half a lane width
+# of the turnaround's internal lane (its start is the line) onto it, internal lanes first on a
+# tie, and there the ego is in the junction, committed to its turn [m]
+TURN_STOP_MARGIN_M = 0.6
 _TURN_AHEAD_SLACK_M = 2.0  # the lane track's entry to a junction and SUMO's line may differ this much [m]
 _TURN_LOOK_M = 2.0  # a multi-point turn's foes are looked at this far before its braking distance [m]
 _CROSS_MARGIN_M = 1.0  # kept beyond a crossing foe's half width when the ego's back clears its path [m]
 _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path it occupies [m]
+# the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
+_UPSTREAM_M = 150.0
+_SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's limit (SUMO's speedFactor)
+_INCOMING: dict[tuple, dict[str, tuple[str, ...]]] = {}  # (net file, lane count) -> LongitudinalSafety._incoming
 _JUNCTION_REENTRY_M = 30.0  # the front back in a junction within this much of leaving it: the same crossing [m]
 _STRADDLE_MARGIN_M = 0.2  # lateral clearance kept to a vehicle beside that reaches over into the ego's lane
 # getNextTLS is asked again only once the ego may have come within the lookahead of the first
@@ -73,6 +81,11 @@ class SpeedParams:
             raise ValueError("SpeedParams: emergency_decel_mps2 must be >= decel_mps2")
         if not (self.min_gap_m >= 0 and self.yield_margin_s >= 0):
             raise ValueError("SpeedParams: min_gap_m and yield_margin_s must be >= 0")
+
+
+def turn_stop_back_m(lane_width_m: float) -> float:
+    """How far before the line [m] a multi-point turn from a lane `lane_width_m` wide stops."""
+    return 0.5 * lane_width_m + TURN_STOP_MARGIN_M
 
 
 def _time_to_cover(d: float, v: float, accel: float, v_max: float) -> float:
@@ -115,6 +128,8 @@ class LongitudinalSafety:
         self._edge_lanes: dict[str, int] = {}  # lane -> the number of lanes of its edge
         self._next_lanes: dict[str, tuple[str, ...]] = {}  # lane -> the lanes its links lead to
         self._turns: tuple[tuple[float, float, str], ...] | None = None  # (_turn_crossings)
+        self._all_crossings: tuple[tuple[float, float, str], ...] | None = None  # (_crossings)
+        self._incoming_lanes: dict[str, tuple[str, ...]] | None = None  # (_incoming)
         self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
         self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
@@ -181,8 +196,12 @@ class LongitudinalSafety:
                         far = dist - min(self._reach_m(p.set_speed_mps, p.set_speed_mps, 0.0), p.lookahead_m)
                         self._tls_far = (s + (far - _TLS_SKIP_MARGIN_M) / _TLS_SKIP_RATE, _TLS_SKIP_STEPS)
                     break
+                # a multi-point turn through this light's junction stops where it yields, before
+                # the line: creeping up to the line, its front (swinging out ahead of the rear
+                # axle whose speed this sets) would cross it, and inside SUMO names no light
+                d_line = dist - self._turn_stop_back(dist, lane)
                 if state in _STOP_STATES or (state in _YELLOW_STATES and dist >= v * v / (2.0 * p.decel_mps2)):
-                    v_stop = vehicle.getStopSpeed(ego, v, max(dist, 0.0))
+                    v_stop = vehicle.getStopSpeed(ego, v, max(d_line, 0.0))
                     if v_stop < v_next:
                         v_next, reason = v_stop, "light"
                     break
@@ -511,6 +530,46 @@ class LongitudinalSafety:
             last = max(last, crossed)
         return min(length, last * length / total)
 
+    def _foe_links(self, foe: str, foe_lane: str, crossing_lanes: tuple[str, ...]) -> tuple[int, ...] | None:
+        """The links from `foe_lane` (indices into lane.getLinks) by which vehicle `foe`'s route
+        (from its road, foe_lane's or one before it) leaves it that meet the ego's link (their
+        internal lane, or its part after a waiting point, among `crossing_lanes`), as SUMO's
+        drivers look at the foe links only: () when its route takes none of them (or ends on
+        that road, or does not come onto it), None when that is not known (an internal foe lane;
+        a foe that must change lanes first: then all of them)."""
+        if foe_lane[0] == ":" or not crossing_lanes:
+            return None
+        vehicle = self.sim.vehicle
+        route, k = vehicle.getRoute(foe), vehicle.getRouteIndex(foe)
+        if k < 0 or k >= len(route):
+            return None
+        edge = self._edge_of(foe_lane)
+        before = route[k] != edge  # a vehicle on a lane before the foe lane
+        if before:
+            try:
+                k = route.index(edge, k + 1)
+            except ValueError:
+                return ()  # its route does not come this way
+        if k + 1 == len(route):
+            return ()
+        key = ("foe links", foe_lane, route[k + 1], crossing_lanes, before)
+        links = self._prio_lanes.get(key, False)
+        if links is False:
+            lanes = self.sim.lane
+            crossing = set(crossing_lanes)
+            ahead = [(i, link) for i, link in enumerate(lanes.getLinks(foe_lane))
+                     if self._edge_of(link[0]) == route[k + 1]]
+            if not ahead:  # it changes lanes before the junction: onto another one, coming from before
+                links = () if before else None
+            else:
+                links = tuple(i for i, link in ahead if not link[4] or link[4] in crossing or any(
+                    after[4] in crossing for after in lanes.getLinks(link[4]) if after[4]))
+            self._prio_lanes[key] = links
+        return links
+
+    def _edge_of(self, lane: str) -> str:
+        return lane.rsplit("_", 1)[0]
+
     def _held(self, foe_lane: str, crossing_lanes: tuple[str, ...]) -> bool:
         """Whether every link from `foe_lane` that crosses the ego's link shows red: a vehicle
         there waits at its own light and is not due."""
@@ -539,7 +598,7 @@ class LongitudinalSafety:
         if not lane:
             return None
         dist = self._lane_len(lane) - (at[1] if at is not None else sim.vehicle.getLanePosition(self.veh_id))
-        turn = self._turn_ahead(dist + TURN_STOP_BACK_M + _TURN_AHEAD_SLACK_M) if self.reverse_s else None
+        turn = self._turn_ahead(dist + turn_stop_back_m(self._lane_width(lane)) + _TURN_AHEAD_SLACK_M) if self.reverse_s else None
         if turn is not None:
             if lane[0] != ":":
                 return self._turn_speed(v, v_next, dist, lane, turn)
@@ -567,16 +626,16 @@ class LongitudinalSafety:
 
     def _turn_speed(self, v: float, v_next: float, dist: float, lane: str, turn: tuple):
         """_yield_speed's answer before a multi-point turn through the junction at the end of
-        `lane`, `dist` m ahead: it stops TURN_STOP_BACK_M before the line (its path cuts into the
-        junction; with its front past the line SUMO has it on the internal lane, where the
-        vehicle behind it does not see its back) while a foe of the whole link (those after a
+        `lane`, `dist` m ahead: it stops `turn_stop_back_m` before the line (its path cuts into the
+        junction; with its front within half a lane width of the line SUMO has it on the internal
+        lane, committed, where the vehicle behind it does not see its back) while a foe of the whole link (those after a
         waiting point too) is due before the ego has left the junction (`turn`'s exit), and the
         foes are looked at from _TURN_LOOK_M before its braking distance on, so that one coming
         due there still leaves room to stop. Committed once it could not stop before the line."""
         p = self.params
         if dist < v * v / (2.0 * p.emergency_decel_mps2):
             return None
-        d_stop = dist - TURN_STOP_BACK_M
+        d_stop = dist - turn_stop_back_m(self._lane_width(lane))
         if d_stop > v * v / (2.0 * p.decel_mps2) + _TURN_LOOK_M:
             return None
         if d_stop >= v * v / (2.0 * p.decel_mps2):
@@ -635,27 +694,25 @@ class LongitudinalSafety:
         t_clear = max(t_clear, t_turn)
         horizon = t_clear + p.yield_margin_s
         for foe_lane, along in zip(foe_lanes, clear_along):
-            foes_there = sim.lane.getLastStepVehicleIDs(foe_lane)
-            if not foes_there:
-                continue
-            foe_lane_length = self._lane_len(foe_lane)
-            held = None
             # by when the ego's back has cleared this foe's path (not the whole junction)
             foe_horizon = max(_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2,
                                              p.set_speed_mps), t_turn) + p.yield_margin_s
-            for foe in foes_there:
-                foe_dist = foe_lane_length - sim.vehicle.getLanePosition(foe)
-                foe_v = sim.vehicle.getSpeed(foe)
-                if foe_dist > 1.2 * foe_v * foe_horizon + _FOE_MARGIN_M:
-                    continue
-                if held is None:
-                    held = self._held(foe_lane, crossing_lanes)
-                if held and foe_dist > foe_v * foe_v / (2.0 * sim.vehicle.getDecel(foe)):
-                    continue  # it waits at its own red (and can stop there)
-                if has_prio:  # the ego's link has priority (G): only a foe that cannot stop is due
-                    if foe_v < _FOE_STANDING_MPS or foe_v * foe_v / (2.0 * sim.vehicle.getDecel(foe)) < foe_dist - _FOE_MARGIN_M:
-                        continue
+            foe = self._foe_coming(foe_lane, crossing_lanes, foe_horizon, has_prio)
+            if foe is not None:
                 return v_stop, foe
+        # where the ego's path leaves SUMO's link (onto another lane after the junction, or
+        # another link's internal lane), vehicles on the links there do not yield to it
+        extra = self._path_conflicts(lane, to_lane, via)
+        if extra:
+            t_path = max(t_clear, self._path_time(v, extra[0])) + p.yield_margin_s
+            for inner in extra[2]:
+                ids = sim.lane.getLastStepVehicleIDs(inner)
+                if ids:
+                    return v_stop, ids[0]
+            for foe_lane, conflict in extra[1]:
+                foe = self._foe_coming(foe_lane, conflict, t_path, False)
+                if foe is not None:
+                    return v_stop, foe
         if direction in _TURNS and lane[0] != ":":  # in a turn the body's front swings out over the lane beside it
             for side_lane in self._outer_lanes(lane, direction):
                 side_length = self._lane_len(side_lane)
@@ -668,16 +725,151 @@ class LongitudinalSafety:
                         return v_stop, other
         return None
 
-    def _turn_crossings(self) -> tuple[tuple[float, float, str], ...]:
-        """(entry, exit, junction) of each multi-point turn through a junction: the ego's progress
-        where its front first enters the junction's internal lanes and where it leaves them for
-        the last time (back on them within _JUNCTION_REENTRY_M of leaving them is the same
-        crossing), by the lane track, for each junction crossing a reverse piece (`reverse_s`)
-        lies in. Worked out once."""
-        if self._turns is not None:
-            return self._turns
+    def _foe_coming(self, foe_lane: str, conflict: tuple[str, ...], horizon: float, has_prio: bool) -> str | None:
+        """A vehicle on `foe_lane`, or on the lanes before it within reach, that takes a link
+        from it meeting the ego's (its internal lane among `conflict`, `_foe_links`) and reaches
+        the junction within `horizon` s (at 1.2 times its speed, plus _FOE_MARGIN_M), unless it
+        waits at its own red and can stop there; with `has_prio` (the ego's link has priority)
+        only one that can no longer stop. The lanes before a short foe lane are looked along
+        (a vehicle two short roads back of a roundabout's entry comes at speed), each vehicle
+        there by its route."""
+        sim, vehicle = self.sim, self.sim.vehicle
+        lanes, v_limit = self._lanes_before(foe_lane)
+        reach = 1.2 * _SPEED_FACTOR_MAX * v_limit * horizon + _FOE_MARGIN_M  # (the due test below at the fastest speed)
+        for upstream, offset in lanes:
+            if offset > reach:
+                continue
+            ids = sim.lane.getLastStepVehicleIDs(upstream)
+            if not ids:
+                continue
+            length = self._lane_len(upstream)
+            for foe in ids:
+                foe_v = vehicle.getSpeed(foe)
+                foe_dist = offset + length - vehicle.getLanePosition(foe)
+                if foe_dist > 1.2 * foe_v * horizon + _FOE_MARGIN_M:
+                    continue
+                links = self._foe_links(foe, foe_lane, conflict)
+                if links == ():
+                    continue  # its route leaves the junction by a link that does not meet the ego's
+                if links is None:
+                    held = self._held(foe_lane, conflict)
+                else:
+                    states = sim.lane.getLinks(foe_lane)
+                    held = all(states[k][5] in _STOP_STATES for k in links)
+                if held and foe_dist > foe_v * foe_v / (2.0 * vehicle.getDecel(foe)):
+                    continue  # it waits at its own red (and can stop there)
+                if has_prio:  # the ego's link has priority (G): only a foe that cannot stop is due
+                    if foe_v < _FOE_STANDING_MPS or foe_v * foe_v / (2.0 * vehicle.getDecel(foe)) < foe_dist - _FOE_MARGIN_M:
+                        continue
+                return foe
+        return None
+
+    def _lanes_before(self, foe_lane: str) -> tuple[tuple[tuple[str, float], ...], float]:
+        """`foe_lane` (offset 0) and the lanes leading to it within _UPSTREAM_M of its end, each
+        with the distance from its end to foe_lane's end along the lanes between (their lengths;
+        the internal lanes' left out: a vehicle there is nearer than that), and the highest
+        speed limit among them [m/s]. An internal foe lane: itself only."""
+        key = ("before", foe_lane)
+        found = self._prio_lanes.get(key)
+        if found is None:
+            out, seen, frontier = [(foe_lane, 0.0)], {foe_lane}, [(foe_lane, 0.0)]
+            if foe_lane[0] != ":":
+                incoming = self._incoming()
+                while frontier:
+                    lane, offset = frontier.pop(0)
+                    reach = offset + self._lane_len(lane)
+                    if reach >= _UPSTREAM_M:
+                        continue
+                    for before in incoming.get(lane, ()):
+                        if before not in seen:
+                            seen.add(before)
+                            out.append((before, reach))
+                            frontier.append((before, reach))
+            v_limit = max(self.sim.lane.getMaxSpeed(lane) for lane, _ in out)
+            found = self._prio_lanes[key] = (tuple(out), v_limit)
+        return found
+
+    def _incoming(self) -> dict[str, tuple[str, ...]]:
+        """For each lane (internal lanes included), the normal lanes whose links lead onto it or
+        through it: once per network file and process."""
+        if self._incoming_lanes is None:
+            sim = self.sim
+            key = (sim.simulation.getOption("net-file"), sim.lane.getIDCount())
+            table = _INCOMING.get(key)
+            if table is None:
+                built: dict[str, list[str]] = {}
+                for lane in sim.lane.getIDList():
+                    if lane[0] == ":":
+                        continue
+                    for link in sim.lane.getLinks(lane):
+                        built.setdefault(link[0], []).append(lane)
+                        if link[4]:
+                            built.setdefault(link[4], []).append(lane)
+                table = {k: tuple(v) for k, v in built.items()}
+                _INCOMING.clear()  # one network at a time is kept
+                _INCOMING[key] = table
+            self._incoming_lanes = table
+        return self._incoming_lanes
+
+    def _path_conflicts(self, lane: str, to_lane: str, via: str):
+        """Where the ego's path through the junction of its link (`lane` to `to_lane` through
+        `via`) runs on lanes SUMO's link does not (by the lane track: another link's internal
+        lane, or another lane than `to_lane` within the ego's length after the junction, a lane
+        change folded into the junction): (progress until which it is there, ((foe lane,
+        its links' internal lanes onto or through those lanes), ...), those internal lanes).
+        SUMO's drivers on those links do not know of the ego there. None when there are none."""
+        if not via or self.lane_track is None:
+            return None
+        junction = internal_lane_junction(via)
+        crossing = next((c for c in self._crossings() if c[2] == junction and c[1] > self._s), None)
+        if crossing is None:
+            return None
+        key = ("path", crossing)
+        if key in self._prio_lanes:
+            return self._prio_lanes[key]
+        track = self.lane_track
+        ends = [float(x) for x in track.s_start[1:]] + [math.inf]
+        own = {via, to_lane}
+        after = self._waiting_point(via, to_lane)
+        if after is not None:
+            own.add(after[4])
+        extra, until = [], crossing[1]
+        for k, (start, end) in enumerate(zip(track.s_start, ends)):
+            name = track.lane_ids[k]
+            if end <= crossing[0] or start >= crossing[1] + self.length_m:
+                continue
+            if start >= crossing[1] and name[0] == ":":
+                break  # the next junction
+            if name not in own and name != lane and name not in extra:
+                extra.append(name)
+                until = max(until, min(end, crossing[1] + self.length_m))
+        incoming = self._incoming()
+        foes: dict[str, set[str]] = {}
+        inner: set[str] = set()
+        for name in extra:
+            for before in incoming.get(name, ()):
+                if before == lane:
+                    continue
+                for link in self.sim.lane.getLinks(before):
+                    if link[0] == name or link[4] == name:
+                        foes.setdefault(before, set()).add(link[4])
+                        if link[4]:
+                            inner.add(link[4])
+        out = None
+        if foes:
+            out = (until, tuple((f, tuple(sorted(v))) for f, v in foes.items()), tuple(sorted(inner - own)))
+        self._prio_lanes[key] = out
+        return out
+
+    def _crossings(self) -> tuple[tuple[float, float, str], ...]:
+        """(entry, exit, junction) of each junction crossing of the path: the ego's progress where
+        its front first enters the junction's internal lanes and where it leaves them for the
+        last time (back on them within _JUNCTION_REENTRY_M of leaving them is the same
+        crossing), by the lane track. Worked out once."""
+        if self._all_crossings is not None:
+            return self._all_crossings
         track, crossings = self.lane_track, []
-        if track is not None and self.reverse_s:
+        if track is not None:
             lanes, starts = track.lane_ids, [float(x) for x in track.s_start] + [math.inf]
             for k, lane in enumerate(lanes):
                 if lane[0] != ":":
@@ -687,8 +879,28 @@ class LongitudinalSafety:
                     crossings[-1] = (crossings[-1][0], starts[k + 1], junction)
                 else:
                     crossings.append((starts[k], starts[k + 1], junction))
-        self._turns = tuple(c for c in crossings if any(r0 < c[1] and r1 > c[0] for r0, r1 in self.reverse_s))
+        self._all_crossings = tuple(crossings)
+        return self._all_crossings
+
+    def _turn_crossings(self) -> tuple[tuple[float, float, str], ...]:
+        """The junction crossings (`_crossings`) a reverse piece (`reverse_s`) lies in: the
+        multi-point turns through a junction."""
+        if self._turns is None:
+            self._turns = tuple(c for c in self._crossings() if any(r0 < c[1] and r1 > c[0] for r0, r1 in self.reverse_s)) \
+                if self.reverse_s else ()
         return self._turns
+
+    def _turn_stop_back(self, dist: float, lane: str) -> float:
+        """How far before a stop line `dist` m ahead of the ego on `lane` it stops:
+        `turn_stop_back_m` where a multi-point turn enters that line's junction (its entry by the
+        lane track within _TURN_AHEAD_SLACK_M of the line), else 0."""
+        if not self.reverse_s or not lane:
+            return 0.0
+        back = turn_stop_back_m(self._lane_width(lane))
+        turn = self._turn_ahead(dist + back + _TURN_AHEAD_SLACK_M)
+        if turn is None or turn[0] - self._s < dist - _TURN_AHEAD_SLACK_M:
+            return 0.0
+        return back
 
     def _turn_ahead(self, within: float) -> tuple[float, float, str] | None:
         """The multi-point turn through a junction the ego is in, or whose entry lies within

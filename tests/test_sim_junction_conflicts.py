@@ -1,0 +1,96 @@
+"""Junction conflicts as SUMO's drivers see them: a foe is one whose own link meets the ego's
+(by its route, also from the lanes before a short foe lane), and where the ego's path leaves
+SUMO's link (a lane change folded into the junction) it yields to the links its path meets.
+Real SUMO through libsumo on networks built by netconvert in the test."""
+
+from __future__ import annotations
+
+import pytest
+from netbuild import plain_network
+
+import sumo_crossroads
+
+
+def _tee(tmp_path):
+    """A T junction: the main road west-east (priority 2), a minor road from the south."""
+    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="S" x="0" y="-300"/>'
+             '<node id="J" x="0" y="0" type="priority"/></nodes>')
+    edges = "<edges>" + "".join(
+        f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89" priority="{p}"/>' for e, a, b, p in (
+            ("w_in", "W", "J", 2), ("w_out", "J", "W", 2), ("e_in", "E", "J", 2), ("e_out", "J", "E", 2),
+            ("s_in", "S", "J", 1), ("s_out", "J", "S", 1))) + "</edges>"
+    return plain_network(tmp_path, "tee", nodes, edges, "--no-turnarounds")
+
+
+@pytest.mark.parametrize("stream_to, yields", [("s_out", False), ("e_out", True)])
+def test_a_foe_is_yielded_to_only_when_its_own_link_meets_the_egos(tmp_path, stream_to, yields):
+    """The ego turns right from the minor road onto e_out; a stream on the main road from the
+    west, one car every 4 s. Its lane is a foe lane of the ego's link (its straight link merges
+    onto e_out), but a car of it turning right into s_out meets the ego nowhere: SUMO's drivers
+    look at the foe links' vehicles only. The ego had waited 40 s for that stream as for a
+    straight one."""
+    network = _tee(tmp_path)
+    link = network.net.getEdge("s_in").getConnections(network.net.getEdge("e_out"))[0]
+    assert link.getState() == "m" and link.getDirection() == "r"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "s_in", "e_out", network=network, depart_pos=120.0)
+        sim.route.add("stream", ["w_in", stream_to])
+        k = 0
+        while sim.simulation.getTime() < 250.0:
+            t = sim.simulation.getTime()
+            if t < 80.0 and round(t * 20) % 80 == 0:
+                sim.vehicle.add(f"m{k}", "stream", depart="now", departSpeed="max")
+                k += 1
+            sim.simulationStep()
+            if not ego.step():
+                break
+    assert ego.arrived and k == 20
+    if yields:
+        assert ego.stopped_s.get("yield", 0.0) > 20.0
+    else:
+        assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stop_foes
+
+
+def test_a_lane_change_folded_into_a_junction_yields_to_the_link_onto_its_target_lane(tmp_path):
+    """SUMO connects `a` only to lane 0 of the 5 m road `r`, and only r's lane 1 turns left into
+    `b`: the ego's path changes lanes inside junction J1, onto the lane the stream from `m`
+    comes onto (its link and the ego's are both major, not foes to SUMO). The stream's cars come
+    at 13.9 m/s from `m0` through the 65 m road `m`, further than the foe lane. The ego waits for
+    a gap; it had cut in front of a stream car, which braked at 9 m/s^2 (game/A10KW's roundabout:
+    a collision)."""
+    nodes = ('<nodes><node id="A" x="-300" y="0"/><node id="K" x="-60" y="40"/><node id="M" x="-300" y="40"/>'
+             '<node id="J1" x="0" y="0" type="priority"/><node id="J2" x="14" y="0" type="priority"/>'
+             '<node id="B" x="14" y="300"/><node id="C" x="14" y="-200"/></nodes>')
+    edges = ('<edges><edge id="a" from="A" to="J1" numLanes="1" speed="13.89"/>'
+             '<edge id="m0" from="M" to="K" numLanes="1" speed="13.89"/>'
+             '<edge id="m" from="K" to="J1" numLanes="1" speed="13.89"/>'
+             '<edge id="r" from="J1" to="J2" numLanes="2" speed="13.89"/>'
+             '<edge id="b" from="J2" to="B" numLanes="1" speed="13.89"/>'
+             '<edge id="c" from="J2" to="C" numLanes="1" speed="13.89"/></edges>')
+    connections = ('<connections><connection from="a" to="r" fromLane="0" toLane="0"/>'
+                   '<connection from="m" to="r" fromLane="0" toLane="1"/>'
+                   '<connection from="r" to="b" fromLane="1" toLane="0"/>'
+                   '<connection from="r" to="c" fromLane="0" toLane="0"/></connections>')
+    network = plain_network(tmp_path, "fold", nodes, edges, "--no-turnarounds", connections=connections)
+    assert network.net.getEdge("r").getLength() < 10.0
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "a", "b", network=network, depart_pos=230.0)
+        track = ego.lane_track
+        # SUMO's link goes to r_0; the path is on r_1 after the junction
+        assert [lane for lane in track.lane_ids if lane.startswith("r_")] == ["r_1"]
+        sim.route.add("stream", ["m0", "m", "r", "b"])
+        k = 0
+        while sim.simulation.getTime() < 250.0:
+            t = sim.simulation.getTime()
+            if t < 60.0 and round(t * 20) % 120 == 0:  # one every 6 s
+                sim.vehicle.add(f"m{k}", "stream", depart="now", departSpeed="max")
+                k += 1
+            sim.simulationStep()
+            if not ego.step():
+                break
+    text = log.read_text()
+    assert ego.arrived and k == 10
+    assert ego.stopped_s.get("yield", 0.0) > 5.0
+    assert "emergency braking" not in text and "collision" not in text, text
