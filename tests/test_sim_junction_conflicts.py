@@ -94,3 +94,51 @@ def test_a_lane_change_folded_into_a_junction_yields_to_the_link_onto_its_target
     assert ego.arrived and k == 10
     assert ego.stopped_s.get("yield", 0.0) > 5.0
     assert "emergency braking" not in text and "collision" not in text, text
+
+
+@pytest.mark.parametrize("standing_at_m, passes", [(30.0, True), (10.0, False)])
+def test_a_vehicle_standing_on_a_parting_lane_behind_the_ego_is_not_waited_for(tmp_path, standing_at_m, passes):
+    """A wide crossroads (radius 30 m): the ego turns left from WC, waits at its internal
+    waiting point for an oncoming stream; a car from the same lane stands on the straight
+    internal lane, which SUMO names a foe of the left turn's part after the point. Standing there
+    for MUTUAL_WAIT_S, its body clear of the ego's way on, it waits for the ego (game/DRT: both
+    waited until the run ended stuck): the ego goes once the stream has passed. Standing 10 m in,
+    where its body is within 0.7 m of the ego's way, it is still waited for."""
+    arms = {"W": (-150, 0), "E": (150, 0), "N": (0, 150), "S": (0, -150)}
+    nodes = ('<nodes><node id="C" x="0" y="0" type="priority" radius="30"/>'
+             + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
+    edges = "<edges>" + "".join(
+        f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89" priority="{2 if n in "WE" else 1}"/>'
+        for n in arms for a, b in ((n, "C"), ("C", n))) + "</edges>"
+    network = plain_network(tmp_path, "wide", nodes, edges, "--no-turnarounds")
+    straight = network.net.getEdge("WC").getConnections(network.net.getEdge("CE"))[0].getViaLaneID()
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "WC", "CN", network=network, depart_pos=60.0, stuck_after_s=60.0)
+        sim.route.add("oncoming", ["EC", "CW"])
+        sim.route.add("straight", ["WC", "CE"])
+        k, waited_at_point = 0, False
+        while sim.simulation.getTime() < 300.0:
+            t = sim.simulation.getTime()
+            if t < 60.0 and round(t * 20) % 50 == 0:  # one every 2.5 s
+                sim.vehicle.add(f"o{k}", "oncoming", depart="now", departSpeed="max")
+                k += 1
+            if t == 2.0:
+                sim.vehicle.add("s", "straight", depart="now", departPos="20", departSpeed="0")
+                sim.vehicle.setSpeedMode("s", 0)
+                sim.vehicle.setSpeed("s", 0.0)
+                sim.simulationStep()
+                sim.vehicle.moveTo("s", straight, standing_at_m)
+            sim.simulationStep()
+            if not ego.step():
+                break
+            waited_at_point |= ego.safety.reason == "yield" and sim.vehicle.getLaneID("ego").startswith(":")
+        left = network.net.getEdge("WC").getConnections(network.net.getEdge("CN"))[0].getViaLaneID()
+        after_point = sim.lane.getLinks(left)[0][4]
+        assert after_point and straight in sim.lane.getInternalFoes(after_point) and waited_at_point
+    assert "collision" not in log.read_text()
+    if passes:
+        assert ego.arrived and ego.stuck is None
+    else:
+        assert not ego.arrived and ego.stuck["foe"] == "s"

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.polyline import project_to_polyline
 from .sumo import internal_lane_junction
 
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
@@ -40,6 +41,11 @@ WAITING_POINT_BACK_M = 1.0
 TURN_STOP_MARGIN_M = 0.6
 _TURN_AHEAD_SLACK_M = 2.0  # the lane track's entry to a junction and SUMO's line may differ this much [m]
 _TURN_LOOK_M = 2.0  # a multi-point turn's foes are looked at this far before its braking distance [m]
+# a vehicle standing this long on a crossing internal lane short of the ego's path, while the
+# ego stands too, waits for the ego [s]
+MUTUAL_WAIT_S = 10.0
+_CLEAR_AHEAD_M = 10.0  # and clear of this much of the lane after the junction [m]
+_OFF_LANE_M = 1.0  # how far the ego's path may run beside its internal lane (PlannerParams.max_via_deviation_m) [m]
 _CROSS_MARGIN_M = 1.0  # kept beyond a crossing foe's half width when the ego's back clears its path [m]
 _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path it occupies [m]
 # the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
@@ -684,8 +690,9 @@ class LongitudinalSafety:
         foe_lanes, crossing_lanes, clear_along = foes
         for crossing in crossing_lanes:
             if sim.lane.getLastStepVehicleNumber(crossing):
-                ids = sim.lane.getLastStepVehicleIDs(crossing)
-                return v_stop, ids[0] if ids else ""
+                for other in sim.lane.getLastStepVehicleIDs(crossing):
+                    if v >= _FOE_STANDING_MPS or not self._waits_for_ego(other, crossing, via, to_lane):
+                        return v_stop, other
         t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
         # a multi-point turn through the junction crosses its foes' paths forward and back: each
         # foe is due until the ego has left the junction, by the path's own time (its cusps'
@@ -724,6 +731,34 @@ class LongitudinalSafety:
                             o_dist <= 1.2 * o_v * horizon + _FOE_MARGIN_M:
                         return v_stop, other
         return None
+
+    def _waits_for_ego(self, other: str, crossing: str, via: str, to_lane: str) -> bool:
+        """Whether vehicle `other`, on internal lane `crossing` of the junction the ego (standing)
+        waits at, waits for the ego: it has stood for MUTUAL_WAIT_S and its body (along its lane)
+        keeps clear of the centre lines of the ego's way on (`via`, its part after a waiting
+        point, and `to_lane`'s first _CLEAR_AHEAD_M) by both half widths, _CROSS_MARGIN_M and the
+        ego's allowance off its internal lanes (_OFF_LANE_M). Two vehicles from one lane whose
+        internal lanes part (a straight one and a left turn's waiting point) each waited for the
+        other there until the run ended stuck (game/DRT)."""
+        vehicle, lanes = self.sim.vehicle, self.sim.lane
+        if vehicle.getSpeed(other) >= _FOE_STANDING_MPS or vehicle.getWaitingTime(other) < MUTUAL_WAIT_S:
+            return False
+        key = ("way on", via, to_lane)
+        way = self._prio_lanes.get(key)
+        if way is None:
+            after = self._waiting_point(via, to_lane)
+            way = [np.asarray(lanes.getShape(lane), float)[:, :2] for lane in [via] + ([after[4]] if after else [])]
+            exit_shape = np.asarray(lanes.getShape(to_lane), float)[:, :2]
+            cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(exit_shape, axis=0).T))])
+            way.append(exit_shape[: max(int(np.searchsorted(cum, _CLEAR_AHEAD_M)) + 1, 2)])
+            self._prio_lanes[key] = way
+        shape = np.asarray(lanes.getShape(crossing), float)[:, :2]
+        front = vehicle.getLanePosition(other)
+        along = np.linspace(max(front - vehicle.getLength(other), 0.0), front, 10)
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(shape, axis=0).T))])
+        body = np.column_stack([np.interp(along, cum, shape[:, 0]), np.interp(along, cum, shape[:, 1])])
+        need = 0.5 * (self._width(self.veh_id) + self._width(other)) + _CROSS_MARGIN_M + _OFF_LANE_M
+        return all(float(project_to_polyline(body, line)[0].min()) > need for line in way if len(line) >= 2)
 
     def _foe_coming(self, foe_lane: str, conflict: tuple[str, ...], horizon: float, has_prio: bool) -> str | None:
         """A vehicle on `foe_lane`, or on the lanes before it within reach, that takes a link
