@@ -349,15 +349,18 @@ def test_a_follower_sees_the_ego_through_a_left_turn(sims, tmp_path):
     assert collisions(tmp_path) == []
 
 
-def test_a_first_edge_shorter_than_the_body_departs_at_its_end(sims, tmp_path):
-    """Departing on a 2 m edge (a roundabout's piece, say) the front bumper is already beyond
-    it: SUMO inserts the ego with its front at that edge's end, not at its start, so the first
-    placement does not jump it forward by the whole front offset ("implied speed" in sumo.log)."""
+@pytest.mark.parametrize("first_m", [2.0, 0.3])
+def test_a_first_edge_shorter_than_the_body_departs_where_the_front_is(sims, tmp_path, first_m):
+    """Departing on a 2 m or a 0.3 m edge (a roundabout's piece; game/bs3d has one of 0.28 m)
+    the front bumper is already beyond it: SUMO inserts the ego with its front where it is, on
+    the next edge, so the first placement does not jump it forward (it had departed at the first
+    edge's end: 3.4 m in the first step from a 0.28 m edge, "implied speed" in sumo.log)."""
     from sumo_crossroads.sim.driver import MpcDriver
+    from sumo_crossroads.sim.placement import front_bumper_scalar
 
     (tmp_path / "n.nod.xml").write_text(
         '<nodes>\n  <node id="S" x="-60" y="0" type="priority"/>\n  <node id="A" x="0" y="0" type="priority"/>\n'
-        '  <node id="B" x="2" y="0" type="priority"/>\n  <node id="E" x="80" y="0" type="priority"/>\n</nodes>\n')
+        f'  <node id="B" x="{first_m}" y="0" type="priority"/>\n  <node id="E" x="80" y="0" type="priority"/>\n</nodes>\n')
     (tmp_path / "n.edg.xml").write_text(
         '<edges>\n  <edge id="SA" from="S" to="A"/>\n  <edge id="AB" from="A" to="B"/>\n'
         '  <edge id="BE" from="B" to="E"/>\n</edges>\n')
@@ -371,9 +374,11 @@ def test_a_first_edge_shorter_than_the_body_departs_at_its_end(sims, tmp_path):
     assert driver.front_offset_m > length + 1.0
     sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
     ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
+    front = front_bumper_scalar(ego.state.x, ego.state.y, ego.state.theta, ego.front_offset_m)
     sim.simulationStep()
+    inserted = sim.vehicle.getPosition("ego")
     assert ego.step() and ego.departed
-    assert sim.vehicle.getRoadID("ego") == "AB" and sim.vehicle.getLanePosition("ego") > length - 0.5
+    assert sim.vehicle.getRoadID("ego") == "BE" and np.hypot(inserted[0] - front[0], inserted[1] - front[1]) < 0.2
     steps = 0
     while ego.step() and steps < 2000:
         sim.simulationStep()

@@ -225,23 +225,40 @@ class EgoVehicle:
                 raise SimulationError(f"ego {self.veh_id!r} refused: its path does not {where} on route edge {expected} "
                                       f"(SUMO maps it onto {edge or 'no edge'}): the route does not match the path")
 
+    def _depart_edge(self, depart_lane: int | None, depart_pos: float | None) -> int:
+        """The route index of the edge the ego departs on: the first, or where the lane track has
+        the front bumper at the driver's start when that is a later route edge (a first edge
+        shorter than the front's offset: departing at its end, the first placement leapt the
+        front forward, 3.4 m on a 0.28 m edge of game/bs3d, an "implied speed" warning)."""
+        if depart_lane is not None or depart_pos is not None:
+            return 0
+        first = self.route_edges[0]
+        if self.front_offset_m < self.sim.lane.getLength(f"{first}_0"):
+            return 0
+        xf, yf, _angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
+        edge, _pos, _lane = self.sim.simulation.convertRoad(xf, yf, False, "passenger")
+        if edge == first or edge.startswith(":") or edge not in self.route_edges[:4]:
+            return 0
+        return self.route_edges.index(edge)
+
     def _depart_lane_pos(self, depart_lane: int | None, depart_pos: float | None) -> tuple[int, float]:
         """The departure lane index and front-bumper lane position: given, or where the driver's
-        start puts the front bumper on the first route edge."""
+        start puts the front bumper on the route edge it departs on (`_depart_edge`)."""
         if depart_lane is not None and depart_pos is not None:
             return int(depart_lane), float(depart_pos)
         track = self.lane_track
-        if track is not None and track.edge_ids[0] == self.route_edges[0]:
+        first = self.route_edges[self._sumo_from]
+        if track is not None and self._sumo_from == 0 and track.edge_ids[0] == first:
             # the track's lane and position of the front at s = 0 (the end of a first edge
             # shorter than the body when the front is beyond it)
             lane, pos = track.lane_indices[0], track.lane_pos(self.state.s)
         else:
             xf, yf, _angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
             edge, pos, lane = self.sim.simulation.convertRoad(xf, yf, False, "passenger")
-            if edge != self.route_edges[0]:
+            if edge != first:
                 lane, pos = 0, 0.0
         lane = int(lane) if depart_lane is None else int(depart_lane)
-        length = self.sim.lane.getLength(f"{self.route_edges[0]}_{lane}")
+        length = self.sim.lane.getLength(f"{first}_{lane}")
         pos = float(pos) if depart_pos is None else float(depart_pos)
         return lane, min(max(pos, 0.0), max(length - 0.1, 0.0))
 
@@ -269,19 +286,20 @@ class EgoVehicle:
         self._leap_watch = self._turnaround_lanes(vclass) + self._junction_leaps(vclass)
         self._front_xy: tuple[float, float] | None = None
         self._window_end, self._window_until_s = self._route_window(0, self.state.s)
-        self._window_from = 0  # the route index the window was last computed from
-        self._sumo_from = 0  # the route index of the first edge of the route SUMO holds
+        self._sumo_from = self._depart_edge(depart_lane, depart_pos)  # the route index of the first edge of the route SUMO holds
+        self._window_end = max(self._window_end, self._sumo_from + 1)
+        self._window_from = self._sumo_from  # the route index the window was last computed from
         self._routes_set = 0
         track = self.lane_track  # the progress at which the front bumper changes edge (no track: ask every step)
         self._edge_changes = None if track is None else [
             float(track.s_start[k]) for k in range(1, len(track.edge_ids)) if track.edge_ids[k] != track.edge_ids[k - 1]]
         self._route_quiet_until_s = -math.inf  # SUMO's edge of the ego cannot change before this progress
-        sim.route.add(route_id, list(self.route_edges[:self._window_end]))
+        sim.route.add(route_id, list(self.route_edges[self._sumo_from:self._window_end]))
         lane, pos = self._depart_lane_pos(depart_lane, depart_pos)
         # SUMO refuses for good a departure too fast to stop before the end of the lane (an
         # unprioritised junction right ahead): depart no faster than that allows
         # (SUMO checks with its car-following model's stop speed: Krauss's, with the reaction time tau)
-        gap = max(sim.lane.getLength(f"{self.route_edges[0]}_{lane}") - pos - DEPART_STOP_MARGIN_M, 0.0)
+        gap = max(sim.lane.getLength(f"{self.route_edges[self._sumo_from]}_{lane}") - pos - DEPART_STOP_MARGIN_M, 0.0)
         b_tau = p.decel_mps2 * float(sim.vehicletype.getTau(type_id))
         self.v = min(self.v, max(-b_tau + math.sqrt(b_tau * b_tau + 2.0 * p.decel_mps2 * gap), 0.0))
         sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departLane=str(lane),
