@@ -22,3 +22,33 @@ def plain_network(tmp_path, name: str, nodes: str, edges: str, *options: str, co
         args += ["-x", f"{name}.con.xml"]
     subprocess.run([*args, *options, "-o", f"{name}.net.xml"], cwd=d, check=True, capture_output=True, timeout=60)
     return load_network(d / f"{name}.net.xml")
+
+
+def street_with_turnaround(tmp_path, name: str, junction_type: str):
+    """A street W - J0 - E of one-lane roads each way (`inw`, `outw`; `in`, `out`), J0 of
+    `junction_type`, with SUMO's turnaround connection from `out` onto `in` at J0."""
+    nodes = (f'<nodes><node id="W" x="-400" y="0"/><node id="J0" x="0" y="0" type="{junction_type}"/>'
+             '<node id="E" x="150" y="0"/></nodes>')
+    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
+                    for e, a, b in (("inw", "W", "J0"), ("outw", "J0", "W"), ("in", "J0", "E"), ("out", "E", "J0")))
+    return plain_network(tmp_path, name, nodes, f"<edges>{edges}</edges>",
+                         connections='<connections><connection from="out" to="in" fromLane="0" toLane="0"/></connections>')
+
+
+def drive_with_stream(sim, ego, route_id: str, every_s: float, stream_until_s: float, until_s: float,
+                      on_step=None) -> int:
+    """Step SUMO and the ego until `until_s` or its arrival, adding a vehicle on route `route_id`
+    at its maximum speed every `every_s` s before `stream_until_s`; `on_step(t)` after each
+    step. Returns how many were added."""
+    k, every = 0, round(every_s * 20)
+    while sim.simulation.getTime() < until_s:
+        t = sim.simulation.getTime()
+        if t < stream_until_s and round(t * 20) % every == 0:
+            sim.vehicle.add(f"{route_id}{k}", route_id, depart="now", departSpeed="max")
+            k += 1
+        sim.simulationStep()
+        if not ego.step():
+            break
+        if on_step is not None:
+            on_step(t)
+    return k

@@ -6,7 +6,7 @@ Real SUMO through libsumo on networks built by netconvert in the test."""
 from __future__ import annotations
 
 import pytest
-from netbuild import plain_network
+from netbuild import drive_with_stream, plain_network
 
 import sumo_crossroads
 
@@ -35,15 +35,7 @@ def test_a_foe_is_yielded_to_only_when_its_own_link_meets_the_egos(tmp_path, str
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
         ego = sumo_crossroads.attach_ego(sim, "ego", "s_in", "e_out", network=network, depart_pos=120.0)
         sim.route.add("stream", ["w_in", stream_to])
-        k = 0
-        while sim.simulation.getTime() < 250.0:
-            t = sim.simulation.getTime()
-            if t < 80.0 and round(t * 20) % 80 == 0:
-                sim.vehicle.add(f"m{k}", "stream", depart="now", departSpeed="max")
-                k += 1
-            sim.simulationStep()
-            if not ego.step():
-                break
+        k = drive_with_stream(sim, ego, "stream", 4.0, 80.0, 250.0)
     assert ego.arrived and k == 20
     if yields:
         assert ego.stopped_s.get("yield", 0.0) > 20.0
@@ -81,15 +73,7 @@ def test_a_lane_change_folded_into_a_junction_yields_to_the_link_onto_its_target
         # SUMO's link goes to r_0; the path is on r_1 after the junction
         assert [lane for lane in track.lane_ids if lane.startswith("r_")] == ["r_1"]
         sim.route.add("stream", ["m0", "m", "r", "b"])
-        k = 0
-        while sim.simulation.getTime() < 250.0:
-            t = sim.simulation.getTime()
-            if t < 60.0 and round(t * 20) % 120 == 0:  # one every 6 s
-                sim.vehicle.add(f"m{k}", "stream", depart="now", departSpeed="max")
-                k += 1
-            sim.simulationStep()
-            if not ego.step():
-                break
+        k = drive_with_stream(sim, ego, "stream", 6.0, 60.0, 250.0)
     text = log.read_text()
     assert ego.arrived and k == 10
     assert ego.stopped_s.get("yield", 0.0) > 5.0

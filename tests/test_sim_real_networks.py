@@ -11,7 +11,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import sumolib
-from netbuild import plain_network
+from netbuild import drive_with_stream, plain_network, street_with_turnaround
 from test_sim_nets import build_crossroads, lane_path
 
 from sumo_crossroads.network import load_network
@@ -756,12 +756,7 @@ def test_a_turnaround_across_a_stream_yields_at_the_line_for_the_whole_turn(tmp_
     import sumo_crossroads
     from sumo_crossroads.sim.safety import turn_stop_back_m
 
-    nodes = ('<nodes><node id="W" x="-400" y="0"/><node id="J0" x="0" y="0" type="priority"/>'
-             '<node id="E" x="150" y="0"/></nodes>')
-    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
-                    for e, a, b in (("inw", "W", "J0"), ("outw", "J0", "W"), ("in", "J0", "E"), ("out", "E", "J0")))
-    network = plain_network(tmp_path, "street", nodes, f"<edges>{edges}</edges>",
-                            connections='<connections><connection from="out" to="in" fromLane="0" toLane="0"/></connections>')
+    network = street_with_turnaround(tmp_path, "street", "priority")
     turnaround = network.net.getEdge("out").getConnections(network.net.getEdge("in"))[0]
     assert turnaround.getDirection() == "t" and turnaround.getState() == "m"
     via = network.net.getLane(turnaround.getViaLaneID())
@@ -772,20 +767,16 @@ def test_a_turnaround_across_a_stream_yields_at_the_line_for_the_whole_turn(tmp_
         ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=60.0)
         assert ego.driver.path.gears == (1, -1, 1)
         sim.route.add("through", ["inw", "in"])
-        k, stream_min_v, waited_on = 0, 1e9, set()
-        while sim.simulation.getTime() < 300.0:
-            t = sim.simulation.getTime()
-            if t < 60.0 and round(t * 20) % 180 == 0:  # one every 9 s
-                sim.vehicle.add(f"m{k}", "through", depart="now", departSpeed="max")
-                k += 1
-            sim.simulationStep()
-            if not ego.step():
-                break
+        stream_min_v, waited_on = [1e9], set()
+
+        def watch(_t):
             if ego.safety.reason == "yield" and ego.v < 0.05:
                 waited_on.add(round(ego.state.s, 2))
             for veh in sim.vehicle.getIDList():
-                if veh.startswith("m") and sim.vehicle.getRoadID(veh) == "inw" and sim.vehicle.getLanePosition(veh) > 30.0:
-                    stream_min_v = min(stream_min_v, sim.vehicle.getSpeed(veh))
+                if veh.startswith("through") and sim.vehicle.getRoadID(veh) == "inw" and sim.vehicle.getLanePosition(veh) > 30.0:
+                    stream_min_v[0] = min(stream_min_v[0], sim.vehicle.getSpeed(veh))
+
+        k = drive_with_stream(sim, ego, "through", 9.0, 60.0, 300.0, watch)
     track = ego.lane_track
     entry = float(track.s_start[next(k for k, lane in enumerate(track.lane_ids) if lane.startswith(":J0_"))])
     assert ego.arrived and k >= 5 and ego.stopped_s.get("yield", 0.0) > 5.0
@@ -794,7 +785,7 @@ def test_a_turnaround_across_a_stream_yields_at_the_line_for_the_whole_turn(tmp_
     assert waited_on and entry - back - 1.0 <= min(waited_on) and max(waited_on) <= entry - 0.5
     text = log.read_text()
     assert "emergency braking" not in text and "collision" not in text
-    assert stream_min_v > 6.0
+    assert stream_min_v[0] > 6.0
 
 
 def test_a_turnaround_at_a_red_light_waits_before_the_line_until_green(tmp_path):
@@ -806,12 +797,7 @@ def test_a_turnaround_at_a_red_light_waits_before_the_line_until_green(tmp_path)
     import sumo_crossroads
     from sumo_crossroads.sim.safety import turn_stop_back_m
 
-    nodes = ('<nodes><node id="W" x="-400" y="0"/><node id="J0" x="0" y="0" type="traffic_light"/>'
-             '<node id="E" x="150" y="0"/></nodes>')
-    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
-                    for e, a, b in (("inw", "W", "J0"), ("outw", "J0", "W"), ("in", "J0", "E"), ("out", "E", "J0")))
-    network = plain_network(tmp_path, "lit", nodes, f"<edges>{edges}</edges>",
-                            connections='<connections><connection from="out" to="in" fromLane="0" toLane="0"/></connections>')
+    network = street_with_turnaround(tmp_path, "lit", "traffic_light")
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
         n_links = len(sim.trafficlight.getRedYellowGreenState("J0"))
         sim.trafficlight.setRedYellowGreenState("J0", "r" * n_links)
