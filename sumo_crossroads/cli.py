@@ -35,10 +35,21 @@ def whole_number(minimum: int):
 
 
 class _Parser(argparse.ArgumentParser):
-    """Usage errors as one line `error: ...` on stderr, exit status 2."""
+    """Usage errors as one line `error: ...` on stderr, exit status 2. A word of one leading "-"
+    that names none of the parser's options is an argument, not an option: SUMO's ids of
+    reverse roads start with "-" (`-E0`, OSM's `-318210371#2`), so `run -E0 E1` works without
+    `--` (a mistyped long option is still an error)."""
 
     def error(self, message: str):
         self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+    def _parse_optional(self, arg_string):
+        found = super()._parse_optional(arg_string)
+        if len(arg_string) > 1 and arg_string[0] == "-" and arg_string[1] != "-" and found is not None:
+            unknown = [found] if isinstance(found, tuple) else list(found)
+            if unknown and all(option[0] is None for option in unknown):
+                return None
+        return found
 
 
 def build_parser() -> argparse.ArgumentParser:

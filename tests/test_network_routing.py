@@ -186,6 +186,24 @@ def test_route_cli_text(grid_path, capsys):
     assert capsys.readouterr().out.splitlines() == ["r2 -s-> r3", "cost 100 m"]
 
 
+def test_route_cli_takes_road_ids_that_start_with_a_dash(tmp_path, capsys):
+    """SUMO names a road's reverse `-E0` (netedit; OSM: `-318210371#2`): such ids are roads on the
+    command line, not options (they had failed with "unrecognized arguments"); a mistyped long
+    option is still one clear error."""
+    from netbuild import plain_network
+
+    nodes = '<nodes><node id="A" x="0" y="0"/><node id="B" x="100" y="0"/><node id="C" x="200" y="0"/></nodes>'
+    edges = ('<edges><edge id="E0" from="A" to="B"/><edge id="-E0" from="B" to="A"/>'
+             '<edge id="E1" from="B" to="C"/><edge id="-E1" from="C" to="B"/></edges>')
+    network = plain_network(tmp_path, "dash", nodes, edges)
+    assert main(["route", "--net", str(network.path), "-E1", "-E0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["route"] == ["-E1", "-E0"]
+    with pytest.raises(SystemExit) as stop:
+        main(["route", "--net", str(network.path), "-E1", "-E0", "--jsonn"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert stop.value.code == 2 and len(err) == 1 and err[0].startswith("error: ") and "--jsonn" in err[0]
+
+
 # --- errors ---
 
 

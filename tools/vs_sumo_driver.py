@@ -12,7 +12,6 @@ networks) get every phase cut to --max-phase-s (30 s) by an additional file, in 
 
 from __future__ import annotations
 
-import argparse
 import json
 import multiprocessing as mp
 import math
@@ -24,6 +23,7 @@ from pathlib import Path
 
 import sumolib
 
+from sumo_crossroads.cli import _Parser
 from sumo_crossroads.control import VehicleParams
 from sumo_crossroads.control.vehicle import front_offset_m, vehicle_model
 from sumo_crossroads.network import load_network
@@ -191,7 +191,7 @@ def evaluation_networks(work: Path) -> list[str]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = _Parser(description=__doc__.split("\n\n")[0])  # (road ids such as -E0 are arguments)
     ap.add_argument("--net", help="a .net.xml (or .net.xml.gz)")
     ap.add_argument("--networks", action="store_true", help="the evaluation set (SUMO's examples, netgenerate)")
     ap.add_argument("pair", nargs="*", help="FROM TO [FROM TO ...] (or use --random)")
