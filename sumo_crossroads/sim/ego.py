@@ -226,10 +226,11 @@ class EgoVehicle:
                                       f"(SUMO maps it onto {edge or 'no edge'}): the route does not match the path")
 
     def _depart_edge(self, depart_lane: int | None, depart_pos: float | None) -> int:
-        """The route index of the edge the ego departs on: the first, or where the lane track has
-        the front bumper at the driver's start when that is a later route edge (a first edge
-        shorter than the front's offset: departing at its end, the first placement leapt the
-        front forward, 3.4 m on a 0.28 m edge of game/bs3d, an "implied speed" warning)."""
+        """The route index of the edge the ego departs on: the first, or the one of the next few
+        SUMO maps the front bumper at the driver's start onto (convertRoad) when the first edge is
+        shorter than the front's offset (departing at its end, the first placement leapt the
+        front forward: 3.4 m from a 0.28 m edge of game/bs3d, an "implied speed" warning; on an
+        internal lane it departs at the first edge's end, as before)."""
         if depart_lane is not None or depart_pos is not None:
             return 0
         first = self.route_edges[0]
