@@ -126,3 +126,28 @@ def test_a_vehicle_standing_on_a_parting_lane_behind_the_ego_is_not_waited_for(t
         assert ego.arrived and ego.stuck is None
     else:
         assert not ego.arrived and ego.stuck["foe"] == "s"
+
+
+def test_at_an_unregulated_junction_the_ego_yields_to_the_traffic_merging_onto_its_lane(tmp_path):
+    """An unregulated junction (SUMO arbitrates nothing there: no link is a foe of another, its
+    drivers do not brake for the ego) where road `m` merges onto the ego's `b`; a stream on m,
+    one car every 6 s from 65 m and more back. The ego yields to it; it had driven in and a stream car
+    braked at 9 m/s^2 and drove into it (netgenerate's spider centre, 1 run of 54)."""
+    nodes = ('<nodes><node id="A" x="-300" y="0"/><node id="K" x="-60" y="60"/><node id="M" x="-300" y="60"/>'
+             '<node id="J" x="0" y="0" type="unregulated"/><node id="E" x="300" y="0"/></nodes>')
+    edges = ('<edges><edge id="a" from="A" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="m0" from="M" to="K" numLanes="1" speed="13.89"/>'
+             '<edge id="m" from="K" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="b" from="J" to="E" numLanes="1" speed="13.89"/></edges>')
+    network = plain_network(tmp_path, "merge", nodes, edges, "--no-turnarounds")
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        assert sim.lane.getFoes("a_0", "b_0") == () and sim.lane.getFoes("m_0", "b_0") == ()
+        ego = sumo_crossroads.attach_ego(sim, "ego", "a", "b", network=network, depart_pos=240.0)
+        sim.route.add("stream", ["m0", "m", "b"])
+        k = drive_with_stream(sim, ego, "stream", 6.0, 60.0, 250.0)
+    text = log.read_text()
+    assert ego.arrived and k == 10
+    assert ego.stopped_s.get("yield", 0.0) > 5.0
+    assert "emergency braking" not in text and "collision" not in text, text

@@ -51,6 +51,12 @@ _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path 
 # the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
 _UPSTREAM_M = 150.0
 _SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's limit (SUMO's speedFactor)
+# a vehicle SUMO does not make yield to the ego (LongitudinalSafety._foe_coming's `unaware`): taken
+# at this share of its lanes' limit at least while it moves, and due until it can follow the ego
+# at SUMO's secure gap (the default car's decel and reaction time)
+_UNAWARE_SPEED_SHARE = 0.8
+_UNAWARE_DECEL_MPS2 = 4.5
+_UNAWARE_TAU_S = 1.0
 _INCOMING: dict[tuple, dict[str, tuple[str, ...]]] = {}  # (net file, lane count) -> LongitudinalSafety._incoming
 _JUNCTION_REENTRY_M = 30.0  # the front back in a junction within this much of leaving it: the same crossing [m]
 _STRADDLE_MARGIN_M = 0.2  # lateral clearance kept to a vehicle beside that reaches over into the ego's lane
@@ -92,6 +98,25 @@ class SpeedParams:
 def turn_stop_back_m(lane_width_m: float) -> float:
     """How far before the line [m] a multi-point turn from a lane `lane_width_m` wide stops."""
     return 0.5 * lane_width_m + TURN_STOP_MARGIN_M
+
+
+def _polylines_cross(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether polylines a and b (N x 2, M x 2) cross (a segment of each intersects one of the
+    other's, ends excluded: lanes that only meet where one ends and the other starts do not)."""
+    p, r = a[:-1], np.diff(a, axis=0)
+    q, s = b[:-1], np.diff(b, axis=0)
+    den = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
+    rel = q[None, :, :] - p[:, None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (rel[..., 0] * s[None, :, 1] - rel[..., 1] * s[None, :, 0]) / den
+        u = (rel[..., 0] * r[:, None, 1] - rel[..., 1] * r[:, None, 0]) / den
+    hit = (np.abs(den) > 1e-12) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+    if not hit.any():
+        return False
+    i, _j = np.nonzero(hit)
+    points = p[i] + t[hit][:, None] * r[i]
+    ends = np.array([a[0], a[-1], b[0], b[-1]])
+    return bool((np.hypot(*(points[:, None, :] - ends[None, :, :]).transpose(2, 0, 1)).min(axis=1) > 0.1).any())
 
 
 def _time_to_cover(d: float, v: float, accel: float, v_max: float) -> float:
@@ -717,7 +742,7 @@ class LongitudinalSafety:
                 if ids:
                     return v_stop, ids[0]
             for foe_lane, conflict in extra[1]:
-                foe = self._foe_coming(foe_lane, conflict, t_path, False)
+                foe = self._foe_coming(foe_lane, conflict, t_path, False, unaware=True)
                 if foe is not None:
                     return v_stop, foe
         if direction in _TURNS and lane[0] != ":":  # in a turn the body's front swings out over the lane beside it
@@ -760,16 +785,25 @@ class LongitudinalSafety:
         need = 0.5 * (self._width(self.veh_id) + self._width(other)) + _CROSS_MARGIN_M + _OFF_LANE_M
         return all(float(project_to_polyline(body, line)[0].min()) > need for line in way if len(line) >= 2)
 
-    def _foe_coming(self, foe_lane: str, conflict: tuple[str, ...], horizon: float, has_prio: bool) -> str | None:
+    def _foe_coming(self, foe_lane: str, conflict: tuple[str, ...], horizon: float, has_prio: bool,
+                    unaware: bool = False) -> str | None:
         """A vehicle on `foe_lane`, or on the lanes before it within reach, that takes a link
         from it meeting the ego's (its internal lane among `conflict`, `_foe_links`) and reaches
         the junction within `horizon` s (at 1.2 times its speed, plus _FOE_MARGIN_M), unless it
         waits at its own red and can stop there; with `has_prio` (the ego's link has priority)
         only one that can no longer stop. The lanes before a short foe lane are looked along
         (a vehicle two short roads back of a roundabout's entry comes at speed), each vehicle
-        there by its route."""
+        there by its route. `unaware`: SUMO does not make the vehicle yield to the ego there
+        (`_path_conflicts`): a moving one is taken at _UNAWARE_SPEED_SHARE of its lanes' limit
+        at least (it speeds up out of a bend before the junction), and it is due until it can
+        follow the ego onto their lane at SUMO's secure gap behind it, braking to the ego's
+        set speed."""
         sim, vehicle = self.sim, self.sim.vehicle
         lanes, v_limit = self._lanes_before(foe_lane)
+        if unaware:
+            v_max = _SPEED_FACTOR_MAX * v_limit
+            v_ego = min(self.params.set_speed_mps, v_max)
+            horizon += ((v_max * v_max - v_ego * v_ego) / (2.0 * _UNAWARE_DECEL_MPS2) + v_max * _UNAWARE_TAU_S) / max(v_max, 0.1)
         reach = 1.2 * _SPEED_FACTOR_MAX * v_limit * horizon + _FOE_MARGIN_M  # (the due test below at the fastest speed)
         for upstream, offset in lanes:
             if offset > reach:
@@ -780,6 +814,8 @@ class LongitudinalSafety:
             length = self._lane_len(upstream)
             for foe in ids:
                 foe_v = vehicle.getSpeed(foe)
+                if unaware and foe_v >= _FOE_STANDING_MPS:
+                    foe_v = max(foe_v, _UNAWARE_SPEED_SHARE * v_limit)
                 foe_dist = offset + length - vehicle.getLanePosition(foe)
                 if foe_dist > 1.2 * foe_v * horizon + _FOE_MARGIN_M:
                     continue
@@ -850,9 +886,11 @@ class LongitudinalSafety:
         """Where the ego's path through the junction of its link (`lane` to `to_lane` through
         `via`) runs on lanes SUMO's link does not (by the lane track: another link's internal
         lane, or another lane than `to_lane` within the ego's length after the junction, a lane
-        change folded into the junction): (progress until which it is there, ((foe lane,
-        its links' internal lanes onto or through those lanes), ...), those internal lanes).
-        SUMO's drivers on those links do not know of the ego there. None when there are none."""
+        change folded into the junction), and where SUMO arbitrates nothing for its link (an
+        unregulated junction) the links merging onto its lanes or crossing its internal lanes:
+        (progress until which it is there, ((foe lane, its links' internal lanes onto or through
+        those lanes), ...), those internal lanes). SUMO's drivers on those links do not know of
+        the ego there. None when there are none."""
         if not via or self.lane_track is None:
             return None
         junction = internal_lane_junction(via)
@@ -879,9 +917,15 @@ class LongitudinalSafety:
                 extra.append(name)
                 until = max(until, min(end, crossing[1] + self.length_m))
         incoming = self._incoming()
+        targets = list(extra)
+        if lane[0] != ":" and not self._foe_lanes(lane, to_lane) and not self.sim.lane.getInternalFoes(via):
+            # SUMO arbitrates nothing for the ego's link (an unregulated junction): the links
+            # merging onto the lanes it takes and those whose internal lanes cross its own
+            ego_inner = [via] + [name for name in extra if name[0] == ":"] + ([after[4]] if after is not None else [])
+            targets += [to_lane] + [name for name in self._crossing_lanes(junction, ego_inner) if name not in own]
         foes: dict[str, set[str]] = {}
         inner: set[str] = set()
-        for name in extra:
+        for name in dict.fromkeys(targets):
             for before in incoming.get(name, ()):
                 if before == lane:
                     continue
@@ -894,6 +938,19 @@ class LongitudinalSafety:
         if foes:
             out = (until, tuple((f, tuple(sorted(v))) for f, v in foes.items()), tuple(sorted(inner - own)))
         self._prio_lanes[key] = out
+        return out
+
+    def _crossing_lanes(self, junction: str, ego_inner: list[str]) -> list[str]:
+        """The internal lanes of `junction` whose centre lines cross one of `ego_inner`'s."""
+        lanes = self.sim.lane
+        prefix = f":{junction}_"
+        mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
+        out = []
+        for name in self._incoming():
+            if name.startswith(prefix) and name not in ego_inner and name[len(prefix):].count("_") == 1:
+                shape = np.asarray(lanes.getShape(name), float)[:, :2]
+                if any(_polylines_cross(shape, other) for other in mine):
+                    out.append(name)
         return out
 
     def _crossings(self) -> tuple[tuple[float, float, str], ...]:
