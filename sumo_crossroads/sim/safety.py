@@ -57,7 +57,8 @@ _SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's l
 _UNAWARE_SPEED_SHARE = 0.8
 _UNAWARE_DECEL_MPS2 = 4.5
 _UNAWARE_TAU_S = 1.0
-_INCOMING: dict[tuple, dict[str, tuple[str, ...]]] = {}  # (net file, lane count) -> LongitudinalSafety._incoming
+# (net file, lane count) -> (LongitudinalSafety._incoming's table, each junction's internal lanes)
+_INCOMING: dict[tuple, tuple[dict[str, tuple[str, ...]], dict[str, tuple[str, ...]]]] = {}
 _JUNCTION_REENTRY_M = 30.0  # the front back in a junction within this much of leaving it: the same crossing [m]
 _STRADDLE_MARGIN_M = 0.2  # lateral clearance kept to a vehicle beside that reaches over into the ego's lane
 # getNextTLS is asked again only once the ego may have come within the lookahead of the first
@@ -161,6 +162,7 @@ class LongitudinalSafety:
         self._turns: tuple[tuple[float, float, str], ...] | None = None  # (_turn_crossings)
         self._all_crossings: tuple[tuple[float, float, str], ...] | None = None  # (_crossings)
         self._incoming_lanes: dict[str, tuple[str, ...]] | None = None  # (_incoming)
+        self._junction_lanes: dict[str, tuple[str, ...]] = {}  # junction -> its internal lanes (_incoming)
         self.reason = "cruise"  # what limited the last speed: cruise, leader, light, gap, yield
         self.foe = ""  # the vehicle behind the reason (leader, target-lane vehicle, foe), if any
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
@@ -862,24 +864,27 @@ class LongitudinalSafety:
 
     def _incoming(self) -> dict[str, tuple[str, ...]]:
         """For each lane (internal lanes included), the normal lanes whose links lead onto it or
-        through it: once per network file and process."""
+        through it (and each junction's internal lanes, `_junction_lanes`): once per network
+        file and process."""
         if self._incoming_lanes is None:
             sim = self.sim
             key = (sim.simulation.getOption("net-file"), sim.lane.getIDCount())
-            table = _INCOMING.get(key)
-            if table is None:
+            tables = _INCOMING.get(key)
+            if tables is None:
                 built: dict[str, list[str]] = {}
+                inner: dict[str, list[str]] = {}
                 for lane in sim.lane.getIDList():
                     if lane[0] == ":":
+                        inner.setdefault(internal_lane_junction(lane), []).append(lane)
                         continue
                     for link in sim.lane.getLinks(lane):
                         built.setdefault(link[0], []).append(lane)
                         if link[4]:
                             built.setdefault(link[4], []).append(lane)
-                table = {k: tuple(v) for k, v in built.items()}
+                tables = ({k: tuple(v) for k, v in built.items()}, {k: tuple(v) for k, v in inner.items()})
                 _INCOMING.clear()  # one network at a time is kept
-                _INCOMING[key] = table
-            self._incoming_lanes = table
+                _INCOMING[key] = tables
+            self._incoming_lanes, self._junction_lanes = tables
         return self._incoming_lanes
 
     def _path_conflicts(self, lane: str, to_lane: str, via: str):
@@ -943,11 +948,11 @@ class LongitudinalSafety:
     def _crossing_lanes(self, junction: str, ego_inner: list[str]) -> list[str]:
         """The internal lanes of `junction` whose centre lines cross one of `ego_inner`'s."""
         lanes = self.sim.lane
-        prefix = f":{junction}_"
         mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
         out = []
-        for name in self._incoming():
-            if name.startswith(prefix) and name not in ego_inner and name[len(prefix):].count("_") == 1:
+        self._incoming()
+        for name in self._junction_lanes.get(junction, ()):
+            if name not in ego_inner:
                 shape = np.asarray(lanes.getShape(name), float)[:, :2]
                 if any(_polylines_cross(shape, other) for other in mine):
                     out.append(name)
