@@ -226,11 +226,12 @@ class EgoVehicle:
                                       f"(SUMO maps it onto {edge or 'no edge'}): the route does not match the path")
 
     def _depart_edge(self, depart_lane: int | None, depart_pos: float | None) -> int:
-        """The route index of the edge the ego departs on: the first, or the one of the next few
-        SUMO maps the front bumper at the driver's start onto (convertRoad) when the first edge is
-        shorter than the front's offset (departing at its end, the first placement leapt the
-        front forward: 3.4 m from a 0.28 m edge of game/bs3d, an "implied speed" warning; on an
-        internal lane it departs at the first edge's end, as before)."""
+        """The route index of the edge the ego departs on: the first, or, when the first edge is
+        shorter than the front's offset, the one SUMO maps the front bumper at the driver's start
+        onto (convertRoad) among those starting within that offset (departing at the first
+        edge's end, the first placement leapt the front forward: 3.4 m from a 0.28 m edge of
+        game/bs3d, an "implied speed" warning; on an internal lane it departs at the first
+        edge's end, as before)."""
         if depart_lane is not None or depart_pos is not None:
             return 0
         first = self.route_edges[0]
@@ -238,9 +239,12 @@ class EgoVehicle:
             return 0
         xf, yf, _angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
         edge, _pos, _lane = self.sim.simulation.convertRoad(xf, yf, False, "passenger")
-        if edge == first or edge.startswith(":") or edge not in self.route_edges[:4]:
+        # the edges that start within the front's offset of the route's start
+        starts = np.cumsum((0.0,) + self._edge_lengths[:-1])
+        reach = self.route_edges[:int(np.searchsorted(starts, self.front_offset_m, side="right"))]
+        if edge == first or edge.startswith(":") or edge not in reach:
             return 0
-        return self.route_edges.index(edge)
+        return reach.index(edge)
 
     def _depart_lane_pos(self, depart_lane: int | None, depart_pos: float | None) -> tuple[int, float]:
         """The departure lane index and front-bumper lane position: given, or where the driver's

@@ -101,9 +101,10 @@ def turn_stop_back_m(lane_width_m: float) -> float:
     return 0.5 * lane_width_m + TURN_STOP_MARGIN_M
 
 
-def _polylines_cross(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether polylines a and b (N x 2, M x 2) cross (a segment of each intersects one of the
-    other's, ends excluded: lanes that only meet where one ends and the other starts do not)."""
+def _segment_hits(a: np.ndarray, b: np.ndarray, min_den: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where the segments of polylines a (N x 2) and b (M x 2) intersect: the indices i of a's
+    segments and j of b's, the parameter t along a's segment i and the cross product `den` of
+    the two segments' vectors (|den| above min_den: not parallel)."""
     p, r = a[:-1], np.diff(a, axis=0)
     q, s = b[:-1], np.diff(b, axis=0)
     den = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
@@ -111,11 +112,18 @@ def _polylines_cross(a: np.ndarray, b: np.ndarray) -> bool:
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (rel[..., 0] * s[None, :, 1] - rel[..., 1] * s[None, :, 0]) / den
         u = (rel[..., 0] * r[:, None, 1] - rel[..., 1] * r[:, None, 0]) / den
-    hit = (np.abs(den) > 1e-12) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
-    if not hit.any():
+    hit = (np.abs(den) > min_den) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+    i, j = np.nonzero(hit)
+    return i, j, t[hit], den[hit]
+
+
+def _polylines_cross(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether polylines a and b (N x 2, M x 2) cross (a segment of each intersects one of the
+    other's, ends excluded: lanes that only meet where one ends and the other starts do not)."""
+    i, _j, t, _den = _segment_hits(a, b, 1e-12)
+    if not len(i):
         return False
-    i, _j = np.nonzero(hit)
-    points = p[i] + t[hit][:, None] * r[i]
+    points = a[i] + t[:, None] * np.diff(a, axis=0)[i]
     ends = np.array([a[0], a[-1], b[0], b[-1]])
     return bool((np.hypot(*(points[:, None, :] - ends[None, :, :]).transpose(2, 0, 1)).min(axis=1) > 0.1).any())
 
@@ -229,11 +237,11 @@ class LongitudinalSafety:
                         far = dist - min(self._reach_m(p.set_speed_mps, p.set_speed_mps, 0.0), p.lookahead_m)
                         self._tls_far = (s + (far - _TLS_SKIP_MARGIN_M) / _TLS_SKIP_RATE, _TLS_SKIP_STEPS)
                     break
-                # a multi-point turn through this light's junction stops where it yields, before
-                # the line: creeping up to the line, its front (swinging out ahead of the rear
-                # axle whose speed this sets) would cross it, and inside SUMO names no light
-                d_line = dist - self._turn_stop_back(dist, lane)
                 if state in _STOP_STATES or (state in _YELLOW_STATES and dist >= v * v / (2.0 * p.decel_mps2)):
+                    # a multi-point turn through this light's junction stops where it yields, before
+                    # the line: creeping up to the line, its front (swinging out ahead of the rear
+                    # axle whose speed this sets) would cross it, and inside SUMO names no light
+                    d_line = dist - self._turn_stop_back(dist, lane)
                     v_stop = vehicle.getStopSpeed(ego, v, max(d_line, 0.0))
                     if v_stop < v_next:
                         v_next, reason = v_stop, "light"
@@ -546,18 +554,12 @@ class LongitudinalSafety:
             crossed = -1.0
             for part in parts:
                 other = np.asarray(sim.lane.getShape(part), float)[:, :2]
-                for a0, a1 in zip(other[:-1], other[1:]):
-                    d = a1 - a0
-                    den = seg[:, 0] * d[1] - seg[:, 1] * d[0]
-                    rel = a0 - ego[:-1]
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        t = (rel[:, 0] * d[1] - rel[:, 1] * d[0]) / den
-                        u = (rel[:, 0] * seg[:, 1] - rel[:, 1] * seg[:, 0]) / den
-                    hit = (np.abs(den) > 1e-9) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
-                    for i in np.flatnonzero(hit):
-                        sin = abs(float(den[i])) / max(float(seg_len[i]) * math.hypot(d[0], d[1]), 1e-9)
-                        across = 0.5 * _FOE_WIDTH_M / max(sin, 0.5) + _CROSS_MARGIN_M
-                        crossed = max(crossed, float(starts[i] + t[i] * seg_len[i]) + across)
+                i, j, t, den = _segment_hits(ego, other, 1e-9)
+                if len(i):
+                    d = np.diff(other, axis=0)[j]
+                    sin = np.abs(den) / np.maximum(seg_len[i] * np.hypot(d[:, 0], d[:, 1]), 1e-9)
+                    across = 0.5 * _FOE_WIDTH_M / np.maximum(sin, 0.5) + _CROSS_MARGIN_M
+                    crossed = max(crossed, float((starts[i] + t * seg_len[i] + across).max()))
             if crossed < 0.0:
                 return length  # no crossing: the conflict may lie anywhere (a merge)
             last = max(last, crossed)
@@ -887,6 +889,11 @@ class LongitudinalSafety:
             self._incoming_lanes, self._junction_lanes = tables
         return self._incoming_lanes
 
+    def _internal_lanes(self, junction: str) -> tuple[str, ...]:
+        """The internal lanes of `junction` (indexed with `_incoming`'s table)."""
+        self._incoming()
+        return self._junction_lanes.get(junction, ())
+
     def _path_conflicts(self, lane: str, to_lane: str, via: str):
         """Where the ego's path through the junction of its link (`lane` to `to_lane` through
         `via`) runs on lanes SUMO's link does not (by the lane track: another link's internal
@@ -950,8 +957,7 @@ class LongitudinalSafety:
         lanes = self.sim.lane
         mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
         out = []
-        self._incoming()
-        for name in self._junction_lanes.get(junction, ()):
+        for name in self._internal_lanes(junction):
             if name not in ego_inner:
                 shape = np.asarray(lanes.getShape(name), float)[:, :2]
                 if any(_polylines_cross(shape, other) for other in mine):
