@@ -111,7 +111,7 @@ def test_a_foe_waiting_at_its_red_is_not_due(sims, tmp_path):
 
 def test_a_blocked_ego_ends_stuck_with_the_reason(sims, tmp_path):
     net = build_crossroads(tmp_path)
-    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none", extra=("--time-to-teleport", "-1"))))
     sim.route.add("r", ["WC", "CE"])
     _add_standing(sim, "lead", "r", departPos="50")
     sim.simulationStep()
@@ -127,6 +127,51 @@ def test_a_blocked_ego_ends_stuck_with_the_reason(sims, tmp_path):
     assert "ego" not in sim.vehicle.getIDList()
     with pytest.raises(ValueError):
         EgoVehicle(sim, "ego2", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"])), stuck_after_s=0.0)
+
+
+def test_behind_a_standing_leader_the_ego_waits_until_sumo_teleports_it_away(sims, tmp_path):
+    """Where SUMO teleports vehicles that wait too long, a gridlock ahead is SUMO's to clear: the
+    ego waits behind the standing leader beyond stuck_after_s, SUMO teleports the leader, and the
+    ego arrives (rand5: background traffic gridlocked at a junction, the ego queued behind it
+    ended stuck, as it still does with teleporting off in the test above)."""
+    net = build_crossroads(tmp_path)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none", extra=("--time-to-teleport", "30"))))
+    sim.route.add("r", ["WC", "CE"])
+    _add_standing(sim, "lead", "r", departPos="50")
+    sim.simulationStep()
+    ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=5.0)),
+                     stuck_after_s=10.0)
+    assert ego.teleport_after_s == 30.0
+    teleported, steps = set(), 0
+    while ego.step() and steps < 4000:
+        sim.simulationStep()
+        teleported.update(sim.simulation.getStartingTeleportIDList())
+        steps += 1
+    assert ego.arrived and ego.stuck is None, (ego.stuck, steps, ego.state.s)
+    assert teleported == {"lead"} and ego.stopped_s["leader"] > 10.0
+    close_sumo(sim)
+    assert collisions(tmp_path) == []
+
+
+def test_sumo_never_teleports_the_ego(sims, tmp_path):
+    """Held at a red light for longer than SUMO's --time-to-teleport (and at the head of its lane,
+    where SUMO would teleport it), the ego's run ends as stuck 1 s before that time, although
+    stuck_after_s would allow more; SUMO teleports nothing."""
+    net = build_crossroads(tmp_path, tls=True)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none", extra=("--time-to-teleport", "15"))))
+    _set_lights(sim, "SC")
+    ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=60.0, end_m=30.0)),
+                     stuck_after_s=100.0)
+    teleported, steps = [], 0
+    while ego.step() and steps < 4000:
+        sim.simulationStep()
+        _set_lights(sim, "SC")
+        teleported += sim.simulation.getStartingTeleportIDList()
+        steps += 1
+    assert not ego.arrived and ego.stuck is not None and teleported == []
+    assert ego.stuck["reason"] == "light" and ego.stuck["limit_s"] == 14.0
+    assert 14.0 <= ego.stuck["since_s"] < 15.0 and ego.stopped_s["light"] >= 14.0
+    assert "ego" not in sim.vehicle.getIDList()
 
 
 def test_lane_track_follows_the_route_and_lies_on_its_lanes():

@@ -19,7 +19,8 @@ def _opt(cmd, name):
 def test_command_has_the_co_simulation_options(tmp_path):
     cmd = sumo_command("n.net.xml", tmp_path, step_length=0.05, seed=7, routes=["a.rou.xml", "b.rou.xml"])
     assert float(_opt(cmd, "--step-length")) == 0.05 and _opt(cmd, "--seed") == "7"
-    assert _opt(cmd, "--time-to-teleport") == "-1" and _opt(cmd, "--collision.action") == "warn"
+    assert "--time-to-teleport" not in cmd  # SUMO's default, the config's or the user's own
+    assert _opt(cmd, "--collision.action") == "warn"
     assert _opt(cmd, "--collision.check-junctions") == "true"
     assert _opt(cmd, "--fcd-output") == str(tmp_path / FCD_FILE)
     assert _opt(cmd, "--collision-output") == str(tmp_path / COLLISION_FILE)

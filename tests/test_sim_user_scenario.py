@@ -18,6 +18,8 @@ import sumolib
 from sumo_crossroads.cli import main
 from sumo_crossroads.network import fig1_net_path, load_network
 from sumo_crossroads.planning import plan
+from sumo_crossroads.sim.ego import _time_to_teleport
+from sumo_crossroads.sim.sumo import close_sumo, start_sumo, sumo_command
 from sumo_crossroads.sim.traffic import sumo_tool
 from sumo_crossroads.sweep.spec import SpecError, load_spec, run_config
 
@@ -71,7 +73,9 @@ def assert_arrived_and_tracked(run_dir: Path) -> dict:
         assert key in m and (m[key] is None or m[key] >= 0)
     assert (m["min_ttc_s"] is None) == (m["ssm_conflicts"] == 0 or not any(
         c.find("minTTC").get("value") != "NA" for c in ssm.iter("conflict")))
-    assert ET.parse(run_dir / "statistics.xml").getroot().find("vehicles") is not None
+    stats = ET.parse(run_dir / "statistics.xml").getroot()
+    assert stats.find("vehicles") is not None
+    assert m["sumo_teleports"] == int(stats.find("teleports").get("total"))
     return m
 
 
@@ -127,6 +131,21 @@ def test_route_and_additional_files_are_appended_and_traffic_comes_on_top(scenar
     assert set(routes) & set(done)  # the config's demand
     assert sum(v.startswith("bg") for v in done) >= 1  # random trips on top
     assert float(done["ego"]["depart"]) >= 3.0
+
+
+@pytest.mark.parametrize(("processing", "expected"), [("", 300.0), ('<time-to-teleport value="-1"/>', None),
+                                                     ('<time-to-teleport value="45"/>', 45.0)])
+def test_the_configs_time_to_teleport_is_the_one_the_ego_keeps_clear_of(scenario, tmp_path, processing, expected):
+    """SUMO's teleporting is the user's: their config's --time-to-teleport (else SUMO's 300 s)
+    holds in the co-simulation, and it is the time the ego's run ends before."""
+    cfg = tmp_path / "tt.sumocfg"
+    cfg.write_text(f'<configuration>\n  <input>\n    <net-file value="{scenario / "grid.net.xml"}"/>\n  </input>\n'
+                   f'  <processing>{processing}</processing>\n</configuration>\n')
+    sim = start_sumo(sumo_command(scenario / "grid.net.xml", tmp_path, config=cfg, fcd="none"))
+    try:
+        assert _time_to_teleport(sim) == expected
+    finally:
+        close_sumo(sim)
 
 
 def test_n_is_net_and_a_config_without_a_net_needs_one(scenario, tmp_path, capsys):

@@ -61,7 +61,8 @@ def cut_phases_file(net_file: str, out_dir: Path, max_phase_s: float = 30.0) -> 
 def sumo_driver_time(net_file: str, run_dir: Path, edges: list[str], depart_lane: int, depart_pos: float,
                      speed_mps: float, extra: tuple[str, ...], max_time_s: float) -> float | None:
     """Travel time of SUMO's driver (the ego's body, max speed = the cap) on `edges` among the
-    run's background traffic, or None when it did not arrive within max_time_s."""
+    run's background traffic, or None when it did not arrive within max_time_s or SUMO teleported
+    it out of a jam on the way (then its time is not a drive's)."""
     body, limits = VehicleParams(), SpeedParams(set_speed_mps=speed_mps)
     with tempfile.TemporaryDirectory() as tmp:
         routes = [str(run_dir / "background.rou.xml")] if (run_dir / "background.rou.xml").exists() else []
@@ -79,6 +80,8 @@ def sumo_driver_time(net_file: str, run_dir: Path, edges: list[str], depart_lane
                             departPos=repr(depart_pos), departSpeed="0")
             while sim.simulation.getTime() < max_time_s:
                 sim.simulationStep()
+                if REF_ID in sim.simulation.getStartingTeleportIDList():
+                    return None
                 if REF_ID in sim.simulation.getArrivedIDList():
                     return float(sim.simulation.getTime())
             return None
@@ -114,6 +117,7 @@ def one_run(job: dict) -> dict:
             "max_abs_lateral_error_m": m.get("max_abs_lateral_error_m"), "ego_time_s": ego_time,
             "sumo_driver_time_s": ref, "ratio": (ego_time / ref) if ego_time and ref else None,
             "stopped_time_by_reason_s": m.get("stopped_time_by_reason_s"), "stuck": m.get("stuck"),
+            "sumo_teleports": m.get("sumo_teleports"),
             "jump_warnings": _jump_warnings(out / "sumo.log")}
 
 

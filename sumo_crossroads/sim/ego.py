@@ -26,6 +26,8 @@ REVERSE_STOP_BEFORE_M = 0.3  # waiting to reverse, the ego stops this far before
 STANDING_MPS = 0.05  # slower than this counts as standing (time stopped by reason)
 PROGRESS_M = 0.5  # progress along the path that counts as moving on (stuck detection)
 STUCK_AT_LIGHT_FACTOR = 5.0  # waiting at a red light counts as stuck only after 5 x stuck_after_s
+TELEPORT_GUARD_S = 1.0  # the ego's run ends this long before SUMO's waiting time of it reaches --time-to-teleport [s]
+SUMO_HALTING_MPS = 0.1  # SUMO counts a vehicle's waiting time while it is slower than this [m/s]
 DEPART_STOP_MARGIN_M = 1.0  # the departure speed leaves room to stop this far before the lane's end
 TURNAROUND_REVEAL_M = 20.0  # SUMO is given the road after a turnaround this far before the front leaves the road before [m]
 ROUTE_BEHIND_M = 20.0  # SUMO's route holds at least this much of the road passed (the body's lanes, a reverse) [m]
@@ -106,7 +108,12 @@ class EgoVehicle:
     reverse: a vehicle within reach behind where a multi-point turn reverses, see sim.reversing),
     `stop_foes` the vehicles behind each. When the ego makes no progress for `stuck_after_s`
     (None: never; at a red light five times that), `step()` ends it: it is removed from SUMO and
-    `stuck` says why ("deadlock" when the vehicle it waits for stands as well).
+    `stuck` says why ("deadlock" when the vehicle it waits for stands as well) and which limit
+    applied. Where SUMO teleports vehicles that wait too long (its --time-to-teleport, read from
+    the running SUMO), the ego waits behind a standing leader at least that long, as SUMO's drivers
+    do: SUMO clears a gridlock ahead by teleporting its head. SUMO must never teleport the ego
+    itself, so its run ends as stuck 1 s before SUMO's waiting time of it reaches that time,
+    whatever `stuck_after_s` says.
 
     `speed_profile` (a sim.speed_profile.SpeedProfile of the driver's path), when given, caps the
     speed along the path (the safety layer lowers it further for traffic); the ego departs at its
@@ -171,8 +178,10 @@ class EgoVehicle:
         if stuck_after_s is not None and not (math.isfinite(stuck_after_s) and stuck_after_s > 0):
             raise ValueError(f"stuck_after_s must be a positive number of seconds or None, got {stuck_after_s!r}")
         self.stuck_after_s = stuck_after_s
+        self.teleport_after_s = _time_to_teleport(sim)  # SUMO's --time-to-teleport, None when off
         self.stuck: dict | None = None
         self._progress = (math.nan, -math.inf)  # (time, s) of the last progress
+        self._stuck_limit_s: float | None = None  # the longest stuck limit since then
         try:
             self.t_requested = float(sim.simulation.getTime())
             self._check_route()
@@ -587,22 +596,41 @@ class EgoVehicle:
             self.stop_foes.setdefault(reason, set()).add(foe)
 
     def _is_stuck(self, t: float) -> bool:
-        """No progress (PROGRESS_M) for stuck_after_s: record why in `stuck`."""
-        t_last, s_last = self._progress
-        if self.state.s > s_last + PROGRESS_M:
+        """No progress (PROGRESS_M) for the stuck limit, or SUMO about to teleport the ego: record
+        why in `stuck`."""
+        if self.state.s > self._progress[1] + PROGRESS_M:
             self._progress = (t, self.state.s)
-            return False
-        limit = self.stuck_after_s
-        if limit is not None and self.safety.reason == "light":
-            limit *= STUCK_AT_LIGHT_FACTOR
-        if limit is None or t - t_last < limit:
-            return False
+            self._stuck_limit_s = None
         reason, foe = self.safety.reason, self.safety.foe
+        limit = self._stuck_limit(reason)
+        if limit is not None:  # the longest limit of the reasons held for since the last progress
+            limit = self._stuck_limit_s = max(limit, self._stuck_limit_s or 0.0)
+        if reason == "cruise":  # nothing holds the ego (its leader has just gone): it moves on
+            limit = None
+        waited, teleport = t - self._progress[0], self.teleport_after_s
+        if teleport is not None and self.v < 2.0 * SUMO_HALTING_MPS:  # SUMO may count it as waiting
+            sumo_waiting = float(self.sim.vehicle.getWaitingTime(self.veh_id))
+            if sumo_waiting >= teleport - TELEPORT_GUARD_S:
+                limit, waited = teleport - TELEPORT_GUARD_S, max(waited, sumo_waiting)
+        if limit is None or waited < limit:
+            return False
         vehicle = self.sim.vehicle
         if foe and foe in vehicle.getIDList() and vehicle.getSpeed(foe) < STANDING_MPS:
             reason = "deadlock"
-        self.stuck = {"reason": reason, "foe": foe, "t_s": t, "s_m": self.state.s, "since_s": t - t_last}
+        self.stuck = {"reason": reason, "foe": foe, "t_s": t, "s_m": self.state.s, "since_s": waited,
+                      "limit_s": limit}
         return True
+
+    def _stuck_limit(self, reason: str) -> float | None:
+        """How long [s] the ego may make no progress for `reason` before it counts as stuck."""
+        limit = self.stuck_after_s
+        if limit is None:
+            return None
+        if reason == "light":
+            limit *= STUCK_AT_LIGHT_FACTOR
+        elif reason == "leader" and self.teleport_after_s is not None:
+            limit = max(limit, self.teleport_after_s)  # SUMO teleports a gridlock's head by then
+        return limit
 
     def step(self) -> bool:
         """Advance the ego by one simulation period; False once it has arrived and left. A second
@@ -670,3 +698,9 @@ class EgoVehicle:
         placement."""
         rows = np.array(self._log, dtype=float).reshape(-1, len(TRAJECTORY_FIELDS))
         return {name: rows[:, i] for i, name in enumerate(TRAJECTORY_FIELDS)}
+
+
+def _time_to_teleport(sim) -> float | None:
+    """SUMO's --time-to-teleport of the running simulation [s], None when teleporting is off."""
+    value = float(sim.simulation.getOption("time-to-teleport"))
+    return value if value > 0 else None

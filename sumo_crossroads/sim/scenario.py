@@ -193,6 +193,8 @@ class RunMetrics:
     min_ttc_s: float | None = None
     max_drac_mps2: float | None = None
     min_pet_s: float | None = None
+    # SUMO's teleports of vehicles that waited too long (statistics.xml; its --time-to-teleport)
+    sumo_teleports: int | None = field(default=None, metadata=OPTIONAL)
     # SUMO's step length and the controller's period within it (k periods of T' per step)
     step_length_s: float | None = field(default=None, metadata=OPTIONAL)
     controller_period_s: float | None = field(default=None, metadata=OPTIONAL)
@@ -352,6 +354,17 @@ def read_collisions(file: Path, ego_id: str = EGO_ID) -> tuple[int, int, list[di
     rows = read_collision_rows(file)
     ego_rows = [r for r in rows if ego_id in (r.get("collider"), r.get("victim"))]
     return len(rows), len(ego_rows), ego_rows
+
+
+def read_teleports(file: Path) -> int | None:
+    """SUMO's total of teleports from its statistic-output, None without that file."""
+    if not file.exists() or file.stat().st_size == 0:
+        return None
+    try:
+        teleports = ET.parse(file).getroot().find("teleports")
+    except ET.ParseError as exc:
+        raise OutputError(f"SUMO's statistics output {file} cannot be read: {exc}") from None
+    return None if teleports is None else int(teleports.get("total", "0"))
 
 
 def read_ssm(file: Path) -> dict:
@@ -898,6 +911,7 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
         failed_solves=run.driver.failed_solves,
         parameters=config.to_json_dict(),
         **read_ssm(run.out_dir / SSM_FILE),
+        sumo_teleports=read_teleports(run.out_dir / STATISTICS_FILE),
         **tracking,
     )
     return metrics, cols

@@ -142,6 +142,10 @@ def sumo_command(
     vehicles, 2 of 11 seeds had a background vehicle drive into the ego; with 0.8 m, 0 of 20).
     None keeps SUMO's plain lane model (faster).
 
+    SUMO's own teleporting of vehicles that wait too long (--time-to-teleport: its default 300 s,
+    or the config's, or `extra`'s; -1 turns it off) clears gridlocks of the background traffic;
+    EgoVehicle reads it and ends the ego's run before SUMO would teleport the ego.
+
     `config` (a .sumocfg) gives SUMO the rest of its options (begin, end, ...; `step_length` None
     takes the config's or SUMO's default); `routes` and `additional` replace the config's lists,
     so pass the config's files with them (SumoConfig) to append. `trips` writes tripinfo.xml,
@@ -161,7 +165,6 @@ def sumo_command(
         cmd += ["--step-length", repr(float(step_length))]
     cmd += [
         "--seed", str(int(seed)),
-        "--time-to-teleport", "-1",
         "--collision.action", "warn",
         "--collision.check-junctions", "true",
         "--collision-output", str(run_dir / COLLISION_FILE),
