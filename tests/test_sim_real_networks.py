@@ -109,6 +109,44 @@ def test_a_foe_waiting_at_its_red_is_not_due(sims, tmp_path):
     assert collisions(tmp_path) == []
 
 
+@pytest.mark.parametrize(("yellow_at_m", "stops"), [(4.4, True), (2.0, True), (1.0, False)])
+def test_the_egos_decision_at_a_yellow_holds_through_the_red(sims, tmp_path, yellow_at_m, stops):
+    """The light turns yellow when the ego (3 m/s, decel 3 m/s^2: 1.5 m to stop) is 4.4, 2.0 or
+    1.0 m before the line, red 1 s later for 20 s. From 4.4 and 2.0 m the ego stops before the
+    line and enters the junction on green; from 1.0 m it goes on, into the junction on yellow,
+    without a stop. Decided anew each step, the braking brought it within 1.5 m, it took itself
+    for too close and drove on, met the red, braked hard, stopped on the line, SUMO mapped its
+    front onto the internal lane, and it crossed on red into the stream let go (game/DRT)."""
+    net = build_crossroads(tmp_path, tls=True)
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none")))
+    _set_lights(sim, "WC")
+    ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=60.0, end_m=30.0)))
+    tls = sim.trafficlight.getIDList()[0]
+    links = sim.trafficlight.getControlledLinks(tls)
+    t_yellow, entered_on, steps = None, None, 0
+    while ego.step() and steps < 2000:
+        sim.simulationStep()
+        steps += 1
+        t = sim.simulation.getTime()
+        lane = sim.vehicle.getLaneID("ego")
+        if entered_on is None and lane.startswith(":"):
+            entered_on = sim.trafficlight.getRedYellowGreenState(tls)[
+                next(i for i, group in enumerate(links) if group and group[0][0] == "WC_0")]
+        if t_yellow is None and lane == "WC_0" and sim.lane.getLength(lane) - sim.vehicle.getLanePosition("ego") <= yellow_at_m:
+            t_yellow = t
+        if t_yellow is None or t >= t_yellow + 21.0:
+            _set_lights(sim, "WC")
+        else:
+            wc = "y" if t < t_yellow + 1.0 else "r"
+            sim.trafficlight.setRedYellowGreenState(tls, "".join(
+                wc if group and group[0][0].startswith("WC_") else "r" for group in links))
+    assert t_yellow is not None and ego.arrived
+    assert entered_on == ("G" if stops else "y")
+    assert (ego.stopped_s.get("light", 0.0) > 15.0) == stops
+    close_sumo(sim)
+    assert collisions(tmp_path) == []
+
+
 def test_a_blocked_ego_ends_stuck_with_the_reason(sims, tmp_path):
     net = build_crossroads(tmp_path)
     sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none", extra=("--time-to-teleport", "-1"))))

@@ -14,6 +14,10 @@ from .sumo import internal_lane_junction
 
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
+_HOLD_STATES = _STOP_STATES | _YELLOW_STATES  # a stop-or-go decision at a light holds through these
+# the ego stops this far before a light's line: stopping exactly at it, SUMO mapped its front a few
+# millimetres over onto the junction's internal lane, where it names no light, and the ego crossed on red
+LIGHT_STOP_BACK_M = 0.3
 _LANE_CHANGE_OFFSET_M = 0.3  # lateral offset from the lane centre that means a lane change
 # waiting for its gap the ego stops up to this far past a lane change's start, where its path is
 # still within a few centimetres of its lane's centre (the body within about 0.1 m): a blocker that
@@ -179,6 +183,12 @@ class LongitudinalSafety:
         self._s = 0.0  # the ego's progress at the last speed() call
         self._dt = 0.05  # and its step [s]
         self._tls_far: tuple[float, int] | None = None  # (progress, steps) to ask getNextTLS again
+        # (light, link index) -> whether the ego stops for its yellow and the red after it: decided
+        # when it first sees the yellow (it can brake at its decel before the line), then held until
+        # green or the light is passed. Decided anew each step, braking for the yellow had brought
+        # the ego too close to stop by rounding; it went on and met the red, braked hard, crept over
+        # the line and, inside the junction (where SUMO names no light), crossed on red.
+        self._light_stop: dict[tuple[str, int], bool] = {}
         self._stop_terms: tuple | None = None  # the ego's decel, tau, accel and max speed (SUMO's)
 
     def _lane_len(self, lane: str) -> float:
@@ -230,6 +240,9 @@ class LongitudinalSafety:
             lights = vehicle.getNextTLS(ego)
             # none on the rest of the route SUMO holds (until route_changed), or the first beyond reach
             self._tls_far = None if lights else (math.inf, _TLS_SKIP_STEPS)
+            if self._light_stop:  # a light passed or green: its decision is dropped
+                held = {(tls, index) for tls, index, _dist, state in lights if state in _HOLD_STATES}
+                self._light_stop = {k: stop for k, stop in self._light_stop.items() if k in held}
             for _tls, _index, dist, state in lights:
                 if dist > p.lookahead_m or dist >= reach:
                     if lights[0][2] == dist:  # the first is out of reach until the ego has come this far
@@ -237,11 +250,14 @@ class LongitudinalSafety:
                         far = dist - min(self._reach_m(p.set_speed_mps, p.set_speed_mps, 0.0), p.lookahead_m)
                         self._tls_far = (s + (far - _TLS_SKIP_MARGIN_M) / _TLS_SKIP_RATE, _TLS_SKIP_STEPS)
                     break
-                if state in _STOP_STATES or (state in _YELLOW_STATES and dist >= v * v / (2.0 * p.decel_mps2)):
+                if state in _HOLD_STATES:
+                    can_stop = state in _STOP_STATES or dist >= v * v / (2.0 * p.decel_mps2)
+                    if not self._light_stop.setdefault((_tls, _index), can_stop):
+                        continue  # too close to stop when it turned yellow: on through it
                     # a multi-point turn through this light's junction stops where it yields, before
                     # the line: creeping up to the line, its front (swinging out ahead of the rear
                     # axle whose speed this sets) would cross it, and inside SUMO names no light
-                    d_line = dist - self._turn_stop_back(dist, lane)
+                    d_line = dist - max(self._turn_stop_back(dist, lane), LIGHT_STOP_BACK_M)
                     v_stop = vehicle.getStopSpeed(ego, v, max(d_line, 0.0))
                     if v_stop < v_next:
                         v_next, reason = v_stop, "light"
