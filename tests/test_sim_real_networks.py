@@ -982,17 +982,20 @@ def test_a_left_turn_waits_at_its_internal_waiting_point_and_clears_when_the_lig
     assert collisions(tmp_path) == []
 
 
-def test_a_junction_whose_internal_lane_runs_away_from_the_path_has_no_jump(sims, tmp_path):
+@pytest.mark.parametrize(("origin", "before"), [("142575690#0", "142575690#0"), ("-142575690#2", "-142575690#2")])
+def test_a_junction_whose_internal_lane_runs_away_from_the_path_has_no_jump(sims, tmp_path, origin, before):
     """On game/DRT the straight connection through junction 1685653005 runs 4.7 m sideways, to a
     road that starts behind the incoming one's end: SUMO's lane position of the ego's front crept
     back on that internal lane while the ego drove on, then leapt 8.4 m onto the road after it
     (an "implied speed" warning in sumo.log). The ego watches such a junction (from its lane
-    track's positions) and is placed there first, as around turnarounds."""
+    track's positions) and is placed there first, on the furthest lane the front is near: from
+    -142575690#2 SUMO took the road after the junction while the internal lane was nearer (an
+    8.8 m leap when the nearest lane was taken for SUMO's choice)."""
     from sumo_crossroads.network import sumo_example_networks
 
     network = load_network(sumo_example_networks() / "DRT" / "osm.net.xml")
-    p = plan(network, "142575690#0", "-142575659#2")
-    assert p.route.roads == ("142575690#0", "-543074338", "-142575659#2")
+    p = plan(network, origin, "-142575659#2")
+    assert p.route.roads[-3:] == (before, "-543074338", "-142575659#2")
     _arrives_without_a_jump(sims, tmp_path, network, p)
 
 
@@ -1019,4 +1022,4 @@ def test_every_turnaround_of_a_route_is_watched_past_its_last_cusp(sims, tmp_pat
     assert sorted(ego._reveal_s) == [1, last]
     cusp = max(span[1] for span in ego.reverse_watch.spans)
     assert any(s0 < cusp and s1 >= cusp + TURNAROUND_AFTER_M and "334308447#2_1" in lanes
-               for s0, s1, lanes in ego._leap_watch)
+               for s0, s1, lanes, _ahead in ego._leap_watch)

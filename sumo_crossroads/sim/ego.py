@@ -36,6 +36,7 @@ ROUTE_CHECK_M = 5.0  # SUMO's route index of the ego is asked only this near a c
 TURNAROUND_AFTER_M = 10.0  # a turnaround's lane positions are watched this far past the front's last entry to the road after it [m]
 LEAP_SLACK_M = 1.0  # SUMO's lane position of the front this much further along the route than the front moved is a leap [m]
 JUNCTION_LEAP_WATCH_M = 10.0  # a junction where SUMO's lane position leaps is watched this far around the leap [m]
+JUNCTION_LEAP_NEAR_M = 1.0  # there the front is placed first on the furthest lane it is within this much of beyond half its width [m]
 
 
 @dataclass(slots=True)
@@ -297,7 +298,8 @@ class EgoVehicle:
         self._edge_lengths = tuple(sim.lane.getLength(f"{e}_0") for e in self.route_edges)
         self._reveal_s = self._turnaround_reveal_s(tuple(sim.edge.getFromJunction(e) for e in self.route_edges))
         vclass = sim.vehicletype.getVehicleClass(type_id)
-        self._leap_watch = self._turnaround_lanes(vclass) + self._junction_leaps(vclass)
+        self._leap_watch = ([(s0, s1, lanes, False) for s0, s1, lanes in self._turnaround_lanes(vclass)]
+                            + [(s0, s1, lanes, True) for s0, s1, lanes in self._junction_leaps(vclass)])
         self._front_xy: tuple[float, float] | None = None
         self._window_end, self._window_until_s = self._route_window(0, self.state.s)
         self._sumo_from = self._depart_edge(depart_lane, depart_pos)  # the route index of the first edge of the route SUMO holds
@@ -454,10 +456,16 @@ class EgoVehicle:
         few centimetres, and moveToXY took the leap for a move (3.3 m in a 0.05 s step, an
         "implied speed" warning, on game/DRT's dead end). Placed there first, the ego's moveToXY
         is the few centimetres the front moved. The ego is placed as ever otherwise (a leap
-        backwards SUMO takes for a relocation anyway)."""
-        watch = next((w for s0, s1, w in self._leap_watch if s0 <= s <= s1), None)
-        if watch is None or self._front_xy is None:
+        backwards SUMO takes for a relocation anyway).
+        Around a junction of `_junction_leaps` SUMO's choice between the internal lane and the
+        road after it is not that rule's (on game/DRT's junction 1685653005 it took the road 2.1
+        m off over the internal lane 0.6 m off), so there the front is placed first on the lane
+        furthest along the route of those it is within JUNCTION_LEAP_NEAR_M of beyond half their
+        width: where SUMO matches it onto a lane before that, it is a leap backwards."""
+        found = next(((w, ahead) for s0, s1, w, ahead in self._leap_watch if s0 <= s <= s1), None)
+        if found is None or self._front_xy is None:
             return
+        watch, ahead = found
         vehicle = self.sim.vehicle
         lane = vehicle.getLaneID(self.veh_id)
         if lane not in watch:
@@ -467,9 +475,18 @@ class EgoVehicle:
         for cand, (offset, length, shape, half_width, internal) in watch.items():
             dist, along = project_to_polyline(np.array([[xf, yf]]), shape)
             total = float(np.hypot(*np.diff(shape, axis=0).T).sum())
-            key = (max(float(dist[0]) - half_width, 0.0), not internal, cand)
+            pos = float(along[0]) * (length / total if total > 0 else 0.0)
+            off = max(float(dist[0]) - half_width, 0.0)
+            if ahead:  # the furthest along the route of the lanes the front is near
+                if off > JUNCTION_LEAP_NEAR_M:
+                    continue
+                key = (-(offset + pos), cand)
+            else:
+                key = (off, not internal, cand)
             if best is None or key < best[0]:
-                best = (key, cand, float(along[0]) * (length / total if total > 0 else 0.0), offset)
+                best = (key, cand, pos, offset)
+        if best is None:
+            return
         _key, cand, pos, offset = best
         moved = math.hypot(xf - self._front_xy[0], yf - self._front_xy[1])
         if offset + pos - now > moved + LEAP_SLACK_M:
