@@ -147,24 +147,34 @@ def test_the_egos_decision_at_a_yellow_holds_through_the_red(sims, tmp_path, yel
     assert collisions(tmp_path) == []
 
 
-def test_a_blocked_ego_ends_stuck_with_the_reason(sims, tmp_path):
+def _behind_a_standing_lead(sims, tmp_path, time_to_teleport: str):
+    """The ego (stuck_after_s 10 s) driven behind a vehicle standing on its road, SUMO's
+    --time-to-teleport as given: (sim, ego, the vehicles SUMO teleported)."""
     net = build_crossroads(tmp_path)
-    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none", extra=("--time-to-teleport", "-1"))))
+    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none",
+                                               extra=("--time-to-teleport", time_to_teleport))))
     sim.route.add("r", ["WC", "CE"])
     _add_standing(sim, "lead", "r", departPos="50")
     sim.simulationStep()
     ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=5.0)),
                      stuck_after_s=10.0)
-    steps = 0
-    while ego.step() and steps < 2000:
+    teleported, steps = set(), 0
+    while ego.step() and steps < 4000:
         sim.simulationStep()
+        teleported.update(sim.simulation.getStartingTeleportIDList())
         steps += 1
-    assert not ego.arrived and ego.stuck is not None
+    return sim, ego, teleported
+
+
+def test_a_blocked_ego_ends_stuck_with_the_reason(sims, tmp_path):
+    sim, ego, teleported = _behind_a_standing_lead(sims, tmp_path, "-1")
+    assert not ego.arrived and ego.stuck is not None and ego.teleport_after_s is None and not teleported
     assert ego.stuck["reason"] == "deadlock" and ego.stuck["foe"] == "lead" and ego.stuck["since_s"] >= 10.0
     assert ego.stopped_s["leader"] > 0 and ego.stop_foes["leader"] == {"lead"}
     assert "ego" not in sim.vehicle.getIDList()
     with pytest.raises(ValueError):
-        EgoVehicle(sim, "ego2", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"])), stuck_after_s=0.0)
+        EgoVehicle(sim, "ego2", ["WC", "CE"], PathFollower(lane_path(sim.simulation.getOption("net-file"),
+                                                                     ["WC", "CE"])), stuck_after_s=0.0)
 
 
 def test_behind_a_standing_leader_the_ego_waits_until_sumo_teleports_it_away(sims, tmp_path):
@@ -172,20 +182,9 @@ def test_behind_a_standing_leader_the_ego_waits_until_sumo_teleports_it_away(sim
     ego waits behind the standing leader beyond stuck_after_s, SUMO teleports the leader, and the
     ego arrives (rand5: background traffic gridlocked at a junction, the ego queued behind it
     ended stuck, as it still does with teleporting off in the test above)."""
-    net = build_crossroads(tmp_path)
-    sims.append(sim := start_sumo(sumo_command(net, tmp_path, fcd="none", extra=("--time-to-teleport", "30"))))
-    sim.route.add("r", ["WC", "CE"])
-    _add_standing(sim, "lead", "r", departPos="50")
-    sim.simulationStep()
-    ego = EgoVehicle(sim, "ego", ["WC", "CE"], PathFollower(lane_path(net, ["WC", "CE"], start_m=5.0)),
-                     stuck_after_s=10.0)
+    sim, ego, teleported = _behind_a_standing_lead(sims, tmp_path, "30")
     assert ego.teleport_after_s == 30.0
-    teleported, steps = set(), 0
-    while ego.step() and steps < 4000:
-        sim.simulationStep()
-        teleported.update(sim.simulation.getStartingTeleportIDList())
-        steps += 1
-    assert ego.arrived and ego.stuck is None, (ego.stuck, steps, ego.state.s)
+    assert ego.arrived and ego.stuck is None, (ego.stuck, ego.state.s)
     assert teleported == {"lead"} and ego.stopped_s["leader"] > 10.0
     close_sumo(sim)
     assert collisions(tmp_path) == []
