@@ -237,7 +237,10 @@ def register(subparsers) -> None:
             "ego with the MPC, placing it every step with moveToXY. Writes metrics.json, "
             "trajectory.csv, plan.json, fcd.xml, collisions.xml, tripinfo.xml, statistics.xml, ssm.xml "
             "(SUMO's SSM device on the ego), background.rou.xml, sumo.log and PNG figures into --out. Exit status: 0 when the ego arrived without a collision, 1 when "
-            "it did not arrive in time, was stuck or collided, 2 on bad input or a SUMO error, 130 on Ctrl-C (SIGINT), 143 on SIGTERM."))
+            "it did not arrive in time, was stuck or collided, 2 on bad input or a SUMO error, 130 on Ctrl-C (SIGINT), 143 on SIGTERM. "
+            "SUMO's teleporting stays as you have it (its default --time-to-teleport 300, or your config's; "
+            '--sumo-args "--time-to-teleport -1" turns it off): SUMO clears gridlocks of its own vehicles, '
+            "and the ego's run ends as stuck before SUMO would teleport the ego."))
     run.add_argument("origin", metavar="FROM", nargs="?", help="departure road (edge id, e.g. r11)")
     run.add_argument("destination", metavar="TO", nargs="?", help="destination road (edge id, e.g. r15)")
     run.add_argument("-n", "--net", default=None, metavar="NET",
