@@ -170,3 +170,23 @@ def test_a_destination_lane_ending_in_a_short_bent_stub(tmp_path):
     check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
     end = p.path.end_pose
     assert math.dist((end.x, end.y), shape[-2][:2]) < 0.05  # at the bend
+
+
+def test_a_destination_road_a_little_shorter_than_its_last_turn_needs_is_driven_to_its_end():
+    """game/bs3d's 7745716#4 is 0.2 m long, 0.09 m shorter than the turn into it needs at the
+    least: the path ends that far past the road's end (where SUMO's arrival is), within
+    END_SLACK_M, instead of a refusal. A destination road 8 m too short still refuses."""
+    from sumo_crossroads.network import load_network, sumo_example_networks
+    from sumo_crossroads.planning.legs import END_SLACK_M
+    from sumo_crossroads.errors import PlanningError
+
+    network = load_network(sumo_example_networks() / "bs3d" / "bs.net.xml")
+    p = plan(network, "33049438#1", "7745716#4")
+    check_plan(network, p, heading_tol=1e-3, on_lane_tol=END_SLACK_M)
+    lane = network.edge("7745716#4").getLane(0).getShape()
+    end = p.path.end_pose
+    past = math.dist((end.x, end.y), lane[-1][:2])
+    assert 0.0 < past <= END_SLACK_M
+    a10kw = load_network(sumo_example_networks() / "A10KW" / "osm.net.xml")
+    with pytest.raises(PlanningError, match="road 5067107#1"):
+        plan(a10kw, "164719879", "5067107#1")

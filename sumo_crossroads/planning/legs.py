@@ -36,6 +36,7 @@ _PARALLEL_M = 0.05  # lanes whose offset varies less than this over a segment ar
 _XC_MARGIN = 1.001  # xc stays this factor above sin(delta) / kappa_max (a pure arc is refused)
 _EPS = 1e-9
 _STUB_M = 3.0  # a near-U-turn starts from the incoming lane's last segment at least this long
+END_SLACK_M = 0.5  # a destination road this much shorter than its last turn needs: the path ends past its end [m]
 
 
 def simplify(points) -> np.ndarray:
@@ -422,9 +423,10 @@ def _leg_name(leg: Leg) -> str:
 
 
 class _ShortLeg(Exception):
-    def __init__(self, index: int, message: str):
+    def __init__(self, index: int, message: str, missing: float = math.inf):
         super().__init__(message)
         self.index = index
+        self.missing = missing  # how much more room [m] its turns need at the least
 
 
 def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
@@ -454,6 +456,11 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
                     and legs[i].raw_end - legs[i].raw_start < _STUB_M):
                 del legs[-1], joints[-1]  # a stub after the destination lane's last bend: end at the bend
                 legs[-1].t1 = legs[-1].raw_end
+                continue
+            if i == len(legs) - 1 and i > 0 and short.missing <= END_SLACK_M:
+                # a destination road a few centimetres shorter than its turn needs: the path ends
+                # that much past its end (where SUMO's arrival is: SUMO maps the front onto it)
+                legs[i].t1 += short.missing + 2.0 * _EPS
                 continue
             if not (0 < i < len(legs) - 1):
                 raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
@@ -517,7 +524,7 @@ def fit_turns(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> No
                 raise _ShortLeg(i, (
                     f"{_leg_name(leg)}: {leg.t1 - leg.t0:.2f} m between corners is too short for {need} "
                     f"(kappa_max = {kappa_max} 1/m, max_sharpness = {params.max_sharpness} 1/m^2)"
-                ))
+                ), min_in + min_out - room)
             f = room / (t_in + t_out)
             new_in, new_out = max(min_in, t_in * f), max(min_out, t_out * f)
             if new_in + new_out > room:
