@@ -434,7 +434,8 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
     lane shape, or a very short road): the neighbouring legs then meet at one corner; a departure
     lane's first segment too short for the bend after it is dropped (the path starts at the bend),
     and so is a destination lane's last one shorter than _STUB_M after its last bend (the path
-    ends at the bend, on the lane).
+    ends at the bend, on the lane); a destination road up to END_SLACK_M shorter than the turn into
+    it needs is driven that much past its end.
     Edits the lists in place. Raises PlanningError when a leg cannot be dropped."""
     t_pref = params.turn_xc / math.cos(math.pi / 4)
     while True:

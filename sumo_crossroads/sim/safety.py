@@ -825,6 +825,7 @@ class LongitudinalSafety:
             v_ego = min(self.params.set_speed_mps, v_max)
             horizon += ((v_max * v_max - v_ego * v_ego) / (2.0 * _UNAWARE_DECEL_MPS2) + v_max * _UNAWARE_TAU_S) / max(v_max, 0.1)
         reach = 1.2 * _SPEED_FACTOR_MAX * v_limit * horizon + _FOE_MARGIN_M  # (the due test below at the fastest speed)
+        states = None  # foe_lane's links, asked once for all its foes
         for upstream, offset in lanes:
             if offset > reach:
                 continue
@@ -845,7 +846,7 @@ class LongitudinalSafety:
                 if links is None:
                     held = self._held(foe_lane, conflict)
                 else:
-                    states = sim.lane.getLinks(foe_lane)
+                    states = sim.lane.getLinks(foe_lane) if states is None else states
                     held = all(states[k][5] in _STOP_STATES for k in links)
                 if held and foe_dist > foe_v * foe_v / (2.0 * vehicle.getDecel(foe)):
                     continue  # it waits at its own red (and can stop there)
