@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planning_properties import LANE_TOL_M, check_plan, distance_to_polyline
 from sumo_crossroads.network import build_spider, load_network
@@ -100,4 +102,75 @@ def test_a_junction_whose_internal_lane_cannot_be_followed_leaves_the_others_to_
     before = {m.junction: deviation_from_internal_lane(network, corner.path, m) for m in corner.maneuvers
               if m.junction == left}
     assert before[left] > 2.0  # the corner turn there is far from its lane
+    check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+
+
+def _arc_corner(R: float, deflection: float):
+    """Two legs meeting at the origin (the first along +x) with deflection `deflection` [rad], and
+    the lanes' centre line through them: the lines joined by an arc of radius R tangent to both,
+    R tan(|deflection| / 2) from the corner (a junction's internal lane bending like a circle)."""
+    from sumo_crossroads.planning.legs import Joint, Leg
+
+    T_arc = R * np.tan(0.5 * abs(deflection))
+    u_out = np.array([np.cos(deflection), np.sin(deflection)])
+    a = Leg(np.array([-100.0, 0.0]), np.array([1.0, 0.0]), "in", (0,), (0.0,), 0.0, 100.0 - T_arc)
+    b = Leg(T_arc * u_out, u_out, "out", (0,), (0.0,), 0.0, 100.0)
+    a.t1, b.t0 = 100.0, -T_arc  # the corner
+    sign = np.sign(deflection)
+    centre = np.array([-T_arc, sign * R])
+    phi = np.linspace(0.0, abs(deflection), 200)
+    arc = centre + R * np.column_stack([np.sin(phi), -sign * np.cos(phi)])
+    lanes = np.vstack([[-100.0, 0.0], arc, T_arc * u_out + 100.0 * u_out])
+    return [a, b], [Joint("turn", deflection, None, "J")], lanes
+
+
+@settings(max_examples=15, deadline=None)
+@given(R=st.floats(6.0, 30.0), deflection_deg=st.floats(30.0, 120.0), left=st.booleans())
+def test_a_corner_turn_fitted_to_its_lane_is_the_nearest_of_all_sizes(R, deflection_deg, left):
+    """legs.fit_turn_to against a brute-force scan of 200 sizes: the T it sets is within 1 cm of
+    the nearest the turn can come to the lane (arcs of any radius and deflection), and never
+    farther than turn_xc's."""
+    from sumo_crossroads.geometry.polyline import project_to_polyline
+    from sumo_crossroads.planning.legs import fit_turn_to, fit_turns, joint_turn
+
+    params = PlannerParams()
+    deflection = np.radians(deflection_deg) * (1 if left else -1)
+    legs, joints, lanes = _arc_corner(R, deflection)
+    fit_turns(legs, joints, params)
+    at_turn_xc = joints[0].T
+
+    def deviation(path):
+        x, y, _, _ = path.evaluate(np.linspace(0.0, path.length, 200))
+        return float(project_to_polyline(np.column_stack([x, y]), lanes)[0].max())
+
+    def at(T):
+        return deviation(joint_turn(legs, joints, 0, T, params.kappa_max, params.max_sharpness))
+
+    fitted = fit_turn_to(legs, joints, 0, params, deviation)
+    assert fitted == pytest.approx(at(joints[0].T))
+    brute = min(at(float(T)) for T in np.linspace(joints[0].T_min, 60.0, 200))
+    assert fitted <= brute + 0.01
+    assert fitted <= at(at_turn_xc) + 1e-9
+
+
+def test_a_wide_junctions_corner_turn_is_sized_to_its_internal_lane(tmp_path):
+    """netgenerate rand5, -9 -> -28: turn_xc's corner turn at junction 1 (an 87 degree left turn)
+    leaves the connection's lanes by more than max_via_deviation_m. It is now one turn sized to
+    them, well within that, where it had followed the internal lane's vertices: three turns at
+    kappa_max and max_sharpness, and the steering rate held the ego to 1.3 m/s there."""
+    from sumo_crossroads.network import build_random
+    from sumo_crossroads.planning.via_check import deviation_from_internal_lane
+
+    network = load_network(build_random(tmp_path, 5))
+    corner = plan(network, "-9", "-28", PlannerParams(max_via_deviation_m=1e9))  # turn_xc everywhere
+    before = [m for m in corner.maneuvers if m.junction == "1"]
+    assert deviation_from_internal_lane(network, corner.path, before[0]) > PlannerParams().max_via_deviation_m
+    p = plan(network, "-9", "-28")
+    inner = [m for m in p.maneuvers if m.junction == "1"]
+    assert [m.kind for m in inner] == ["turn"]
+    assert deviation_from_internal_lane(network, p.path, inner[0]) <= 0.5 * p.params.max_via_deviation_m
+    s = np.linspace(inner[0].s_start, inner[0].s_end, 400)
+    kappa = p.path.evaluate(s)[3]
+    assert np.abs(kappa).max() <= 0.8 * p.params.kappa_max
+    assert np.abs(np.diff(kappa) / np.diff(s)).max() <= 0.1 * p.params.max_sharpness
     check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)

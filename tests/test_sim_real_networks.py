@@ -1022,3 +1022,23 @@ def test_every_turnaround_of_a_route_is_watched_past_its_last_cusp(sims, tmp_pat
     cusp = max(span[1] for span in ego.reverse_watch.spans)
     assert any(s0 < cusp and s1 >= cusp + TURNAROUND_AFTER_M and "334308447#2_1" in lanes
                for s0, s1, lanes, _ahead in ego._leap_watch)
+
+
+def test_a_follower_keeps_clear_of_the_ego_through_a_wide_left_turn(tmp_path):
+    """netgenerate rand5, -9 -> -28 among 80 vehicles, seed 3: at junction 1 the path had followed
+    the internal lane's vertices, three turns at max_sharpness, and the steering rate held the ego
+    to 1.3 m/s in the junction; a SUMO car turning from the same lane onto a diverging internal
+    lane drove into its back. The turn sized to the lanes is driven at speed: no collision."""
+    from sumo_crossroads.network import build_random
+    from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+
+    net = build_random(tmp_path, 5)
+    out = tmp_path / "run"
+    result = run_scenario(RunConfig(origin="-9", destination="-28", net=str(net), out_dir=str(out), traffic=80,
+                                    seed=3, figures=False), progress=False)
+    m = result.metrics
+    assert m["reached_destination"] and m["collisions_ego"] == 0, collisions(out)
+    inner = [k for k in json.loads((out / "plan.json").read_text())["maneuvers"] if k["junction"] == "1"]
+    s = result.trajectory["s"]
+    v = result.trajectory["v"][(s >= inner[0]["s_start"]) & (s <= inner[-1]["s_end"])]
+    assert v.min() > 2.0  # (it was 1.3 m/s)

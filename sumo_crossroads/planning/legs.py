@@ -764,6 +764,59 @@ def shrink_turn(legs: list[Leg], joints: list[Joint], i: int, kappa_max: float, 
     return True
 
 
+def fit_turn_to(legs: list[Leg], joints: list[Joint], i: int, params: PlannerParams, deviation,
+                scan: int = 12, steps: int = 10) -> float:
+    """Set joints[i].T (a junction's corner turn) to the T between its floor T_min and the room its
+    legs leave it (their other turns and their lane changes at lane_change_length kept) whose turn
+    lies nearest a connection's lanes: the smallest `deviation(path)` [m] of joint_turn's path,
+    by a scan of `scan` + 1 values and a golden-section search around the best. turn_xc suits a
+    junction whose internal lane bends like the paper's; a wider one is followed by a larger turn
+    (rand5's junction 1, an 87 degree left turn: xc 5 m left the lane by 1.5 m; the fitted turn
+    keeps within 0.27 m at a peak curvature of 0.14 1/m and a sharpness of 0.014 1/m^2, where
+    following the internal lane's five vertices took kappa_max and max_sharpness three times).
+    Returns the deviation at the T set."""
+    joint = joints[i]
+    a, b = legs[i], legs[i + 1]
+    t_before = joints[i - 1].T_next if i > 0 else 0.0
+    t_after = joints[i + 1].T if i + 1 < len(joints) else 0.0
+    room = min(a.t1 - a.t0 - a.num_lane_changes * params.lane_change_length - t_before,
+               b.t1 - b.t0 - b.num_lane_changes * params.lane_change_length - t_after)
+
+    def dev(T: float) -> float:
+        try:
+            return deviation(joint_turn(legs, joints, i, T, params.kappa_max, params.max_sharpness))
+        except GeometryError:
+            return math.inf
+
+    best_T, best = joint.T, dev(joint.T)
+    lo, hi = joint.T_min, max(room, joint.T)
+    if 0.0 < lo < hi:
+        grid = np.linspace(lo, hi, scan + 1)
+        devs = [dev(float(T)) for T in grid]
+        k = int(np.argmin(devs))
+        if devs[k] < best:
+            best_T, best = float(grid[k]), devs[k]
+        # golden-section search between the best value's neighbours
+        g = 0.5 * (math.sqrt(5.0) - 1.0)
+        a_T, b_T = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, scan)])
+        c_T, d_T = b_T - g * (b_T - a_T), a_T + g * (b_T - a_T)
+        f_c, f_d = dev(c_T), dev(d_T)
+        for _ in range(steps):
+            if f_c <= f_d:
+                b_T, d_T, f_d = d_T, c_T, f_c
+                c_T = b_T - g * (b_T - a_T)
+                f_c = dev(c_T)
+            else:
+                a_T, c_T, f_c = c_T, d_T, f_d
+                d_T = a_T + g * (b_T - a_T)
+                f_d = dev(d_T)
+        for T, d in ((c_T, f_c), (d_T, f_d)):
+            if d < best:
+                best_T, best = T, d
+    joint.T = best_T
+    return best
+
+
 def split_turn(legs: list[Leg], joints: list[Joint], i: int) -> bool:
     """Replace the junction turn joints[i] (at the corner of the lanes' end lines) by a straight
     connector from the end of the incoming lane to the start of the outgoing one with a turn at

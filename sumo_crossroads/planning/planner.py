@@ -16,9 +16,9 @@ from ..network import RoadNetwork, Route, shortest_route
 from .corridor import CHECK_DS_M, corridor, leaves_message, off_corridor
 from .lanes import LanePlan, lane_plan
 from .turnaround import near_u_turn
-from .via_check import junctions_off_their_lanes
+from .via_check import connection_shape, deviation, junctions_off_their_lanes
 from .params import PlannerParams
-from .legs import Leg, Maneuver, build_legs, fit, realize, shrink_turn, split_turn
+from .legs import Leg, Maneuver, build_legs, fit, fit_turn_to, realize, shrink_turn, split_turn
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,16 +197,32 @@ def _route_junctions(network, route, params, depart_lane, wide) -> tuple:
 def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_lane, check, via, wide,
                           around=frozenset(), shift=None) -> Plan:
     """`p`, or where its path crosses a junction more than params.max_via_deviation_m from the
-    connection's internal lane (a wide left turn, a skewed junction), the plan that follows the
-    internal lanes there, when that can be planned: a junction where following them fails keeps
-    its corner turn and the others are tried again without it (one such junction had left the
-    other four of a route at 2.8 m from their lanes, where SUMO loses the ego's position and its
-    follower drove into it)."""
-    far = (junctions_off_their_lanes(network, p.path, p.maneuvers, params.max_via_deviation_m) - via - wide - around
-           - frozenset(shift or ()))
+    connection's internal lane (a wide left turn, a skewed junction), the plan whose corner turn
+    there is sized to the connection's lanes (`_fit_to_lanes`), and where that is still too far,
+    the plan that follows the internal lanes there, when that can be planned: a junction where
+    following them fails keeps its corner turn and the others are tried again without it (one such
+    junction had left the other four of a route at 2.8 m from their lanes, where SUMO loses the
+    ego's position and its follower drove into it)."""
+    skip = via | wide | around | frozenset(shift or ())
+
+    def off(q: Plan) -> frozenset:
+        return junctions_off_their_lanes(network, q.path, q.maneuvers, params.max_via_deviation_m) - skip
+
+    far = off(p)
+    if not far:
+        return p
+    fitted = frozenset()
+    try:
+        q = _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide, around, shift, far)
+        still = off(q)
+        if still <= far:  # (sizing a turn moved no other junction off its lanes)
+            p, fitted, far = q, far, still
+    except PlanningError:
+        pass
     while far:
         try:
-            return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far, wide, around, shift)
+            return _plan_route(network, route, params, depart_pos, depart_lane, check, via | far, wide, around, shift,
+                               fitted - far)
         except PlanningAt as exc:  # the internal lane cannot be followed there: the corner turn stays
             failed = _via_junctions(network, route, exc) & far
             if not failed:
@@ -215,6 +231,20 @@ def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_la
         except PlanningError:
             return p
     return p
+
+
+def _fit_to_lanes(network, lanes: LanePlan, legs: list, joints: list, params: PlannerParams, fitted) -> None:
+    """Size the corner turn at each junction of `fitted` to the connection's lanes it takes
+    (legs.fit_turn_to), within the room its legs leave it."""
+    for i, joint in enumerate(joints):
+        if joint.kind != "turn" or joint.turnaround is not None or joint.junction not in fitted or joint.T == 0.0:
+            continue
+        a, b = legs[i], legs[i + 1]
+        jl = next((j for j in lanes.junctions if j.junction == joint.junction and j.from_road == a.road
+                   and j.to_road == b.road), None)
+        shape = None if jl is None else connection_shape(network, jl)
+        if shape is not None:
+            fit_turn_to(legs, joints, i, params, lambda path: deviation(path, shape, 0.0, path.length))
 
 
 _VIA_ROUNDS = 2
@@ -240,7 +270,7 @@ def _via_junctions(network: RoadNetwork, route: Route, exc: PlanningAt) -> froze
 
 
 def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wide=frozenset(),
-                around=frozenset(), shift=None) -> Plan:
+                around=frozenset(), shift=None, fitted=frozenset()) -> Plan:
     pos = 0.0 if depart_pos is None else depart_pos
     into: dict[int, int] = {}  # junction k -> lane entered on road k + 1 (lane changes moved to road k)
     merged: set = set()  # roads k whose lane changes are folded into junction k - 1's turn
@@ -252,6 +282,8 @@ def _plan_route(network, route, params, depart_pos, depart_lane, check, via, wid
             kept = _depart(legs, network, route.roads[0], lanes.roads[0].entry_lane, pos)
             joints = joints[len(legs) - len(kept):]
             fit(kept, joints, params)
+            if fitted:
+                _fit_to_lanes(network, lanes, kept, joints, params, fitted)
             spans: list = []
             path, maneuvers = realize(kept, joints, params, lanes, spans)
             break

@@ -19,23 +19,34 @@ _DS_M = 0.25
 PARALLEL_MAX_DEVIATION_M = 0.5
 
 
-def deviation_from_internal_lane(network, path, maneuver) -> float | None:
-    """The largest distance [m] of the path over `maneuver` (through a junction) from the
-    connection's lanes (from lane, internal lane(s), to lane); None where it has no internal
-    lane."""
+def connection_shape(network, jl) -> np.ndarray | None:
+    """The centre lines of the connection's lanes end to end (`jl`: from_road, from_lane, to_road,
+    to_lane): the lane before, the internal lane(s), the lane after; None where it has no
+    internal lane."""
     try:
-        via = via_shape(network, maneuver)
+        via = via_shape(network, jl)
     except PlanningError:  # a degenerate internal lane (no length): nothing to follow
         return None
     if via is None or len(via) < 2:
         return None
     # the connection's lanes: a maneuver's ends may lie on the roads before and after
-    before = np.asarray(network.edge(maneuver.from_road).getLane(maneuver.from_lane).getShape(), float)[:, :2]
-    after = np.asarray(network.edge(maneuver.to_road).getLane(maneuver.to_lane).getShape(), float)[:, :2]
-    shape = np.vstack([before, np.asarray(via, float), after])
-    n = max(int((maneuver.s_end - maneuver.s_start) / _DS_M), 2)
-    x, y, _theta, _kappa = path.evaluate(np.linspace(maneuver.s_start, maneuver.s_end, n))
+    before = np.asarray(network.edge(jl.from_road).getLane(jl.from_lane).getShape(), float)[:, :2]
+    after = np.asarray(network.edge(jl.to_road).getLane(jl.to_lane).getShape(), float)[:, :2]
+    return np.vstack([before, np.asarray(via, float), after])
+
+
+def deviation(path, shape: np.ndarray, s_start: float, s_end: float) -> float:
+    """The largest distance [m] of the path from s_start to s_end from the polyline `shape`."""
+    n = max(int((s_end - s_start) / _DS_M), 2)
+    x, y, _theta, _kappa = path.evaluate(np.linspace(s_start, s_end, n))
     return float(project_to_polyline(np.column_stack([x, y]), shape)[0].max())
+
+
+def deviation_from_internal_lane(network, path, maneuver) -> float | None:
+    """The largest distance [m] of the path over `maneuver` (through a junction) from the
+    connection's lanes (connection_shape); None where it has no internal lane."""
+    shape = connection_shape(network, maneuver)
+    return None if shape is None else deviation(path, shape, maneuver.s_start, maneuver.s_end)
 
 
 def has_parallel_internal_lane(network, maneuver) -> bool:
