@@ -45,12 +45,14 @@ def main(argv=None) -> int:
     ap.add_argument("--first-seed", type=int, default=1,
                     help="run only seeds FIRST_SEED..SEEDS (each with the traffic it has in the whole sweep): "
                          "a sweep continued or split")
-    ap.add_argument("--traffic", type=int, nargs=2, default=(150, 300), metavar=("MIN", "MAX"))
+    ap.add_argument("--traffic", type=int, nargs=2, default=(150, 300), metavar=("MIN", "MAX"),
+                    help="background vehicles per run, spread from MIN to MAX over the seeds (default 150 300)")
     ap.add_argument("--net", help="a real network instead of Fig. 1")
     ap.add_argument("--random", type=int, default=5, help="random routable pairs on --net")
-    ap.add_argument("--speed", type=float, default=3.0)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", default="soak")
+    ap.add_argument("--speed", type=float, default=3.0, metavar="V", help="the ego's speed cap [m/s] (default 3)")
+    ap.add_argument("--workers", type=int, default=2, help="runs in parallel processes (default 2)")
+    ap.add_argument("--out", default="soak", metavar="DIR",
+                    help="run directories, the table and the figure go under DIR (default soak)")
     args = ap.parse_args(argv)
     pairs = random_pairs(args.net, args.random, 7) if args.net else PAPER_ROUTES
     lo, hi = args.traffic

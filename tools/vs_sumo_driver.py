@@ -199,14 +199,20 @@ def main(argv=None) -> int:
     ap.add_argument("--net", help="a .net.xml (or .net.xml.gz)")
     ap.add_argument("--networks", action="store_true", help="the evaluation set (SUMO's examples, netgenerate)")
     ap.add_argument("pair", nargs="*", help="FROM TO [FROM TO ...] (or use --random)")
-    ap.add_argument("--random", type=int, default=0, help="this many seeded random routable pairs")
-    ap.add_argument("--route-seed", type=int, default=7)
-    ap.add_argument("--traffic", type=int, default=80)
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--speed", type=float, default=3.0)
-    ap.add_argument("--max-phase-s", type=float, default=30.0)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", default="vs_sumo_runs")
+    ap.add_argument("--random", type=int, default=0, metavar="N",
+                    help="N seeded random routable passenger pairs per network instead of FROM TO")
+    ap.add_argument("--route-seed", type=int, default=7, help="seed of the random pairs (default 7)")
+    ap.add_argument("--traffic", type=int, default=80, metavar="N",
+                    help="background vehicles of each run, from SUMO's randomTrips (default 80)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the background traffic (default 1)")
+    ap.add_argument("--speed", type=float, default=3.0, metavar="V",
+                    help="the speed cap [m/s] of both the ego and SUMO's driver (default 3)")
+    ap.add_argument("--max-phase-s", type=float, default=30.0, metavar="S",
+                    help="traffic light phases longer than S s are cut to S s (the game networks' lights are "
+                         "switched by hand, with 10000 s phases; default 30)")
+    ap.add_argument("--workers", type=int, default=2, help="runs in parallel processes (default 2)")
+    ap.add_argument("--out", default="vs_sumo_runs", metavar="DIR",
+                    help="each run's outputs go to a directory under DIR (default vs_sumo_runs)")
     ap.add_argument("--json", help="write the rows and the summary here")
     args = ap.parse_args(argv)
     if bool(args.net) == args.networks:
