@@ -36,6 +36,7 @@ _PARALLEL_M = 0.05  # lanes whose offset varies less than this over a segment ar
 _XC_MARGIN = 1.001  # xc stays this factor above sin(delta) / kappa_max (a pure arc is refused)
 _EPS = 1e-9
 _STUB_M = 3.0  # a near-U-turn starts from the incoming lane's last segment at least this long
+_FIT_REACH = 3.0  # fit_turn_to tries turns up to this many times the corner's distance from the lanes' ends
 END_SLACK_M = 0.5  # a destination road this much shorter than its last turn needs: the path ends past its end [m]
 
 
@@ -765,14 +766,15 @@ def shrink_turn(legs: list[Leg], joints: list[Joint], i: int, kappa_max: float, 
 
 
 def fit_turn_to(legs: list[Leg], joints: list[Joint], i: int, params: PlannerParams, deviation,
-                scan: int = 12, steps: int = 10) -> float:
+                scan: int = 6, steps: int = 10) -> float:
     """Set joints[i].T (a junction's corner turn) to the T between its floor T_min and the room its
-    legs leave it (their other turns and their lane changes at lane_change_length kept) whose turn
-    lies nearest a connection's lanes: the smallest `deviation(path)` [m] of joint_turn's path,
+    legs leave it (their other turns and their lane changes at lane_change_length kept; at most
+    _FIT_REACH times the corner's distance from the lanes' ends plus turn_xc) whose turn lies
+    nearest a connection's lanes: the smallest `deviation(path)` [m] of joint_turn's path,
     by a scan of `scan` + 1 values and a golden-section search around the best. turn_xc suits a
     junction whose internal lane bends like the paper's; a wider one is followed by a larger turn
     (rand5's junction 1, an 87 degree left turn: xc 5 m left the lane by 1.5 m; the fitted turn
-    keeps within 0.27 m at a peak curvature of 0.14 1/m and a sharpness of 0.014 1/m^2, where
+    keeps within 0.28 m at a peak curvature of 0.14 1/m and a sharpness of 0.014 1/m^2, where
     following the internal lane's five vertices took kappa_max and max_sharpness three times).
     Returns the deviation at the T set."""
     joint = joints[i]
@@ -789,7 +791,10 @@ def fit_turn_to(legs: list[Leg], joints: list[Joint], i: int, params: PlannerPar
             return math.inf
 
     best_T, best = joint.T, dev(joint.T)
-    lo, hi = joint.T_min, max(room, joint.T)
+    # a turn reaching much farther from the corner than the lanes' ends leaves them before the junction
+    corner = a.point(a.t1, -1)
+    reach = max(math.dist(corner, a.point(a.raw_end, -1)), math.dist(corner, b.point(b.raw_start, 0)))
+    lo, hi = joint.T_min, max(min(room, _FIT_REACH * reach + params.turn_xc), joint.T)
     if 0.0 < lo < hi:
         grid = np.linspace(lo, hi, scan + 1)
         devs = [dev(float(T)) for T in grid]

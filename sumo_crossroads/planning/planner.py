@@ -244,10 +244,11 @@ def _fit_to_lanes(network, lanes: LanePlan, legs: list, joints: list, params: Pl
                    and j.to_road == b.road), None)
         shape = None if jl is None else connection_shape(network, jl)
         if shape is not None:
-            fit_turn_to(legs, joints, i, params, lambda path: deviation(path, shape, 0.0, path.length))
+            fit_turn_to(legs, joints, i, params, lambda path: deviation(path, shape, 0.0, path.length, _FIT_DS_M))
 
 
 _VIA_ROUNDS = 2
+_FIT_DS_M = 0.5  # the sampling of a turn being sized to its lanes (the check after it samples finer)
 _WIDE_ROUNDS = 2  # junctions where a turn may be taken wide (lanes farthest from its inside)
 _AROUND_ROUNDS = 2  # near-U-turns that may be turned around (a U-turn or three-point turn)
 _SHIFT_ROUNDS = 2  # junctions where a turn may be taken to the outside within its lanes

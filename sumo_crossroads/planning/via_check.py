@@ -35,11 +35,27 @@ def connection_shape(network, jl) -> np.ndarray | None:
     return np.vstack([before, np.asarray(via, float), after])
 
 
-def deviation(path, shape: np.ndarray, s_start: float, s_end: float) -> float:
-    """The largest distance [m] of the path from s_start to s_end from the polyline `shape`."""
-    n = max(int((s_end - s_start) / _DS_M), 2)
+def deviation(path, shape: np.ndarray, s_start: float, s_end: float, ds: float = _DS_M) -> float:
+    """The largest distance [m] of the path from s_start to s_end (sampled every `ds` m) from the
+    polyline `shape` (only its segments near the path are looked at)."""
+    n = max(int((s_end - s_start) / ds), 2)
     x, y, _theta, _kappa = path.evaluate(np.linspace(s_start, s_end, n))
-    return float(project_to_polyline(np.column_stack([x, y]), shape)[0].max())
+    points = np.column_stack([x, y])
+    return float(project_to_polyline(points, _near(shape, points))[0].max())
+
+
+def _near(shape: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The run of `shape`'s vertices from the first to the last segment that comes within reach of
+    the points' bounding box (reach: the box's diagonal, so that every point's nearest segment is
+    kept)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    pad = float(np.hypot(*(hi - lo))) + 1.0
+    a, b = shape[:-1], shape[1:]
+    seg_lo, seg_hi = np.minimum(a, b), np.maximum(a, b)
+    hit = np.flatnonzero(np.all((seg_hi >= lo - pad) & (seg_lo <= hi + pad), axis=1))
+    if len(hit) == 0:
+        return shape
+    return shape[hit[0]:hit[-1] + 2]
 
 
 def deviation_from_internal_lane(network, path, maneuver) -> float | None:
