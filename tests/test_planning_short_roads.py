@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from netbuild import plain_network
@@ -190,3 +191,28 @@ def test_a_destination_road_a_little_shorter_than_its_last_turn_needs_is_driven_
     a10kw = load_network(sumo_example_networks() / "A10KW" / "osm.net.xml")
     with pytest.raises(PlanningError, match="road 5067107#1"):
         plan(a10kw, "164719879", "5067107#1")
+
+
+def test_a_departure_road_a_little_shorter_than_its_first_turn_needs_is_departed_from_its_start():
+    """game/bs3d's 38167738#6 is 0.2 m long, 0.04 m shorter than the turn out of it needs at the
+    least: departing from its start, the path starts that far before it, within END_SLACK_M (the
+    front bumper, ahead of the path's point, is on the road), instead of a refusal. A departure
+    asked for further along leaves no such room: still refused. DRT's 46424277, 3.5 m too short,
+    still refuses."""
+    from sumo_crossroads.network import load_network, sumo_example_networks
+    from sumo_crossroads.planning.legs import END_SLACK_M
+    from sumo_crossroads.errors import PlanningError
+
+    network = load_network(sumo_example_networks() / "bs3d" / "bs.net.xml")
+    p = plan(network, "38167738#6", "38167738#4")
+    check_plan(network, p, heading_tol=1e-3, on_lane_tol=END_SLACK_M)
+    lane = network.edge("38167738#6").getLane(p.lane_plan.roads[0].entry_lane).getShape()
+    start = p.path.evaluate(np.array([0.0]))
+    before = math.dist((float(start[0][0]), float(start[1][0])), lane[0][:2])
+    assert 0.0 < before <= END_SLACK_M
+    assert p.depart_pos == 0.0
+    with pytest.raises(PlanningError, match="road 38167738#6"):
+        plan(network, "38167738#6", "38167738#4", depart_pos=0.1)
+    drt = load_network(sumo_example_networks() / "DRT" / "osm.net.xml")
+    with pytest.raises(PlanningError, match="road 46424277"):
+        plan(drt, "46424277", "142575710#5")

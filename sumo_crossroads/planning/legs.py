@@ -37,7 +37,7 @@ _XC_MARGIN = 1.001  # xc stays this factor above sin(delta) / kappa_max (a pure 
 _EPS = 1e-9
 _STUB_M = 3.0  # a near-U-turn starts from the incoming lane's last segment at least this long
 _FIT_REACH = 3.0  # fit_turn_to tries turns up to this many times the corner's distance from the lanes' ends
-END_SLACK_M = 0.5  # a destination road this much shorter than its last turn needs: the path ends past its end [m]
+END_SLACK_M = 0.5  # a destination (departure) road this much shorter than its turn needs: the path ends past its end (starts before its start) [m]
 
 
 def simplify(points) -> np.ndarray:
@@ -436,7 +436,8 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
     lane's first segment too short for the bend after it is dropped (the path starts at the bend),
     and so is a destination lane's last one shorter than _STUB_M after its last bend (the path
     ends at the bend, on the lane); a destination road up to END_SLACK_M shorter than the turn into
-    it needs is driven that much past its end.
+    it needs is driven that much past its end, and a departure from the start of a road up to
+    END_SLACK_M shorter than the turn out of it needs starts that much before it.
     Edits the lists in place. Raises PlanningError when a leg cannot be dropped."""
     t_pref = params.turn_xc / math.cos(math.pi / 4)
     while True:
@@ -463,6 +464,12 @@ def fit(legs: list[Leg], joints: list[Joint], params: PlannerParams) -> None:
                 # a destination road a few centimetres shorter than its turn needs: the path ends
                 # that much past its end (where SUMO's arrival is: SUMO maps the front onto it)
                 legs[i].t1 += short.missing + 2.0 * _EPS
+                continue
+            if i == 0 and len(legs) > 1 and short.missing <= END_SLACK_M and legs[0].t0 <= legs[0].raw_start + _EPS:
+                # departing from the start of a road a few centimetres shorter than its turn needs:
+                # the path starts that much before it (the front bumper, ahead of the path's point,
+                # is on the road: SUMO has the ego there)
+                legs[0].t0 -= short.missing + 2.0 * _EPS
                 continue
             if not (0 < i < len(legs) - 1):
                 raise PlanningAt(str(short), legs[i].road, legs[i].junction) from None
