@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from planning_properties import LANE_TOL_M, check_plan, distance_to_polyline
@@ -174,3 +174,25 @@ def test_a_wide_junctions_corner_turn_is_sized_to_its_internal_lane(tmp_path):
     assert np.abs(kappa).max() <= 0.8 * p.params.kappa_max
     assert np.abs(np.diff(kappa) / np.diff(s)).max() <= 0.1 * p.params.max_sharpness
     check_plan(network, p, heading_tol=0.05, on_lane_tol=0.05)
+
+
+@settings(max_examples=60, deadline=None)
+@example(points=[(-2.0, -5.0), (-2.0, 5.0), (1.0, 2.05), (1.5, 2.05)], heading=0.0, length=1.0, kappa=0.0)  # the
+# near segment (3 m from the path's end) is farther than a left-out one (2.05 m)
+@given(points=st.lists(st.tuples(st.floats(-60.0, 60.0), st.floats(-60.0, 60.0)), min_size=2, max_size=12),
+       heading=st.floats(-3.1, 3.1), length=st.floats(1.0, 40.0), kappa=st.floats(-0.2, 0.2))
+def test_a_paths_deviation_from_lanes_looks_at_the_near_segments_only_and_agrees_with_all(points, heading, length,
+                                                                                          kappa):
+    """via_check.deviation leaves out the segments far from the path; its answer is the one
+    projecting onto every segment (an arc against any polyline, near or far)."""
+    from sumo_crossroads.geometry import Arc, Path, Pose
+    from sumo_crossroads.geometry.polyline import project_to_polyline
+    from sumo_crossroads.planning.via_check import deviation
+
+    shape = np.asarray(points, float)
+    if np.hypot(*np.diff(shape, axis=0).T).min() < 1e-3:
+        return
+    path = Path(Pose(0.0, 0.0, heading), [Arc(length, kappa)])
+    x, y, _, _ = path.evaluate(np.linspace(0.0, length, max(int(length / 0.25), 2)))
+    full = float(project_to_polyline(np.column_stack([x, y]), shape)[0].max())
+    assert deviation(path, shape, 0.0, length) == pytest.approx(full, abs=1e-9)

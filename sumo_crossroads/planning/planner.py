@@ -244,7 +244,8 @@ def _fit_to_lanes(network, lanes: LanePlan, legs: list, joints: list, params: Pl
                    and j.to_road == b.road), None)
         shape = None if jl is None else connection_shape(network, jl)
         if shape is not None:
-            fit_turn_to(legs, joints, i, params, lambda path: deviation(path, shape, 0.0, path.length, _FIT_DS_M))
+            fit_turn_to(legs, joints, i, params,
+                        lambda path, shape=shape: deviation(path, shape, 0.0, path.length, _FIT_DS_M))
 
 
 _VIA_ROUNDS = 2

@@ -41,21 +41,20 @@ def deviation(path, shape: np.ndarray, s_start: float, s_end: float, ds: float =
     n = max(int((s_end - s_start) / ds), 2)
     x, y, _theta, _kappa = path.evaluate(np.linspace(s_start, s_end, n))
     points = np.column_stack([x, y])
-    return float(project_to_polyline(points, _near(shape, points))[0].max())
-
-
-def _near(shape: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """The run of `shape`'s vertices from the first to the last segment that comes within reach of
-    the points' bounding box (reach: the box's diagonal, so that every point's nearest segment is
-    kept)."""
     lo, hi = points.min(axis=0), points.max(axis=0)
     pad = float(np.hypot(*(hi - lo))) + 1.0
+    near = _near(shape, lo - pad, hi + pad)
+    d = float(project_to_polyline(points, near)[0].max()) if near is not None else np.inf
+    # a segment left out is farther than pad from every point: the answer stands within pad
+    return d if d <= pad else float(project_to_polyline(points, shape)[0].max())
+
+
+def _near(shape: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """The run of `shape`'s vertices from its first to its last segment whose bounding box meets
+    the box from lo to hi; None when none does."""
     a, b = shape[:-1], shape[1:]
-    seg_lo, seg_hi = np.minimum(a, b), np.maximum(a, b)
-    hit = np.flatnonzero(np.all((seg_hi >= lo - pad) & (seg_lo <= hi + pad), axis=1))
-    if len(hit) == 0:
-        return shape
-    return shape[hit[0]:hit[-1] + 2]
+    hit = np.flatnonzero(np.all((np.maximum(a, b) >= lo) & (np.minimum(a, b) <= hi), axis=1))
+    return shape[hit[0]:hit[-1] + 2] if len(hit) else None
 
 
 def deviation_from_internal_lane(network, path, maneuver) -> float | None:
