@@ -1042,3 +1042,23 @@ def test_a_follower_keeps_clear_of_the_ego_through_a_wide_left_turn(tmp_path):
     s = result.trajectory["s"]
     v = result.trajectory["v"][(s >= inner[0]["s_start"]) & (s <= inner[-1]["s_end"])]
     assert v.min() > 2.0  # (it was 1.3 m/s)
+
+
+def test_a_car_on_the_lane_beside_clear_of_the_drifting_ego_is_not_its_leader(tmp_path):
+    """game/A10KW, 151495035#2 -> 225981818#2 among 80 vehicles, seed 107: coming off a turn onto
+    a 7.8 m two-lane roundabout road the ego runs 0.76 m right of its lane's centre, and it took
+    bg11, standing on the lane beside 0.64 m clear of its body, for its leader (every leader on a
+    lane the ego drifts towards was). It stopped 2.43 m behind it, within SUMO's minGap, where
+    bg11, waiting to change into the ego's lane, took the ego for a blocking follower: both waited
+    until the run ended stuck. A car beside counts only when its body comes within the margin."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+
+    net = sumo_example_networks() / "A10KW" / "osm.net.xml"
+    result = run_scenario(RunConfig(origin="151495035#2", destination="225981818#2", net=str(net),
+                                    out_dir=str(tmp_path / "run"), traffic=80, seed=107, figures=False,
+                                    max_time_s=90.0), progress=False)
+    m = result.metrics
+    assert m["collisions_ego"] == 0
+    assert "bg11" not in m["stop_foes"].get("leader", [])
+    assert m["ego_progress_m"] > 200.0  # (it stood at 103 m from t = 38 s on)

@@ -227,7 +227,7 @@ class LongitudinalSafety:
         lateral = vehicle.getLateralLanePosition(ego)
         if abs(lateral) > _LANE_CHANGE_OFFSET_M:  # drifting into a neighbour lane: mind its leaders too
             for lid, gap in vehicle.getNeighbors(ego, 2 if lateral > 0 else 3):  # mode: +1 right, +2 leaders
-                if gap >= reach:
+                if gap >= reach or self._clear_beside(lid, lateral, lane):
                     continue
                 v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
                 if v_follow < v_next:
@@ -362,26 +362,31 @@ class LongitudinalSafety:
             ego_lane = vehicle.getLaneID(ego)
         if self._lanes_of_edge(ego_lane) < 2:
             return out  # no lane beside on the ego's road
-        lane = None
         for mode in (2, 3):  # leaders on the left, on the right (the side is read from the lanes)
             for lid, gap in vehicle.getNeighbors(ego, mode):
-                if gap >= reach:
-                    continue
-                if lane is None:
-                    lane = ego_lane
-                    edge, index = lane.rsplit("_", 1) if "_" in lane else (lane, "0")
-                    ego_half = 0.5 * self._width(ego)
-                    lane_half = 0.5 * self._lane_width(lane)
-                other_lane = vehicle.getLaneID(lid)
-                other_edge, other_index = other_lane.rsplit("_", 1) if "_" in other_lane else (other_lane, "0")
-                if other_edge != edge or other_index == index:
-                    continue  # on another road, or on the ego's lane (getLeader's)
-                side = 1 if int(other_index) > int(index) else -1  # lane indices grow to the left
-                # the centre of the other's body across the ego's lane, from the lane's centre
-                centre = side * (lane_half + 0.5 * self._lane_width(other_lane)) + vehicle.getLateralLanePosition(lid)
-                if abs(centre - lateral) < ego_half + 0.5 * self._width(lid) + _STRADDLE_MARGIN_M:
+                if gap < reach and self._clear_beside(lid, lateral, ego_lane) is False:
                     out.append((lid, gap))
         return out
+
+    def _clear_beside(self, other: str, lateral: float, ego_lane: str) -> bool | None:
+        """Whether vehicle `other`, on another lane of the ego's road, keeps its body (by its own
+        lateral offset) clear of the ego's width, at `lateral` from the centre of its lane
+        `ego_lane`, by _STRADDLE_MARGIN_M; None when it is on another road or on the ego's lane.
+        A leader on the lane beside is not the ego's leader while it is clear: on game/A10KW the
+        ego, 0.76 m off its lane's centre coming off a turn onto a 7.8 m roundabout road, took a
+        car standing on the lane beside (0.64 m between their bodies) for its leader and stopped
+        2.43 m behind it, within SUMO's minGap, and the car, waiting to change into the ego's lane,
+        took the ego for a blocking follower: both waited until the run ended stuck."""
+        edge, index = ego_lane.rsplit("_", 1) if "_" in ego_lane else (ego_lane, "0")
+        other_lane = self.sim.vehicle.getLaneID(other)
+        other_edge, other_index = other_lane.rsplit("_", 1) if "_" in other_lane else (other_lane, "0")
+        if other_edge != edge or other_index == index:
+            return None
+        side = 1 if int(other_index) > int(index) else -1  # lane indices grow to the left
+        # the centre of the other's body across the ego's lane, from the lane's centre
+        centre = side * 0.5 * (self._lane_width(ego_lane) + self._lane_width(other_lane)) \
+            + self.sim.vehicle.getLateralLanePosition(other)
+        return abs(centre - lateral) >= 0.5 * (self._width(self.veh_id) + self._width(other)) + _STRADDLE_MARGIN_M
 
     def _lanes_of_edge(self, lane: str) -> int:
         """The number of lanes of `lane`'s edge (0 off the road)."""
