@@ -226,8 +226,10 @@ class LongitudinalSafety:
                 v_next, reason, foe = v_follow, "leader", lid
         lateral = vehicle.getLateralLanePosition(ego)
         if abs(lateral) > _LANE_CHANGE_OFFSET_M:  # drifting into a neighbour lane: mind its leaders too
+            # (in a lane change all of them: its body is on its way over; else those it comes near)
+            changing = any(s_start - _LANE_CHANGE_COMMIT_M <= s < s_end for s_start, s_end, _side in lane_changes)
             for lid, gap in vehicle.getNeighbors(ego, 2 if lateral > 0 else 3):  # mode: +1 right, +2 leaders
-                if gap >= reach or self._clear_beside(lid, lateral, lane):
+                if gap >= reach or (not changing and self._clear_beside(lid, lateral, lane)):
                     continue
                 v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
                 if v_follow < v_next:
@@ -376,7 +378,8 @@ class LongitudinalSafety:
         ego, 0.76 m off its lane's centre coming off a turn onto a 7.8 m roundabout road, took a
         car standing on the lane beside (0.64 m between their bodies) for its leader and stopped
         2.43 m behind it, within SUMO's minGap, and the car, waiting to change into the ego's lane,
-        took the ego for a blocking follower: both waited until the run ended stuck."""
+        took the ego for a blocking follower: both waited until the run ended stuck. (In a lane
+        change every leader on the target lane counts: the ego's body is on its way over.)"""
         edge, index = ego_lane.rsplit("_", 1) if "_" in ego_lane else (ego_lane, "0")
         other_lane = self.sim.vehicle.getLaneID(other)
         other_edge, other_index = other_lane.rsplit("_", 1) if "_" in other_lane else (other_lane, "0")
