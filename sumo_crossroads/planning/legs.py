@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from ..errors import GeometryError, LaneChangeRoomError, PlanningAt, PlanningError
 from ..geometry import Line, Path, Pose, lane_change, min_lane_change_length, min_xc, turn
@@ -36,6 +37,7 @@ _PARALLEL_M = 0.05  # lanes whose offset varies less than this over a segment ar
 _XC_MARGIN = 1.001  # xc stays this factor above sin(delta) / kappa_max (a pure arc is refused)
 _EPS = 1e-9
 _STUB_M = 3.0  # a near-U-turn starts from the incoming lane's last segment at least this long
+_FIT_XATOL_M = 0.05  # fit_turn_to's T to this
 _FIT_REACH = 3.0  # fit_turn_to tries turns up to this many times the corner's distance from the lanes' ends
 END_SLACK_M = 0.5  # a destination (departure) road this much shorter than its turn needs: the path ends past its end (starts before its start) [m]
 
@@ -778,7 +780,7 @@ def fit_turn_to(legs: list[Leg], joints: list[Joint], i: int, params: PlannerPar
     legs leave it (their other turns and their lane changes at lane_change_length kept; at most
     _FIT_REACH times the corner's distance from the lanes' ends plus turn_xc) whose turn lies
     nearest a connection's lanes: the smallest `deviation(path)` [m] of joint_turn's path,
-    by a scan of `scan` + 1 values and a golden-section search around the best. turn_xc suits a
+    by a scan of `scan` + 1 values and a bounded search (scipy's) around the best. turn_xc suits a
     junction whose internal lane bends like the paper's; a wider one is followed by a larger turn
     (rand5's junction 1, an 87 degree left turn: xc 5 m left the lane by 1.5 m; the fitted turn
     keeps within 0.28 m at a peak curvature of 0.14 1/m and a sharpness of 0.014 1/m^2, where
@@ -808,23 +810,11 @@ def fit_turn_to(legs: list[Leg], joints: list[Joint], i: int, params: PlannerPar
         k = int(np.argmin(devs))
         if devs[k] < best:
             best_T, best = float(grid[k]), devs[k]
-        # golden-section search between the best value's neighbours
-        g = 0.5 * (math.sqrt(5.0) - 1.0)
-        a_T, b_T = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, scan)])
-        c_T, d_T = b_T - g * (b_T - a_T), a_T + g * (b_T - a_T)
-        f_c, f_d = dev(c_T), dev(d_T)
-        for _ in range(steps):
-            if f_c <= f_d:
-                b_T, d_T, f_d = d_T, c_T, f_c
-                c_T = b_T - g * (b_T - a_T)
-                f_c = dev(c_T)
-            else:
-                a_T, c_T, f_c = c_T, d_T, f_d
-                d_T = a_T + g * (b_T - a_T)
-                f_d = dev(d_T)
-        for T, d in ((c_T, f_c), (d_T, f_d)):
-            if d < best:
-                best_T, best = T, d
+        # the minimum between the best value's neighbours (Brent's bounded search)
+        found = minimize_scalar(dev, bounds=(float(grid[max(k - 1, 0)]), float(grid[min(k + 1, scan)])),
+                                method="bounded", options={"xatol": _FIT_XATOL_M, "maxiter": steps})
+        if found.fun < best:
+            best_T, best = float(found.x), float(found.fun)
     joint.T = best_T
     return best
 
