@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import sumolib
 
 from sumo_crossroads.network import load_network
@@ -52,3 +54,29 @@ def drive_with_stream(sim, ego, route_id: str, every_s: float, stream_until_s: f
         if on_step is not None:
             on_step(t)
     return k
+
+
+def _body(sim, veh_id: str) -> np.ndarray:
+    """The corners (4 x 2) of vehicle `veh_id`'s body in SUMO: its front bumper's centre, its
+    heading (SUMO's angle: degrees clockwise from north), its vType's length and width."""
+    x, y = sim.vehicle.getPosition(veh_id)
+    h = math.radians(90.0 - sim.vehicle.getAngle(veh_id))
+    d = np.array([math.cos(h), math.sin(h)])
+    n = 0.5 * sim.vehicle.getWidth(veh_id) * np.array([-d[1], d[0]])
+    front = np.array([x, y])
+    back = front - sim.vehicle.getLength(veh_id) * d
+    return np.array([front + n, front - n, back - n, back + n])
+
+
+def body_gap_m(sim, a: str, b: str) -> float:
+    """The separating-axis gap [m] between the bodies of vehicles a and b (rectangles): > 0 apart
+    (a lower bound of their distance), <= 0 overlapping. SUMO's collision check does not see every
+    overlap (none between the internal lanes of an unregulated junction, which are not foes)."""
+    pa, pb = _body(sim, a), _body(sim, b)
+    best = -math.inf
+    for poly in (pa, pb):
+        edges = np.roll(poly, -1, axis=0) - poly
+        axes = np.column_stack([-edges[:, 1], edges[:, 0]]) / np.hypot(edges[:, 0], edges[:, 1])[:, None]
+        ja, jb = pa @ axes.T, pb @ axes.T
+        best = max(best, float(np.max(np.maximum(jb.min(axis=0) - ja.max(axis=0), ja.min(axis=0) - jb.max(axis=0)))))
+    return best

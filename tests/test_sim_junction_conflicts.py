@@ -5,8 +5,10 @@ Real SUMO through libsumo on networks built by netconvert in the test."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
-from netbuild import drive_with_stream, plain_network
+from netbuild import body_gap_m, drive_with_stream, plain_network
 
 import sumo_crossroads
 
@@ -87,7 +89,7 @@ def test_a_vehicle_standing_on_a_parting_lane_behind_the_ego_is_not_waited_for(t
     internal lane, which SUMO names a foe of the left turn's part after the point. Standing there
     for MUTUAL_WAIT_S, its body clear of the ego's way on, it waits for the ego (game/DRT: both
     waited until the run ended stuck): the ego goes once the stream has passed. Standing 10 m in,
-    where its body is within 0.7 m of the ego's way, it is still waited for."""
+    where its body is within 0.7 m of the ego's way, it is still waited for, before the line."""
     arms = {"W": (-150, 0), "E": (150, 0), "N": (0, 150), "S": (0, -150)}
     nodes = ('<nodes><node id="C" x="0" y="0" type="priority" radius="30"/>'
              + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
@@ -102,7 +104,7 @@ def test_a_vehicle_standing_on_a_parting_lane_behind_the_ego_is_not_waited_for(t
         ego = sumo_crossroads.attach_ego(sim, "ego", "WC", "CN", network=network, depart_pos=60.0, stuck_after_s=60.0)
         sim.route.add("oncoming", ["EC", "CW"])
         sim.route.add("straight", ["WC", "CE"])
-        k, waited_at_point = 0, False
+        k, waited_at_point, entered = 0, False, False
         while sim.simulation.getTime() < 300.0:
             t = sim.simulation.getTime()
             if t < 60.0 and round(t * 20) % 50 == 0:  # one every 2.5 s
@@ -117,15 +119,19 @@ def test_a_vehicle_standing_on_a_parting_lane_behind_the_ego_is_not_waited_for(t
             sim.simulationStep()
             if not ego.step():
                 break
-            waited_at_point |= ego.safety.reason == "yield" and sim.vehicle.getLaneID("ego").startswith(":")
+            inside = ego.departed and not ego.arrived and ego.stuck is None and sim.vehicle.getLaneID("ego").startswith(":")
+            entered |= inside
+            waited_at_point |= inside and ego.safety.reason == "yield"
         left = network.net.getEdge("WC").getConnections(network.net.getEdge("CN"))[0].getViaLaneID()
         after_point = sim.lane.getLinks(left)[0][4]
-        assert after_point and straight in sim.lane.getInternalFoes(after_point) and waited_at_point
+        assert after_point and straight in sim.lane.getInternalFoes(after_point)
     assert "collision" not in log.read_text()
     if passes:
-        assert ego.arrived and ego.stuck is None
+        assert ego.arrived and ego.stuck is None and waited_at_point
     else:
-        assert not ego.arrived and ego.stuck["foe"] == "s"
+        # it waits before the line (it had crept over it while braking for `s` and, on the
+        # internal lane, taken itself for committed)
+        assert not ego.arrived and ego.stuck["foe"] == "s" and not entered
 
 
 def test_at_an_unregulated_junction_the_ego_yields_to_the_traffic_merging_onto_its_lane(tmp_path):
@@ -151,3 +157,84 @@ def test_at_an_unregulated_junction_the_ego_yields_to_the_traffic_merging_onto_i
     assert ego.arrived and k == 10
     assert ego.stopped_s.get("yield", 0.0) > 5.0
     assert "emergency braking" not in text and "collision" not in text, text
+
+
+@pytest.mark.parametrize("every_s, crosses_in_stream", [(10.0, True), (5.0, False)])
+def test_at_an_unregulated_junction_a_crossing_stream_is_yielded_to_until_the_egos_back_has_crossed_its_path(
+        tmp_path, every_s, crosses_in_stream):
+    """An unregulated crossroads (its drivers brake for no one in it): the ego goes straight
+    across a stream from the north, one car every `every_s` s at 13.9 m/s. A crossing car does
+    not follow the ego onto its lane: it is due only until the ego's back has cleared its path,
+    not until it could follow the ego at SUMO's secure gap, and a car past the ego's path on
+    its internal lane is no longer waited for. A gap of 10 s is then enough (the ego had waited
+    for the end of any stream with gaps up to 14 s at least, as at netgenerate's spider centre,
+    93 s); one of 5 s is not."""
+    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="N" x="0" y="300"/>'
+             '<node id="S" x="0" y="-300"/><node id="J" x="0" y="0" type="unregulated"/></nodes>')
+    edges = ('<edges><edge id="a" from="W" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="b" from="J" to="E" numLanes="1" speed="13.89"/>'
+             '<edge id="n" from="N" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="s" from="J" to="S" numLanes="1" speed="13.89"/></edges>')
+    network = plain_network(tmp_path, "cross", nodes, edges, "--no-turnarounds")
+    log = tmp_path / "sumo.log"
+    stream_until = 120.0
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        via = next(link[4] for link in sim.lane.getLinks("a_0") if link[0] == "b_0")
+        assert sim.lane.getFoes("a_0", "b_0") == () and sim.lane.getInternalFoes(via) == ()
+        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)  # the stream's gaps stay every_s
+        ego = sumo_crossroads.attach_ego(sim, "ego", "a", "b", network=network, depart_pos=240.0)
+        sim.route.add("stream", ["n", "s"])
+        on_b: list[float] = []
+
+        def note_crossed(t):
+            if not on_b and sim.vehicle.getRoadID("ego") == "b":
+                on_b.append(t)
+
+        drive_with_stream(sim, ego, "stream", every_s, stream_until, 300.0, note_crossed)
+    text = log.read_text()
+    assert ego.arrived and on_b
+    assert "emergency braking" not in text and "collision" not in text, text
+    if crosses_in_stream:
+        assert on_b[0] < 40.0 and ego.stopped_s.get("yield", 0.0) > 0.0
+    else:
+        assert on_b[0] > stream_until
+
+
+@pytest.mark.parametrize("t_insert", [5.0, 6.0])
+def test_a_foe_crossing_the_junction_before_its_lane_is_seen_coming(tmp_path, t_insert):
+    """The stream road `n` to the unregulated crossroads J comes from junction K (radius 25 m),
+    whose internal lanes are 43-53 m long: a car crossing K is on its way to J. One car, timed to
+    be on K's internal lane when the ego reaches J's line. The ego yields to it there; the lanes
+    before a foe lane were looked along without the internal lanes between, so the ego took J
+    for clear and the car drove through it (no collision in SUMO's log: the internal lanes of an
+    unregulated junction are no foes; netgenerate's spider centre, its ring junctions before)."""
+    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="N0" x="150" y="60"/>'
+             '<node id="K" x="0" y="60" type="priority" radius="25"/><node id="X" x="-150" y="60"/>'
+             '<node id="S" x="0" y="-300"/><node id="J" x="0" y="0" type="unregulated"/></nodes>')
+    edges = ('<edges><edge id="a" from="W" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="b" from="J" to="E" numLanes="1" speed="13.89"/>'
+             '<edge id="n0" from="N0" to="K" numLanes="1" speed="13.89"/>'
+             '<edge id="n" from="K" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="s" from="J" to="S" numLanes="1" speed="13.89"/>'
+             '<edge id="x" from="K" to="X" numLanes="1" speed="13.89"/></edges>')
+    network = plain_network(tmp_path, "bend", nodes, edges, "--no-turnarounds")
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        via = next(link[4] for link in sim.lane.getLinks("n0_0") if link[0] == "n_0")
+        assert sim.lane.getLength(via) > 40.0
+        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "a", "b", network=network, depart_pos=240.0)
+        sim.route.add("stream", ["n0", "n", "s"])
+        gap, yielded_on_k = math.inf, False
+        while sim.simulation.getTime() < 200.0:
+            if sim.simulation.getTime() == t_insert:
+                sim.vehicle.add("c", "stream", depart="now", departSpeed="max")
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if "c" in sim.vehicle.getIDList():
+                gap = min(gap, body_gap_m(sim, "ego", "c"))
+                yielded_on_k |= ego.safety.reason == "yield" and ego.safety.foe == "c" and \
+                    sim.vehicle.getLaneID("c") == via
+    assert ego.arrived and yielded_on_k
+    assert gap > 1.0, gap

@@ -15,9 +15,10 @@ from .sumo import internal_lane_junction
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
 _HOLD_STATES = _STOP_STATES | _YELLOW_STATES  # a stop-or-go decision at a light holds through these
-# the ego stops this far before a light's line: stopping exactly at it, SUMO mapped its front a few
-# millimetres over onto the junction's internal lane, where it names no light, and the ego crossed on red
-LIGHT_STOP_BACK_M = 0.3
+# the ego stops this far before a light's or a yield's line: stopping exactly at it, SUMO mapped its
+# front a few millimetres over onto the junction's internal lane, where it names no light (the ego
+# crossed on red) and the ego is committed (it went on into the foe it had been yielding to)
+LINE_STOP_BACK_M = 0.3
 _LANE_CHANGE_OFFSET_M = 0.3  # lateral offset from the lane centre that means a lane change
 # waiting for its gap the ego stops up to this far past a lane change's start, where its path is
 # still within a few centimetres of its lane's centre (the body within about 0.1 m): a blocker that
@@ -259,7 +260,7 @@ class LongitudinalSafety:
                     # a multi-point turn through this light's junction stops where it yields, before
                     # the line: creeping up to the line, its front (swinging out ahead of the rear
                     # axle whose speed this sets) would cross it, and inside SUMO names no light
-                    d_line = dist - max(self._turn_stop_back(dist, lane), LIGHT_STOP_BACK_M)
+                    d_line = dist - max(self._turn_stop_back(dist, lane), LINE_STOP_BACK_M)
                     v_stop = vehicle.getStopSpeed(ego, v, max(d_line, 0.0))
                     if v_stop < v_next:
                         v_next, reason = v_stop, "light"
@@ -641,7 +642,7 @@ class LongitudinalSafety:
                      ) -> tuple[float, str] | None:
         """(stop speed, foe) while the junction ahead is not clear for the ego, when that speed is
         below `v_next` (the speed chosen so far: the junction is only looked at then), else None.
-        The ego stops at the stop line while a vehicle is on a crossing lane of the junction
+        The ego stops LINE_STOP_BACK_M before the stop line while a vehicle is on a crossing lane of the junction
         (lane.getInternalFoes of the link) or one on a foe lane (lane.getFoes) is due before the
         ego has crossed: any such vehicle on a link without priority (yield), one that can no
         longer stop on a link with priority (a foe clearing on yellow); in a turn also a vehicle
@@ -668,7 +669,7 @@ class LongitudinalSafety:
             return None if after is None else self._point_speed(v, v_next, dist - WAITING_POINT_BACK_M, lane, after)
         if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
             return None
-        v_stop = sim.vehicle.getStopSpeed(self.veh_id, v, max(dist, 0.0))
+        v_stop = sim.vehicle.getStopSpeed(self.veh_id, v, max(dist - LINE_STOP_BACK_M, 0.0))
         if v_stop >= v_next:  # (and so is its stop speed for a waiting point beyond the line)
             return None
         links = sim.vehicle.getNextLinks(self.veh_id)
@@ -765,12 +766,20 @@ class LongitudinalSafety:
         extra = self._path_conflicts(lane, to_lane, via)
         if extra:
             t_path = max(t_clear, self._path_time(v, extra[0])) + p.yield_margin_s
-            for inner in extra[2]:
-                ids = sim.lane.getLastStepVehicleIDs(inner)
-                if ids:
-                    return v_stop, ids[0]
-            for foe_lane, conflict in extra[1]:
-                foe = self._foe_coming(foe_lane, conflict, t_path, False, unaware=True)
+            vehicle = sim.vehicle
+            for inner, cleared in extra[2]:
+                for other in sim.lane.getLastStepVehicleIDs(inner):
+                    if vehicle.getLanePosition(other) - vehicle.getLength(other) < cleared:
+                        return v_stop, other
+            entry = extra[3]  # the ego's progress where its front enters the junction
+            for foe_lane, conflict, along in extra[1]:
+                if along is None:  # merging onto the ego's lanes: due until it could follow the ego
+                    foe = self._foe_coming(foe_lane, conflict, t_path, False, unaware=True)
+                else:  # crossing only: due until the ego's back has cleared its path
+                    t_cross = max(_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2,
+                                                 p.set_speed_mps), self._path_time(v, entry + along))
+                    foe = self._foe_coming(foe_lane, conflict, t_cross + p.yield_margin_s, False,
+                                           unaware=True, follows=False)
                 if foe is not None:
                     return v_stop, foe
         if direction in _TURNS and lane[0] != ":":  # in a turn the body's front swings out over the lane beside it
@@ -814,7 +823,7 @@ class LongitudinalSafety:
         return all(float(project_to_polyline(body, line)[0].min()) > need for line in way if len(line) >= 2)
 
     def _foe_coming(self, foe_lane: str, conflict: tuple[str, ...], horizon: float, has_prio: bool,
-                    unaware: bool = False) -> str | None:
+                    unaware: bool = False, follows: bool = True) -> str | None:
         """A vehicle on `foe_lane`, or on the lanes before it within reach, that takes a link
         from it meeting the ego's (its internal lane among `conflict`, `_foe_links`) and reaches
         the junction within `horizon` s (at 1.2 times its speed, plus _FOE_MARGIN_M), unless it
@@ -823,12 +832,13 @@ class LongitudinalSafety:
         (a vehicle two short roads back of a roundabout's entry comes at speed), each vehicle
         there by its route. `unaware`: SUMO does not make the vehicle yield to the ego there
         (`_path_conflicts`): a moving one is taken at _UNAWARE_SPEED_SHARE of its lanes' limit
-        at least (it speeds up out of a bend before the junction), and it is due until it can
-        follow the ego onto their lane at SUMO's secure gap behind it, braking to the ego's
-        set speed."""
+        at least (it speeds up out of a bend before the junction), and, where it `follows` the
+        ego onto their lane, it is due until it can follow at SUMO's secure gap behind it,
+        braking to the ego's set speed (one that only crosses the ego's path is due until the
+        `horizon`)."""
         sim, vehicle = self.sim, self.sim.vehicle
         lanes, v_limit = self._lanes_before(foe_lane)
-        if unaware:
+        if unaware and follows:
             v_max = _SPEED_FACTOR_MAX * v_limit
             v_ego = min(self.params.set_speed_mps, v_max)
             horizon += ((v_max * v_max - v_ego * v_ego) / (2.0 * _UNAWARE_DECEL_MPS2) + v_max * _UNAWARE_TAU_S) / max(v_max, 0.1)
@@ -868,19 +878,33 @@ class LongitudinalSafety:
         """`foe_lane` (offset 0) and the lanes leading to it within _UPSTREAM_M of its end, each
         with the distance from its end to foe_lane's end along the lanes between (their lengths;
         the internal lanes' left out: a vehicle there is nearer than that), and the highest
-        speed limit among them [m/s]. An internal foe lane: itself only."""
+        speed limit among them [m/s]. The internal lanes of the junctions between are among
+        them, each with the distance from its end: a vehicle crossing such a junction comes
+        too (one on the internal lane before a spider centre's arm was not seen and drove
+        into the ego). An internal foe lane: itself only."""
         key = ("before", foe_lane)
         found = self._prio_lanes.get(key)
         if found is None:
             out, seen, frontier = [(foe_lane, 0.0)], {foe_lane}, [(foe_lane, 0.0)]
             if foe_lane[0] != ":":
-                incoming = self._incoming()
+                incoming, links_of = self._incoming(), self.sim.lane.getLinks
                 while frontier:
                     lane, offset = frontier.pop(0)
                     reach = offset + self._lane_len(lane)
                     if reach >= _UPSTREAM_M:
                         continue
                     for before in incoming.get(lane, ()):
+                        for link in links_of(before):
+                            if link[0] != lane or not link[4]:
+                                continue
+                            parts = [link[4]]  # the internal lane, and its part after a waiting point
+                            parts += [after[4] for after in links_of(link[4]) if after[0] == lane and after[4]]
+                            end = reach
+                            for part in reversed(parts):
+                                if part not in seen:
+                                    seen.add(part)
+                                    out.append((part, end))
+                                end += self._lane_len(part)
                         if before not in seen:
                             seen.add(before)
                             out.append((before, reach))
@@ -926,8 +950,14 @@ class LongitudinalSafety:
         change folded into the junction), and where SUMO arbitrates nothing for its link (an
         unregulated junction) the links merging onto its lanes or crossing its internal lanes:
         (progress until which it is there, ((foe lane, its links' internal lanes onto or through
-        those lanes), ...), those internal lanes). SUMO's drivers on those links do not know of
-        the ego there. None when there are none."""
+        those lanes, along), ...), ((internal lane, clear), ...), the progress where the ego's
+        front enters the junction). SUMO's drivers on those links
+        do not know of the ego there. `along` is None for a link that merges onto the ego's lanes
+        (its vehicles come up behind the ego) or anywhere the path leaves SUMO's link; for one
+        that only crosses `via`, how far along via the ego's front must come before its back has
+        cleared that link's path (`_clear_along`). `clear`: the lane position on that internal
+        lane past which a vehicle's back has cleared the ego's way (inf: never, a merge). None
+        when there are none."""
         if not via or self.lane_track is None:
             return None
         junction = internal_lane_junction(via)
@@ -954,28 +984,67 @@ class LongitudinalSafety:
                 extra.append(name)
                 until = max(until, min(end, crossing[1] + self.length_m))
         incoming = self._incoming()
-        targets = list(extra)
+        merging, crossing_only = list(extra), []
         if lane[0] != ":" and not self._foe_lanes(lane, to_lane) and not self.sim.lane.getInternalFoes(via):
             # SUMO arbitrates nothing for the ego's link (an unregulated junction): the links
             # merging onto the lanes it takes and those whose internal lanes cross its own
             ego_inner = [via] + [name for name in extra if name[0] == ":"] + ([after[4]] if after is not None else [])
-            targets += [to_lane] + [name for name in self._crossing_lanes(junction, ego_inner) if name not in own]
-        foes: dict[str, set[str]] = {}
-        inner: set[str] = set()
-        for name in dict.fromkeys(targets):
-            for before in incoming.get(name, ()):
-                if before == lane:
-                    continue
-                for link in self.sim.lane.getLinks(before):
-                    if link[0] == name or link[4] == name:
-                        foes.setdefault(before, set()).add(link[4])
-                        if link[4]:
-                            inner.add(link[4])
-        out = None
-        if foes:
-            out = (until, tuple((f, tuple(sorted(v))) for f, v in foes.items()), tuple(sorted(inner - own)))
+            merging.append(to_lane)
+            crossing_only = [name for name in self._crossing_lanes(junction, ego_inner) if name not in own]
+        merge_foes: dict[str, set[str]] = {}
+        cross_foes: dict[str, set[str]] = {}
+        for targets, foes in ((merging, merge_foes), (crossing_only, cross_foes)):
+            for name in dict.fromkeys(targets):
+                for before in incoming.get(name, ()):
+                    if before == lane:
+                        continue
+                    for link in self.sim.lane.getLinks(before):
+                        if link[0] == name or link[4] == name:
+                            foes.setdefault(before, set()).add(link[4])
+        merge_inner = {name for links in merge_foes.values() for name in links if name} - own
+        rows: list[tuple[str, tuple[str, ...], float | None]] = []
+        for before, links in merge_foes.items():
+            rows.append((before, tuple(sorted(links)), None))
+        for before, links in cross_foes.items():
+            links = links - merge_foes.get(before, set())  # a link merging onto the ego's lanes is a merge
+            if links:
+                along = None if extra else self._clear_along(via, before, tuple(sorted(links)))
+                rows.append((before, tuple(sorted(links)), along))
+        cross_inner = {name for links in cross_foes.values() for name in links if name} - own - merge_inner
+        inner = [(name, math.inf) for name in sorted(merge_inner)]
+        inner += [(name, math.inf if extra else self._cleared_at(name, [via] + ([after[4]] if after is not None else [])))
+                  for name in sorted(cross_inner)]
+        out = (until, tuple(rows), tuple(inner), crossing[0]) if rows else None
         self._prio_lanes[key] = out
         return out
+
+    def _cleared_at(self, inner: str, ego_inner: list[str]) -> float:
+        """The lane position on internal lane `inner` past which a vehicle's back has cleared the
+        centre lines of the ego's internal lanes `ego_inner` by the ego's half width (across
+        them), _CROSS_MARGIN_M and the ego's allowance off its lanes (_OFF_LANE_M): the last
+        crossing. inf where they do not cross."""
+        lanes = self.sim.lane
+        other = np.asarray(lanes.getShape(inner), float)[:, :2]
+        if len(other) < 2:
+            return math.inf
+        seg = np.diff(other, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        total = float(seg_len.sum())
+        if total <= 0.0:
+            return math.inf
+        starts = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
+        last = -1.0
+        for name in ego_inner:
+            ego = np.asarray(lanes.getShape(name), float)[:, :2]
+            if len(ego) < 2:
+                continue
+            j, i, t, den = _segment_hits(other, ego, 1e-9)
+            if len(j):
+                d = np.diff(ego, axis=0)[i]
+                sin = np.abs(den) / np.maximum(seg_len[j] * np.hypot(d[:, 0], d[:, 1]), 1e-9)
+                across = 0.5 * self._width(self.veh_id) / np.maximum(sin, 0.5) + _CROSS_MARGIN_M + _OFF_LANE_M
+                last = max(last, float((starts[j] + t * seg_len[j] + across).max()))
+        return math.inf if last < 0.0 else last * self._lane_len(inner) / total
 
     def _crossing_lanes(self, junction: str, ego_inner: list[str]) -> list[str]:
         """The internal lanes of `junction` whose centre lines cross one of `ego_inner`'s."""
