@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import sumolib
 
 from sumo_crossroads.network import load_network
+from sumo_crossroads.sim.contact import body_corners, separation_m
 
 
 def plain_network(tmp_path, name: str, nodes: str, edges: str, *options: str, connections: str | None = None):
@@ -56,27 +55,23 @@ def drive_with_stream(sim, ego, route_id: str, every_s: float, stream_until_s: f
     return k
 
 
-def _body(sim, veh_id: str) -> np.ndarray:
-    """The corners (4 x 2) of vehicle `veh_id`'s body in SUMO: its front bumper's centre, its
-    heading (SUMO's angle: degrees clockwise from north), its vType's length and width."""
-    x, y = sim.vehicle.getPosition(veh_id)
-    h = math.radians(90.0 - sim.vehicle.getAngle(veh_id))
-    d = np.array([math.cos(h), math.sin(h)])
-    n = 0.5 * sim.vehicle.getWidth(veh_id) * np.array([-d[1], d[0]])
-    front = np.array([x, y])
-    back = front - sim.vehicle.getLength(veh_id) * d
-    return np.array([front + n, front - n, back - n, back + n])
-
 
 def body_gap_m(sim, a: str, b: str) -> float:
-    """The separating-axis gap [m] between the bodies of vehicles a and b (rectangles): > 0 apart
-    (a lower bound of their distance), <= 0 overlapping. SUMO's collision check does not see every
-    overlap (none between the internal lanes of an unregulated junction, which are not foes)."""
-    pa, pb = _body(sim, a), _body(sim, b)
-    best = -math.inf
-    for poly in (pa, pb):
-        edges = np.roll(poly, -1, axis=0) - poly
-        axes = np.column_stack([-edges[:, 1], edges[:, 0]]) / np.hypot(edges[:, 0], edges[:, 1])[:, None]
-        ja, jb = pa @ axes.T, pb @ axes.T
-        best = max(best, float(np.max(np.maximum(jb.min(axis=0) - ja.max(axis=0), ja.min(axis=0) - jb.max(axis=0)))))
-    return best
+    """The separating-axis gap [m] between the bodies of vehicles a and b in SUMO (rectangles from
+    their front bumpers, angles, vType lengths and widths): > 0 apart, <= 0 overlapping."""
+    def body(v):
+        x, y = sim.vehicle.getPosition(v)
+        return body_corners(x, y, sim.vehicle.getAngle(v), sim.vehicle.getLength(v), sim.vehicle.getWidth(v))
+    return separation_m(body(a), body(b))
+
+
+def unregulated_crossroads(tmp_path):
+    """A crossroads J of one-lane roads, unregulated (SUMO arbitrates nothing there): `a` from the
+    west onto `b` to the east, `n` from the north onto `s` to the south."""
+    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="N" x="0" y="300"/>'
+             '<node id="S" x="0" y="-300"/><node id="J" x="0" y="0" type="unregulated"/></nodes>')
+    edges = ('<edges><edge id="a" from="W" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="b" from="J" to="E" numLanes="1" speed="13.89"/>'
+             '<edge id="n" from="N" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="s" from="J" to="S" numLanes="1" speed="13.89"/></edges>')
+    return plain_network(tmp_path, "cross", nodes, edges, "--no-turnarounds")

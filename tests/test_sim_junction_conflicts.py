@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from netbuild import body_gap_m, drive_with_stream, plain_network
+from netbuild import body_gap_m, drive_with_stream, plain_network, unregulated_crossroads
 
 import sumo_crossroads
 
@@ -169,13 +169,7 @@ def test_at_an_unregulated_junction_a_crossing_stream_is_yielded_to_until_the_eg
     its internal lane is no longer waited for. A gap of 10 s is then enough (the ego had waited
     for the end of any stream with gaps up to 14 s at least, as at netgenerate's spider centre,
     93 s); one of 5 s is not."""
-    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="N" x="0" y="300"/>'
-             '<node id="S" x="0" y="-300"/><node id="J" x="0" y="0" type="unregulated"/></nodes>')
-    edges = ('<edges><edge id="a" from="W" to="J" numLanes="1" speed="13.89"/>'
-             '<edge id="b" from="J" to="E" numLanes="1" speed="13.89"/>'
-             '<edge id="n" from="N" to="J" numLanes="1" speed="13.89"/>'
-             '<edge id="s" from="J" to="S" numLanes="1" speed="13.89"/></edges>')
-    network = plain_network(tmp_path, "cross", nodes, edges, "--no-turnarounds")
+    network = unregulated_crossroads(tmp_path)
     log = tmp_path / "sumo.log"
     stream_until = 120.0
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),

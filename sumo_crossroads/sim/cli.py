@@ -198,7 +198,7 @@ def _cmd_run(args) -> int:
               f"{fleet['arrived']} arrived, {fleet['collisions_any_ego']} collision(s) involving an ego, worst "
               f"max|e| {'n/a' if worst is None else f'{worst:.3f} m'} (egos.csv)")
     if m["collisions_ego"]:
-        print(f"error: {m['collisions_ego']} collision(s) involving the ego (see collisions.xml)", file=sys.stderr)
+        print(f"error: {m['collisions_ego']} collision(s) involving the ego (see metrics.json's ego_collisions)", file=sys.stderr)
         return 1
     if fleet is not None and fleet["collisions_any_ego"]:
         print(f"error: {fleet['collisions_any_ego']} collision(s) involving the egos (see collisions.xml, egos.csv)",

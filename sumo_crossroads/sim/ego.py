@@ -17,6 +17,7 @@ from ..control.vehicle import VehicleParams
 from ..geometry.polyline import project_to_polyline
 from .placement import front_bumper_scalar
 from .reversing import ReverseWatch
+from .contact import BodyContacts
 from .safety import LongitudinalSafety, SpeedParams
 from .sumo import FCD_DEVICE_PARAM, traci_errors
 
@@ -119,7 +120,9 @@ class EgoVehicle:
     `speed_profile` (a sim.speed_profile.SpeedProfile of the driver's path), when given, caps the
     speed along the path (the safety layer lowers it further for traffic); the ego departs at its
     speed at s = 0 unless `depart_speed` says otherwise. `ssm` gives the ego SUMO's SSM device
-    (start SUMO with --device.ssm.file to say where it writes)."""
+    (start SUMO with --device.ssm.file to say where it writes). `body_contacts.contacts` lists
+    the overlaps of the ego's body with another vehicle's inside junctions (sim.contact), which
+    SUMO's collision check may not see (an unregulated junction's internal lanes are no foes)."""
 
     def __init__(
         self,
@@ -174,6 +177,8 @@ class EgoVehicle:
         self.reverse_watch = ReverseWatch(sim, veh_id, getattr(driver, "path", None), self.path_front_offset_m,
                                           body.length_m, body.width_m, lane_track)
         self.safety.reverse_s = tuple((span[0], span[1]) for span in self.reverse_watch.spans)
+        # overlaps of its body with others' that SUMO's collision check does not see
+        self.body_contacts = BodyContacts(sim, veh_id, body.length_m, body.width_m, self.safety.internal_lanes)
         self.stopped_s: dict[str, float] = {}
         self.stop_foes: dict[str, set[str]] = {}
         if stuck_after_s is not None and not (math.isfinite(stuck_after_s) and stuck_after_s > 0):
@@ -687,6 +692,7 @@ class EgoVehicle:
             self.arrived = True
             return False
         self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
+        self.body_contacts.check(t, *self.safety.at)
         if self.reverse_watch.spans:
             self._look_behind()
         if self.v < STANDING_MPS:

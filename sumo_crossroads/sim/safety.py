@@ -182,6 +182,7 @@ class LongitudinalSafety:
         self.profile = None  # sim.speed_profile.SpeedProfile: the target speed v_target(s) along the path
         self.reverse_s: tuple[tuple[float, float], ...] = ()  # the path's reverse pieces (progress from, to)
         self._s = 0.0  # the ego's progress at the last speed() call
+        self.at: tuple[str, float] = ("", 0.0)  # and its SUMO lane and lane position then
         self._dt = 0.05  # and its step [s]
         self._tls_far: tuple[float, int] | None = None  # (progress, steps) to ask getNextTLS again
         # (light, link index) -> whether the ego stops for its yellow and the red after it: decided
@@ -220,7 +221,7 @@ class LongitudinalSafety:
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
         lane = vehicle.getLaneID(ego)  # the ego's lane and position, for the checks below
-        at = (lane, vehicle.getLanePosition(ego) if lane else 0.0)
+        at = self.at = (lane, vehicle.getLanePosition(ego) if lane else 0.0)
         for lid, gap in self._overhanging_leaders(reach, leader[0] if leader else "", at):
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
@@ -938,7 +939,7 @@ class LongitudinalSafety:
             self._incoming_lanes, self._junction_lanes = tables
         return self._incoming_lanes
 
-    def _internal_lanes(self, junction: str) -> tuple[str, ...]:
+    def internal_lanes(self, junction: str) -> tuple[str, ...]:
         """The internal lanes of `junction` (indexed with `_incoming`'s table)."""
         self._incoming()
         return self._junction_lanes.get(junction, ())
@@ -1051,7 +1052,7 @@ class LongitudinalSafety:
         lanes = self.sim.lane
         mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
         out = []
-        for name in self._internal_lanes(junction):
+        for name in self.internal_lanes(junction):
             if name not in ego_inner:
                 shape = np.asarray(lanes.getShape(name), float)[:, :2]
                 if any(_polylines_cross(shape, other) for other in mine):

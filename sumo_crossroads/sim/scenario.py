@@ -356,6 +356,21 @@ def read_collisions(file: Path, ego_id: str = EGO_ID) -> tuple[int, int, list[di
     return len(rows), len(ego_rows), ego_rows
 
 
+def unseen_contacts(contacts: list[dict], sumo_rows: list[dict], ego_id: str = EGO_ID,
+                    within_s: float = 1.0) -> list[dict]:
+    """The ego's body contacts (sim.contact.BodyContacts) that SUMO's collision-output does not
+    hold (no record of the ego and that foe within `within_s` of its time), as collision records:
+    collider (the foe), victim (the ego), time, type "body overlap", lanes and depth_m."""
+    seen = [(float(r.get("time", "nan")), {r.get("collider"), r.get("victim")}) for r in sumo_rows]
+    out = []
+    for c in contacts:
+        if any(abs(t - c["time"]) <= within_s and {ego_id, c["foe"]} <= pair for t, pair in seen):
+            continue
+        out.append({"collider": c["foe"], "victim": ego_id, "time": c["time"], "type": "body overlap",
+                    "lane": c["foe_lane"], "victim_lane": c["lane"], "depth_m": c["depth_m"]})
+    return out
+
+
 def read_teleports(file: Path) -> int | None:
     """SUMO's total of teleports from its statistic-output, None without that file."""
     if not file.exists() or file.stat().st_size == 0:
@@ -848,10 +863,12 @@ def _fleet_end_s(run: StartedRun) -> float:
 def _fleet_rows(run: StartedRun, drive: DriveOutcome) -> list[dict]:
     """egos.csv's rows: the share's egos (not the main one)."""
     counts: dict[str, int] = {}
-    for c in read_collision_rows(run.out_dir / COLLISION_FILE):
+    rows = read_collision_rows(run.out_dir / COLLISION_FILE)
+    for c in rows:
         for who in {c.get("collider"), c.get("victim")}:
             counts[who] = counts.get(who, 0) + 1
-    return [ego_row(e, counts.get(e.veh_id, 0)) for e in drive.fleet.egos if e is not drive.ego]
+    return [ego_row(e, counts.get(e.veh_id, 0) + len(unseen_contacts(e.body_contacts.contacts, rows, e.veh_id)))
+            for e in drive.fleet.egos if e is not drive.ego]
 
 
 def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | None]:
@@ -860,6 +877,9 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
     model = vehicle_model(config.model, config.vehicle)
     cols = _trajectory_columns(ego, run.driver, p, model) if ego is not None else None
     total, involving, ego_rows = read_collisions(run.out_dir / COLLISION_FILE)
+    # overlaps SUMO's collision check did not see (inside an unregulated junction) count as well
+    unseen = unseen_contacts(ego.body_contacts.contacts, ego_rows) if ego is not None else []
+    total, involving, ego_rows = total + len(unseen), involving + len(unseen), ego_rows + unseen
     tracking = {}
     if cols is not None and cols["t"].size:
         err = np.abs(cols["lateral_error"])
@@ -887,8 +907,9 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
     if drive.fleet is not None:
         run.fleet_rows = _fleet_rows(run, drive)
         ids = {e.veh_id for e in drive.fleet.egos} | {EGO_ID}
-        any_ego = sum(1 for c in read_collision_rows(run.out_dir / COLLISION_FILE)
-                      if c.get("collider") in ids or c.get("victim") in ids)
+        rows = read_collision_rows(run.out_dir / COLLISION_FILE)
+        any_ego = sum(1 for c in rows if c.get("collider") in ids or c.get("victim") in ids) + sum(
+            len(unseen_contacts(e.body_contacts.contacts, rows, e.veh_id)) for e in drive.fleet.egos)
         tracking["fleet"] = fleet_totals(run.fleet_rows, run.fleet_plan, drive.fleet.refused, any_ego,
                                          tracking.get("max_abs_lateral_error_m"))
     metrics = RunMetrics(

@@ -1,0 +1,106 @@
+"""Body contacts of the ego that SUMO's collision check does not see.
+
+SUMO checks collisions between vehicles on one lane and, with --collision.check-junctions,
+between vehicles on internal lanes that are foes of each other. The internal lanes of an
+unregulated junction are no foes, so a car driving through the ego there is no collision to SUMO.
+`BodyContacts` looks at the junction the ego is in (and the one its back is still in) each step:
+the ego's body and those of the vehicles on that junction's internal lanes as rectangles (SUMO's
+front-bumper position, heading, and vType length and width), and records every overlap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .sumo import internal_lane_junction
+
+# a vehicle whose front is farther than this from the ego's cannot touch it (no vehicle is longer) [m]
+_NEAR_M = 30.0
+
+
+def body_corners(x: float, y: float, angle_deg: float, length_m: float, width_m: float) -> np.ndarray:
+    """The corners (4 x 2) of a vehicle's body: front bumper centre (x, y), SUMO's angle (degrees
+    clockwise from north), length and width."""
+    h = math.radians(90.0 - angle_deg)
+    d = np.array([math.cos(h), math.sin(h)])
+    n = 0.5 * width_m * np.array([-d[1], d[0]])
+    front = np.array([x, y])
+    back = front - length_m * d
+    return np.array([front + n, front - n, back - n, back + n])
+
+
+def separation_m(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest gap [m] between the projections of convex polygons a and b (N x 2, M x 2, in
+    order) on their edges' normals (the separating-axis test): > 0 apart (a lower bound of their
+    distance), <= 0 overlapping (minus the least depth to push them apart along those axes)."""
+    best = -math.inf
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        axes = np.column_stack([-edges[:, 1], edges[:, 0]]) / np.hypot(edges[:, 0], edges[:, 1])[:, None]
+        pa, pb = a @ axes.T, b @ axes.T
+        best = max(best, float(np.max(np.maximum(pb.min(axis=0) - pa.max(axis=0), pa.min(axis=0) - pb.max(axis=0)))))
+    return best
+
+
+class BodyContacts:
+    """Each `check(t, lane, lane_pos)` (the ego's SUMO lane and position after the step at time t)
+    looks for overlaps of the ego's body with the vehicles on the internal lanes of the junction
+    the ego is in, or left less than its length ago; `contacts` holds one record per contact (a
+    foe touching the ego over consecutive steps is one): time, foe, the ego's lane and the foe's,
+    and the deepest overlap (depth_m, along the separating axes). `internal_lanes(junction)`
+    names a junction's internal lanes."""
+
+    def __init__(self, sim, veh_id: str, length_m: float, width_m: float, internal_lanes):
+        self.sim = sim
+        self.veh_id = veh_id
+        self.length_m = length_m
+        self.width_m = width_m
+        self.internal_lanes = internal_lanes
+        self.contacts: list[dict] = []
+        self._junction = ""  # the junction the ego is in or its back may still be in
+        self._left_at = None  # the ego's lane position on the lane after it, when it left it
+        self._touching: dict[str, dict] = {}  # foe -> its open contact record
+        self._bodies: dict[str, tuple[float, float]] = {}  # vehicle -> (length, width) of its vType
+
+    def check(self, t: float, lane: str, lane_pos: float) -> None:
+        if lane.startswith(":"):
+            self._junction, self._left_at = internal_lane_junction(lane), None
+        elif self._junction:
+            if self._left_at is None:
+                self._left_at = lane_pos
+            if lane_pos - self._left_at > self.length_m:
+                self._junction = ""
+        if not self._junction:
+            if self._touching:
+                self._touching.clear()
+            return
+        vehicle, on_lane = self.sim.vehicle, self.sim.lane.getLastStepVehicleIDs
+        ego = here = None
+        touching: dict[str, dict] = {}
+        for inner in self.internal_lanes(self._junction):
+            for other in on_lane(inner):
+                if other == self.veh_id:
+                    continue
+                if here is None:
+                    here = vehicle.getPosition(self.veh_id)
+                ex, ey = here
+                x, y = vehicle.getPosition(other)
+                if (x - ex) ** 2 + (y - ey) ** 2 > _NEAR_M * _NEAR_M:
+                    continue
+                if ego is None:
+                    ego = body_corners(ex, ey, vehicle.getAngle(self.veh_id), self.length_m, self.width_m)
+                body = self._bodies.get(other)
+                if body is None:
+                    body = self._bodies[other] = (vehicle.getLength(other), vehicle.getWidth(other))
+                gap = separation_m(ego, body_corners(x, y, vehicle.getAngle(other), *body))
+                if gap > 0.0:
+                    continue
+                record = self._touching.get(other)
+                if record is None:
+                    record = {"time": round(t, 3), "foe": other, "lane": lane, "foe_lane": inner, "depth_m": 0.0}
+                    self.contacts.append(record)
+                record["depth_m"] = round(max(record["depth_m"], -gap), 3)
+                touching[other] = record
+        self._touching = touching
