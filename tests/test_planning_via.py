@@ -98,7 +98,7 @@ def test_a_junction_whose_internal_lane_cannot_be_followed_leaves_the_others_to_
     devs = {m.junction: deviation_from_internal_lane(network, p.path, m) for m in p.maneuvers
             if m.junction and m.kind in ("turn", "s_curve")}
     assert devs[left] <= p.params.max_via_deviation_m, devs[left]
-    corner = plan(network, "26216780#1", "256366928#0", PlannerParams(max_via_deviation_m=1e9))
+    corner = plan(network, "26216780#1", "256366928#0", PlannerParams(max_via_deviation_m=1e9, near_lane_clearance_m=0.0))
     before = {m.junction: deviation_from_internal_lane(network, corner.path, m) for m in corner.maneuvers
               if m.junction == left}
     assert before[left] > 2.0  # the corner turn there is far from its lane
@@ -196,3 +196,23 @@ def test_a_paths_deviation_from_lanes_looks_at_the_near_segments_only_and_agrees
     x, y, _, _ = path.evaluate(np.linspace(0.0, length, max(int(length / 0.25), 2)))
     full = float(project_to_polyline(np.column_stack([x, y]), shape)[0].max())
     assert deviation(path, shape, 0.0, length) == pytest.approx(full, abs=1e-9)
+
+
+def test_a_turn_keeps_off_a_lane_sumo_lets_be_driven_beside_it():
+    """game/A10KW, -164719876 -> 151495035#1: at the cluster's left turn the opposite left turn's
+    internal lane, no foe of the ego's in SUMO, passes 2.05 m from it. The sized turn ran 0.9 m
+    off its lane towards it, and two cars turning there touched the ego (SUMO saw no collision:
+    the lanes are no foes). The path keeps as far from that lane as its own lane does, less
+    NEAR_LANE_SLACK_M; without the check (near_lane_clearance_m = 0) it does not."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.planning.via_check import near_lanes, nearer_to_a_near_lane
+
+    network = load_network(sumo_example_networks() / "A10KW" / "osm.net.xml")
+    left = "cluster_1643085231_21432440_32500280_32500282"
+    plans = {c: plan(network, "-164719876", "151495035#1", PlannerParams(near_lane_clearance_m=c)) for c in (2.1, 0.0)}
+    turns = {c: [m for m in p.maneuvers if m.junction == left and m.kind in ("turn", "s_curve")] for c, p in plans.items()}
+    assert turns[2.1] and turns[0.0]
+    assert any(near_lanes(network, m, 2.1) for m in turns[2.1])
+    assert not any(nearer_to_a_near_lane(network, plans[2.1].path, m, 2.1) for m in turns[2.1])
+    assert any(nearer_to_a_near_lane(network, plans[0.0].path, m, 2.1) for m in turns[0.0])
+    check_plan(network, plans[2.1], heading_tol=0.05, on_lane_tol=0.05)

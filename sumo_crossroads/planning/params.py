@@ -19,7 +19,13 @@ class PlannerParams:
     that would need sharper clothoids is made larger where there is room, else refused);
     max_via_deviation_m: a junction crossed farther than this from the connection's internal lane
     is planned along the internal lane instead, where that can be planned (SUMO maps a vehicle
-    onto its lanes by distance: far from them, the ego is off the network for its followers)."""
+    onto its lanes by distance: far from them, the ego is off the network for its followers);
+    near_lane_clearance_m: where another connection's internal lane that SUMO lets be driven at
+    the same time as the ego's (no foe of it: two opposite left turns passing beside each other)
+    comes nearer the ego's internal lane than this (centre line to centre line), the path may come
+    no nearer that lane than its own lane does, less a few centimetres, else the junction is
+    planned along the internal lane (SUMO does not keep such cars apart from the ego); 0: no
+    such check, m."""
 
     turn_xc: float = 5.0
     lane_change_length: float = 15.0
@@ -29,12 +35,18 @@ class PlannerParams:
     reroutes: int = 4
     max_sharpness: float = 0.3
     max_via_deviation_m: float = 1.0
+    near_lane_clearance_m: float = 2.1
 
     def __post_init__(self) -> None:
         for name in ("turn_xc", "lane_change_length", "kappa_max", "max_sharpness", "max_via_deviation_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
                 raise ValueError(f"PlannerParams.{name} must be a finite number > 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        for name in ("lane_change_gap", "near_lane_clearance_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"PlannerParams.{name} must be a finite number >= 0, got {value!r}")
             object.__setattr__(self, name, float(value))
         gap = self.lane_change_gap
         if not (isinstance(gap, (int, float)) and not isinstance(gap, bool) and math.isfinite(gap) and gap >= 0):

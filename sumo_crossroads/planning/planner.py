@@ -206,7 +206,8 @@ def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_la
     skip = via | wide | around | frozenset(shift or ())
 
     def off(q: Plan) -> frozenset:
-        return junctions_off_their_lanes(network, q.path, q.maneuvers, params.max_via_deviation_m) - skip
+        return junctions_off_their_lanes(network, q.path, q.maneuvers, params.max_via_deviation_m,
+                                         params.near_lane_clearance_m) - skip
 
     far = off(p)
     if not far:

@@ -4,10 +4,13 @@ foes stop seeing it where it is. The planner plans those junctions again along t
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from ..errors import PlanningError
 from ..geometry.polyline import project_to_polyline
+from .corridor import internal_lanes
 from .legs import via_shape
 
 _KINDS = ("turn", "s_curve")  # maneuvers through a junction (turnarounds have their own geometry)
@@ -17,6 +20,12 @@ _DS_M = 0.25
 # a turning car swings up to about 1 m outside its path (2.3 m ahead of the guiding point at
 # kappa 0.2 with the sideslip of Eq. 8): there the path keeps within this of its own lane [m]
 PARALLEL_MAX_DEVIATION_M = 0.5
+# the path comes no nearer a lane SUMO lets be driven beside the ego's (PlannerParams.
+# near_lane_clearance_m: two bodies 1.8 m wide side by side and 0.3 m) than its own lane does, less
+# this (game/A10KW: opposite left turns pass 2.05 m apart; the ego's turn ran 0.9 m off its lane
+# towards the other and two cars turning there touched it, unseen by SUMO) [m]
+NEAR_LANE_SLACK_M = 0.15
+_NEAR_LANES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # network -> {via lane: near_lanes}
 
 
 def connection_shape(network, jl) -> np.ndarray | None:
@@ -64,26 +73,111 @@ def deviation_from_internal_lane(network, path, maneuver) -> float | None:
     return None if shape is None else deviation(path, shape, maneuver.s_start, maneuver.s_end)
 
 
+def _connection(network, maneuver):
+    """The sumolib connection the maneuver takes, or None."""
+    conns = network.edge(maneuver.from_road).getOutgoing().get(network.edge(maneuver.to_road), [])
+    return next((c for c in conns if c.getFromLane().getIndex() == maneuver.from_lane
+                 and c.getToLane().getIndex() == maneuver.to_lane), None)
+
+
 def has_parallel_internal_lane(network, maneuver) -> bool:
     """Whether the connection's internal lane has a neighbour on its internal edge (lanes turning
     together, as a two-lane road's left turn into a two-lane road)."""
-    conns = network.edge(maneuver.from_road).getOutgoing().get(network.edge(maneuver.to_road), [])
-    c = next((c for c in conns if c.getFromLane().getIndex() == maneuver.from_lane
-              and c.getToLane().getIndex() == maneuver.to_lane), None)
+    c = _connection(network, maneuver)
     if c is None or not c.getViaLaneID():
         return False
     return len(network.net.getLane(c.getViaLaneID()).getEdge().getLanes()) > 1
 
 
-def junctions_off_their_lanes(network, path, maneuvers, max_deviation_m: float) -> frozenset:
+def _lanes_line(net, c) -> np.ndarray:
+    """The centre line of connection c's internal lane(s) end to end."""
+    return np.array([p[:2] for lane in internal_lanes(net, c) for p in lane.getShape()], float)
+
+
+def near_lanes(network, maneuver, clearance_m: float) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """(own, other): the centre lines of the connection's internal lane(s) and of each other
+    connection's through the junction that SUMO lets be driven at the same time (no foe of it,
+    from another lane, onto another lane) and comes within `clearance_m` of it: two opposite
+    left turns passing beside each other, say. Worked out once per connection and clearance."""
+    c = _connection(network, maneuver)
+    if c is None or not c.getViaLaneID():
+        return ()
+    cache = _NEAR_LANES.setdefault(network, {})
+    key = (c.getViaLaneID(), clearance_m)
+    if key in cache:
+        return cache[key]
+    node = c.getJunction()
+    own = _lanes_line(network.net, c)
+    me = node.getLinkIndex(c)
+    out = []
+    if me >= 0 and len(own) >= 2:
+        for edge in node.getIncoming():
+            for conns in edge.getOutgoing().values():
+                for o in conns:
+                    if o is c or not o.getViaLaneID() or o.getFromLane() is c.getFromLane() or o.getToLane() is c.getToLane():
+                        continue
+                    if _may_be_foes(node, me, node.getLinkIndex(o)):
+                        continue
+                    line = _lanes_line(network.net, o)
+                    if len(line) >= 2 and float(project_to_polyline(_dense(own), line)[0].min()) < clearance_m:
+                        out.append((own, line))
+    cache[key] = tuple(out)
+    return cache[key]
+
+
+def _may_be_foes(node, i: int, j: int) -> bool:
+    """Whether links i and j of the junction are foes by its right-of-way table, or that is not
+    known (no entry for either)."""
+    try:
+        return i < 0 or j < 0 or node.areFoes(i, j) or node.areFoes(j, i)
+    except (KeyError, IndexError):
+        return True
+
+
+def _dense(line: np.ndarray, ds: float = _DS_M) -> np.ndarray:
+    """`line` with points every `ds` m at most along each segment."""
+    out = [line[:1]]
+    for a, b in zip(line[:-1], line[1:]):
+        n = max(int(np.ceil(np.hypot(*(b - a)) / ds)), 1)
+        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
+    return np.vstack(out)
+
+
+def nearer_to_a_near_lane(network, path, maneuver, clearance_m: float) -> bool:
+    """Whether the path over `maneuver` comes nearer a `near_lanes` lane than
+    min(clearance_m, its own lane there - NEAR_LANE_SLACK_M): a car on that lane, which SUMO
+    does not keep apart from the ego, would touch it."""
+    if clearance_m <= 0.0:
+        return False
+    pairs = near_lanes(network, maneuver, clearance_m)
+    if not pairs:
+        return False
+    n = max(int((maneuver.s_end - maneuver.s_start) / _DS_M), 2)
+    x, y, _theta, _kappa = path.evaluate(np.linspace(maneuver.s_start, maneuver.s_end, n))
+    points = np.column_stack([x, y])
+    own = pairs[0][0]
+    _d, along = project_to_polyline(points, own)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(own, axis=0).T))])
+    feet = np.column_stack([np.interp(along, cum, own[:, 0]), np.interp(along, cum, own[:, 1])])
+    for _own, line in pairs:
+        need = np.minimum(project_to_polyline(feet, line)[0] - NEAR_LANE_SLACK_M, clearance_m)
+        if np.any(project_to_polyline(points, line)[0] < need):
+            return True
+    return False
+
+
+def junctions_off_their_lanes(network, path, maneuvers, max_deviation_m: float, near_lane_clearance_m: float = 0.0
+                              ) -> frozenset:
     """The junctions whose maneuver leaves its internal lane by more than max_deviation_m (by more
-    than PARALLEL_MAX_DEVIATION_M beside a parallel internal lane)."""
+    than PARALLEL_MAX_DEVIATION_M beside a parallel internal lane), or comes nearer a lane SUMO
+    lets be driven beside it than its own lane does (`nearer_to_a_near_lane`)."""
     out = set()
     for m in maneuvers:
         if m.kind in _KINDS and m.junction is not None and m.junction not in out:
             d = deviation_from_internal_lane(network, path, m)
             if d is None:
                 continue
-            if d > max_deviation_m or (d > PARALLEL_MAX_DEVIATION_M and has_parallel_internal_lane(network, m)):
+            if d > max_deviation_m or (d > PARALLEL_MAX_DEVIATION_M and has_parallel_internal_lane(network, m)) \
+                    or nearer_to_a_near_lane(network, path, m, near_lane_clearance_m):
                 out.add(m.junction)
     return frozenset(out)
