@@ -232,3 +232,32 @@ def test_a_foe_crossing_the_junction_before_its_lane_is_seen_coming(tmp_path, t_
                     sim.vehicle.getLaneID("c") == via
     assert ego.arrived and yielded_on_k
     assert gap > 1.0, gap
+
+
+def test_a_foe_due_just_after_the_ego_set_off_from_the_line_is_yielded_to_without_emergency_braking(tmp_path):
+    """The ego waits on the minor road of a T junction for a car on the main road, 0.3 m before
+    the line; the moment it sets off, another car appears on the main road, due. It stops again
+    by the line at its decel and lets that car pass. It had braked at its emergency decel to stop
+    0.3 m before the line with 0.1 m left (the Fig. 1 soak: 25 such warnings in 100 runs)."""
+    network = _tee(tmp_path)
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "s_in", "e_out", network=network, depart_pos=260.0)
+        sim.route.add("main", ["w_in", "e_out"])
+        sim.vehicle.add("c0", "main", depart="now", departPos="120", departSpeed="max")
+        stood, added, entered_before_c1 = False, False, False
+        while sim.simulation.getTime() < 200.0:
+            sim.simulationStep()
+            if not ego.step():
+                break
+            v = sim.vehicle.getSpeed("ego")
+            stood |= v == 0.0 and ego.safety.reason == "yield"
+            if stood and not added and v >= 0.5:  # setting off: a car appears, due
+                sim.vehicle.add("c1", "main", depart="now", departPos="250", departSpeed="max")
+                added = True
+            if added and "c1" in sim.vehicle.getIDList() and sim.vehicle.getRoadID("c1") == "w_in":
+                entered_before_c1 |= sim.vehicle.getLaneID("ego").startswith(":")
+    text = log.read_text()
+    assert added and ego.arrived and not entered_before_c1
+    assert "Vehicle 'ego' performs emergency braking" not in text, text

@@ -19,6 +19,7 @@ _HOLD_STATES = _STOP_STATES | _YELLOW_STATES  # a stop-or-go decision at a light
 # front a few millimetres over onto the junction's internal lane, where it names no light (the ego
 # crossed on red) and the ego is committed (it went on into the foe it had been yielding to)
 LINE_STOP_BACK_M = 0.3
+_LINE_STOP_MIN_M = 0.05  # nearer than LINE_STOP_BACK_M to a yield's line the ego stops this far before it
 _LANE_CHANGE_OFFSET_M = 0.3  # lateral offset from the lane centre that means a lane change
 # waiting for its gap the ego stops up to this far past a lane change's start, where its path is
 # still within a few centimetres of its lane's centre (the body within about 0.1 m): a blocker that
@@ -671,6 +672,11 @@ class LongitudinalSafety:
         if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
             return None
         v_stop = sim.vehicle.getStopSpeed(self.veh_id, v, max(dist - LINE_STOP_BACK_M, 0.0))
+        if v_stop < v - p.decel_mps2 * self._dt:
+            # too near for that (a foe due just after the ego set off from there): stop by the line
+            # itself, braking no harder than that takes (it had braked at its emergency decel)
+            v_line = sim.vehicle.getStopSpeed(self.veh_id, v, max(dist - _LINE_STOP_MIN_M, 0.0))
+            v_stop = max(v_stop, min(v - p.decel_mps2 * self._dt, v_line))
         if v_stop >= v_next:  # (and so is its stop speed for a waiting point beyond the line)
             return None
         links = sim.vehicle.getNextLinks(self.veh_id)
