@@ -13,14 +13,13 @@ The background vehicles are taken at SUMO's default car size (5 m x 1.8 m, rando
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from vs_sumo_driver import cut_phases_file, random_pairs  # noqa: E402
+from vs_sumo_driver import cut_phases_file, random_pairs, report  # noqa: E402
 
 from sumo_crossroads.cli import _Parser  # noqa: E402
 from sumo_crossroads.control import VehicleParams  # noqa: E402
@@ -99,14 +98,10 @@ def main(argv=None) -> int:
             for s in (args.seed or [1]) for a, b in pairs]
     with mp.get_context("spawn").Pool(args.workers, maxtasksperchild=1) as pool:
         rows = pool.map(one_run, jobs, chunksize=1)
-    for r in rows:
-        print(json.dumps(r))
     gaps = [r["least_gap_m"] for r in rows if "least_gap_m" in r]
-    summary = {"runs": len(rows), "replayed": len(gaps), "overlapping": sum(g < 0 for g in gaps),
-               "collisions_ego": sum(r.get("collisions_ego") or 0 for r in rows), "least_gap_m": min(gaps, default=None)}
-    print(json.dumps(summary))
-    if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
+    report(rows, {"runs": len(rows), "replayed": len(gaps), "overlapping": sum(g < 0 for g in gaps),
+                  "collisions_ego": sum(r.get("collisions_ego") or 0 for r in rows),
+                  "least_gap_m": min(gaps, default=None)}, args.json)
     return 0
 
 

@@ -231,14 +231,19 @@ def main(argv=None) -> int:
                   "out": str(Path(args.out) / f"{k:02d}_{Path(net).name.split('.')[0]}_{i:03d}_{a}_{b}".replace("/", "_"))}
                  for i, (a, b) in enumerate(pairs)]
     rows = run_jobs(jobs, args.workers)
-    for r in rows:
-        print(json.dumps(r))
     summary = summarise(rows)
     summary["per_network"] = {net: summarise([r for r in rows if r["net"] == net]) for net in nets}
-    print(json.dumps(summary))
-    if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
+    report(rows, summary, args.json)
     return 0
+
+
+def report(rows: list[dict], summary: dict, json_file: str | None) -> None:
+    """Each row and then the summary as a JSON line on stdout, and both to `json_file` if given."""
+    for r in rows:
+        print(json.dumps(r))
+    print(json.dumps(summary))
+    if json_file:
+        Path(json_file).write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
 
 
 if __name__ == "__main__":
