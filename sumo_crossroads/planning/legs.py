@@ -288,12 +288,18 @@ def _half(deflection: float) -> float:
     return 0.5 * abs(deflection)
 
 
+def connection(network, jl):
+    """The sumolib connection from lane jl.from_lane of road jl.from_road to lane jl.to_lane of
+    jl.to_road, or None."""
+    conns = network.edge(jl.from_road).getOutgoing().get(network.edge(jl.to_road), [])
+    return next((c for c in conns if c.getFromLane().getIndex() == jl.from_lane
+                 and c.getToLane().getIndex() == jl.to_lane), None)
+
+
 def via_shape(network, jl) -> np.ndarray | None:
     """The centre line of the junction's internal lane(s) (SUMO's `via` lane of the connection
     taken, and the internal lanes after it), simplified; None without internal lanes."""
-    conns = network.edge(jl.from_road).getOutgoing().get(network.edge(jl.to_road), [])
-    c = next((c for c in conns if c.getFromLane().getIndex() == jl.from_lane
-              and c.getToLane().getIndex() == jl.to_lane), None)
+    c = connection(network, jl)
     if c is None or not c.getViaLaneID():
         return None
     # an internal lane may continue into another one (an internal junction: a left turn's waiting point)

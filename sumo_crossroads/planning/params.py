@@ -48,10 +48,6 @@ class PlannerParams:
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"PlannerParams.{name} must be a finite number >= 0, got {value!r}")
             object.__setattr__(self, name, float(value))
-        gap = self.lane_change_gap
-        if not (isinstance(gap, (int, float)) and not isinstance(gap, bool) and math.isfinite(gap) and gap >= 0):
-            raise ValueError(f"PlannerParams.lane_change_gap must be a finite number >= 0, got {gap!r}")
-        object.__setattr__(self, "lane_change_gap", float(gap))
         if not (isinstance(self.vclass, str) and self.vclass):
             raise ValueError(f"PlannerParams.vclass must be a SUMO vehicle class name, got {self.vclass!r}")
         if not (isinstance(self.reroutes, int) and not isinstance(self.reroutes, bool) and self.reroutes >= 0):

@@ -11,7 +11,7 @@ import numpy as np
 from ..errors import PlanningError
 from ..geometry.polyline import project_to_polyline
 from .corridor import internal_lanes
-from .legs import via_shape
+from .legs import connection, via_shape
 
 _KINDS = ("turn", "s_curve")  # maneuvers through a junction (turnarounds have their own geometry)
 _DS_M = 0.25
@@ -25,7 +25,7 @@ PARALLEL_MAX_DEVIATION_M = 0.5
 # this (game/A10KW: opposite left turns pass 2.05 m apart; the ego's turn ran 0.9 m off its lane
 # towards the other and two cars turning there touched it, unseen by SUMO) [m]
 NEAR_LANE_SLACK_M = 0.15
-_NEAR_LANES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # network -> {via lane: near_lanes}
+_NEAR_LANES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # network -> {(via lane, clearance): _near_lanes}
 
 
 def connection_shape(network, jl) -> np.ndarray | None:
@@ -73,17 +73,10 @@ def deviation_from_internal_lane(network, path, maneuver) -> float | None:
     return None if shape is None else deviation(path, shape, maneuver.s_start, maneuver.s_end)
 
 
-def _connection(network, maneuver):
-    """The sumolib connection the maneuver takes, or None."""
-    conns = network.edge(maneuver.from_road).getOutgoing().get(network.edge(maneuver.to_road), [])
-    return next((c for c in conns if c.getFromLane().getIndex() == maneuver.from_lane
-                 and c.getToLane().getIndex() == maneuver.to_lane), None)
-
-
 def has_parallel_internal_lane(network, maneuver) -> bool:
     """Whether the connection's internal lane has a neighbour on its internal edge (lanes turning
     together, as a two-lane road's left turn into a two-lane road)."""
-    c = _connection(network, maneuver)
+    c = connection(network, maneuver)
     if c is None or not c.getViaLaneID():
         return False
     return len(network.net.getLane(c.getViaLaneID()).getEdge().getLanes()) > 1
@@ -94,14 +87,20 @@ def _lanes_line(net, c) -> np.ndarray:
     return np.array([p[:2] for lane in internal_lanes(net, c) for p in lane.getShape()], float)
 
 
-def near_lanes(network, maneuver, clearance_m: float) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
-    """(own, other): the centre lines of the connection's internal lane(s) and of each other
-    connection's through the junction that SUMO lets be driven at the same time (no foe of it,
-    from another lane, onto another lane) and comes within `clearance_m` of it: two opposite
-    left turns passing beside each other, say. Worked out once per connection and clearance."""
-    c = _connection(network, maneuver)
+def near_lanes(network, maneuver, clearance_m: float) -> tuple[np.ndarray, ...]:
+    """The centre lines of the other connections' internal lanes through the maneuver's junction
+    that SUMO lets be driven at the same time as its connection (no foe of it, from another lane,
+    onto another lane) and that come within `clearance_m` of its internal lane: two opposite left
+    turns passing beside each other, say."""
+    return _near_lanes(network, maneuver, clearance_m)[1]
+
+
+def _near_lanes(network, maneuver, clearance_m: float) -> tuple[np.ndarray | None, tuple[np.ndarray, ...]]:
+    """(the centre line of the connection's internal lane(s), `near_lanes`), worked out once per
+    connection and clearance."""
+    c = connection(network, maneuver)
     if c is None or not c.getViaLaneID():
-        return ()
+        return None, ()
     cache = _NEAR_LANES.setdefault(network, {})
     key = (c.getViaLaneID(), clearance_m)
     if key in cache:
@@ -111,6 +110,7 @@ def near_lanes(network, maneuver, clearance_m: float) -> tuple[tuple[np.ndarray,
     me = node.getLinkIndex(c)
     out = []
     if me >= 0 and len(own) >= 2:
+        own_points = _dense(own)
         for edge in node.getIncoming():
             for conns in edge.getOutgoing().values():
                 for o in conns:
@@ -119,9 +119,9 @@ def near_lanes(network, maneuver, clearance_m: float) -> tuple[tuple[np.ndarray,
                     if _may_be_foes(node, me, node.getLinkIndex(o)):
                         continue
                     line = _lanes_line(network.net, o)
-                    if len(line) >= 2 and float(project_to_polyline(_dense(own), line)[0].min()) < clearance_m:
-                        out.append((own, line))
-    cache[key] = tuple(out)
+                    if len(line) >= 2 and float(project_to_polyline(own_points, line)[0].min()) < clearance_m:
+                        out.append(line)
+    cache[key] = (own, tuple(out))
     return cache[key]
 
 
@@ -149,17 +149,16 @@ def nearer_to_a_near_lane(network, path, maneuver, clearance_m: float) -> bool:
     does not keep apart from the ego, would touch it."""
     if clearance_m <= 0.0:
         return False
-    pairs = near_lanes(network, maneuver, clearance_m)
-    if not pairs:
+    own, lines = _near_lanes(network, maneuver, clearance_m)
+    if not lines:
         return False
     n = max(int((maneuver.s_end - maneuver.s_start) / _DS_M), 2)
     x, y, _theta, _kappa = path.evaluate(np.linspace(maneuver.s_start, maneuver.s_end, n))
     points = np.column_stack([x, y])
-    own = pairs[0][0]
     _d, along = project_to_polyline(points, own)
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(own, axis=0).T))])
     feet = np.column_stack([np.interp(along, cum, own[:, 0]), np.interp(along, cum, own[:, 1])])
-    for _own, line in pairs:
+    for line in lines:
         need = np.minimum(project_to_polyline(feet, line)[0] - NEAR_LANE_SLACK_M, clearance_m)
         if np.any(project_to_polyline(points, line)[0] < need):
             return True

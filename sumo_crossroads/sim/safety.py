@@ -123,6 +123,31 @@ def _segment_hits(a: np.ndarray, b: np.ndarray, min_den: float) -> tuple[np.ndar
     return i, j, t[hit], den[hit]
 
 
+def _polyline_length(line: np.ndarray) -> float:
+    """The length of polyline `line` (N x 2; 0 with fewer than two points)."""
+    return float(np.hypot(*np.diff(line, axis=0).T).sum()) if len(line) >= 2 else 0.0
+
+
+def _last_crossing_m(line: np.ndarray, others: list[np.ndarray], half_width_m: float, margin_m: float) -> float:
+    """How far along polyline `line` (N x 2) a body `half_width_m` wide either side of one of the
+    polylines `others` is left behind: the last crossing's arc length, plus that half width
+    across `line` (divided by the sine of the crossing angle, at most doubled) and margin_m; -1
+    where none crosses."""
+    seg = np.diff(line, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    starts = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
+    last = -1.0
+    for other in others:
+        if len(other) < 2:
+            continue
+        i, j, t, den = _segment_hits(line, other, 1e-9)
+        if len(i):
+            d = np.diff(other, axis=0)[j]
+            sin = np.abs(den) / np.maximum(seg_len[i] * np.hypot(d[:, 0], d[:, 1]), 1e-9)
+            last = max(last, float((starts[i] + t * seg_len[i] + half_width_m / np.maximum(sin, 0.5) + margin_m).max()))
+    return last
+
+
 def _polylines_cross(a: np.ndarray, b: np.ndarray) -> bool:
     """Whether polylines a and b (N x 2, M x 2) cross (a segment of each intersects one of the
     other's, ends excluded: lanes that only meet where one ends and the other starts do not)."""
@@ -564,29 +589,17 @@ class LongitudinalSafety:
             vias = [link[4] for link in sim.lane.getLinks(foe_lane) if link[4]]
             firsts = [v for v in vias if v in crossing] or vias
         ego = np.asarray(sim.lane.getShape(via), float)[:, :2]
-        if not firsts or len(ego) < 2:
+        total = _polyline_length(ego)
+        if not firsts or total <= 0.0:
             return length
-        seg = np.diff(ego, axis=0)
-        seg_len = np.hypot(seg[:, 0], seg[:, 1])
-        total = float(seg_len.sum())
-        if total <= 0.0:
-            return length
-        starts = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
         last = 0.0
         for first in firsts:
             parts = [first]
             nxt = sim.lane.getLinks(first)
             if nxt and nxt[0][4]:  # a left turn's part after its waiting point
                 parts.append(nxt[0][4])
-            crossed = -1.0
-            for part in parts:
-                other = np.asarray(sim.lane.getShape(part), float)[:, :2]
-                i, j, t, den = _segment_hits(ego, other, 1e-9)
-                if len(i):
-                    d = np.diff(other, axis=0)[j]
-                    sin = np.abs(den) / np.maximum(seg_len[i] * np.hypot(d[:, 0], d[:, 1]), 1e-9)
-                    across = 0.5 * _FOE_WIDTH_M / np.maximum(sin, 0.5) + _CROSS_MARGIN_M
-                    crossed = max(crossed, float((starts[i] + t * seg_len[i] + across).max()))
+            crossed = _last_crossing_m(ego, [np.asarray(sim.lane.getShape(part), float)[:, :2] for part in parts],
+                                       0.5 * _FOE_WIDTH_M, _CROSS_MARGIN_M)
             if crossed < 0.0:
                 return length  # no crossing: the conflict may lie anywhere (a merge)
             last = max(last, crossed)
@@ -992,10 +1005,10 @@ class LongitudinalSafety:
                 until = max(until, min(end, crossing[1] + self.length_m))
         incoming = self._incoming()
         merging, crossing_only = list(extra), []
+        ego_inner = [via] + [name for name in extra if name[0] == ":"] + ([after[4]] if after is not None else [])
         if lane[0] != ":" and not self._foe_lanes(lane, to_lane) and not self.sim.lane.getInternalFoes(via):
             # SUMO arbitrates nothing for the ego's link (an unregulated junction): the links
             # merging onto the lanes it takes and those whose internal lanes cross its own
-            ego_inner = [via] + [name for name in extra if name[0] == ":"] + ([after[4]] if after is not None else [])
             merging.append(to_lane)
             crossing_only = [name for name in self._crossing_lanes(junction, ego_inner) if name not in own]
         merge_foes: dict[str, set[str]] = {}
@@ -1009,9 +1022,8 @@ class LongitudinalSafety:
                         if link[0] == name or link[4] == name:
                             foes.setdefault(before, set()).add(link[4])
         merge_inner = {name for links in merge_foes.values() for name in links if name} - own
-        rows: list[tuple[str, tuple[str, ...], float | None]] = []
-        for before, links in merge_foes.items():
-            rows.append((before, tuple(sorted(links)), None))
+        rows: list[tuple[str, tuple[str, ...], float | None]] = [
+            (before, tuple(sorted(links)), None) for before, links in merge_foes.items()]
         for before, links in cross_foes.items():
             links = links - merge_foes.get(before, set())  # a link merging onto the ego's lanes is a merge
             if links:
@@ -1019,8 +1031,7 @@ class LongitudinalSafety:
                 rows.append((before, tuple(sorted(links)), along))
         cross_inner = {name for links in cross_foes.values() for name in links if name} - own - merge_inner
         inner = [(name, math.inf) for name in sorted(merge_inner)]
-        inner += [(name, math.inf if extra else self._cleared_at(name, [via] + ([after[4]] if after is not None else [])))
-                  for name in sorted(cross_inner)]
+        inner += [(name, math.inf if extra else self._cleared_at(name, ego_inner)) for name in sorted(cross_inner)]
         out = (until, tuple(rows), tuple(inner), crossing[0]) if rows else None
         self._prio_lanes[key] = out
         return out
@@ -1032,25 +1043,11 @@ class LongitudinalSafety:
         crossing. inf where they do not cross."""
         lanes = self.sim.lane
         other = np.asarray(lanes.getShape(inner), float)[:, :2]
-        if len(other) < 2:
-            return math.inf
-        seg = np.diff(other, axis=0)
-        seg_len = np.hypot(seg[:, 0], seg[:, 1])
-        total = float(seg_len.sum())
+        total = _polyline_length(other)
         if total <= 0.0:
             return math.inf
-        starts = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
-        last = -1.0
-        for name in ego_inner:
-            ego = np.asarray(lanes.getShape(name), float)[:, :2]
-            if len(ego) < 2:
-                continue
-            j, i, t, den = _segment_hits(other, ego, 1e-9)
-            if len(j):
-                d = np.diff(ego, axis=0)[i]
-                sin = np.abs(den) / np.maximum(seg_len[j] * np.hypot(d[:, 0], d[:, 1]), 1e-9)
-                across = 0.5 * self._width(self.veh_id) / np.maximum(sin, 0.5) + _CROSS_MARGIN_M + _OFF_LANE_M
-                last = max(last, float((starts[j] + t * seg_len[j] + across).max()))
+        last = _last_crossing_m(other, [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner],
+                                0.5 * self._width(self.veh_id), _CROSS_MARGIN_M + _OFF_LANE_M)
         return math.inf if last < 0.0 else last * self._lane_len(inner) / total
 
     def _crossing_lanes(self, junction: str, ego_inner: list[str]) -> list[str]:

@@ -860,10 +860,9 @@ def _fleet_end_s(run: StartedRun) -> float:
     return max((d.depart_s + 3.0 * p.path.length / v + 120.0 for d, p in planned), default=-math.inf)
 
 
-def _fleet_rows(run: StartedRun, drive: DriveOutcome) -> list[dict]:
-    """egos.csv's rows: the share's egos (not the main one)."""
+def _fleet_rows(drive: DriveOutcome, rows: list[dict]) -> list[dict]:
+    """egos.csv's rows: the share's egos (not the main one); `rows` SUMO's collision records."""
     counts: dict[str, int] = {}
-    rows = read_collision_rows(run.out_dir / COLLISION_FILE)
     for c in rows:
         for who in {c.get("collider"), c.get("victim")}:
             counts[who] = counts.get(who, 0) + 1
@@ -905,9 +904,9 @@ def measure(run: StartedRun, drive: DriveOutcome) -> tuple[RunMetrics, dict | No
             stuck=ego.stuck,
         )
     if drive.fleet is not None:
-        run.fleet_rows = _fleet_rows(run, drive)
-        ids = {e.veh_id for e in drive.fleet.egos} | {EGO_ID}
         rows = read_collision_rows(run.out_dir / COLLISION_FILE)
+        run.fleet_rows = _fleet_rows(drive, rows)
+        ids = {e.veh_id for e in drive.fleet.egos} | {EGO_ID}
         any_ego = sum(1 for c in rows if c.get("collider") in ids or c.get("victim") in ids) + sum(
             len(unseen_contacts(e.body_contacts.contacts, rows, e.veh_id)) for e in drive.fleet.egos)
         tracking["fleet"] = fleet_totals(run.fleet_rows, run.fleet_plan, drive.fleet.refused, any_ego,
