@@ -37,7 +37,10 @@ _PARALLEL_M = 0.05  # lanes whose offset varies less than this over a segment ar
 _XC_MARGIN = 1.001  # xc stays this factor above sin(delta) / kappa_max (a pure arc is refused)
 _EPS = 1e-9
 _STUB_M = 3.0  # a near-U-turn starts from the incoming lane's last segment at least this long
-_FIT_XATOL_M = 0.05  # fit_turn_to's T to this
+# fit_turn_to's T to this (its search is given `steps` evaluations, enough to get there: the
+# deviation can fall 1.7 m per m of T either side of its minimum, and 10 had stopped a 30 m arc's
+# 108 degree corner 0.15 m short, 2 cm farther from its lane than a scan of 200 sizes)
+_FIT_XATOL_M = 0.05
 _FIT_REACH = 3.0  # fit_turn_to tries turns up to this many times the corner's distance from the lanes' ends
 END_SLACK_M = 0.5  # a destination (departure) road this much shorter than its turn needs: the path ends past its end (starts before its start) [m]
 
@@ -781,7 +784,7 @@ def shrink_turn(legs: list[Leg], joints: list[Joint], i: int, kappa_max: float, 
 
 
 def fit_turn_to(legs: list[Leg], joints: list[Joint], i: int, params: PlannerParams, deviation,
-                scan: int = 6, steps: int = 10) -> float:
+                scan: int = 6, steps: int = 30) -> float:
     """Set joints[i].T (a junction's corner turn) to the T between its floor T_min and the room its
     legs leave it (their other turns and their lane changes at lane_change_length kept; at most
     _FIT_REACH times the corner's distance from the lanes' ends plus turn_xc) whose turn lies
