@@ -11,7 +11,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import sumolib
-from netbuild import drive_with_stream, plain_network, street_with_turnaround
+from netbuild import body_gap_m, drive_with_stream, plain_network, street_with_turnaround
 from test_sim_nets import build_crossroads, lane_path
 
 from sumo_crossroads.network import load_network
@@ -466,6 +466,62 @@ def test_a_first_edge_shorter_than_the_body_departs_where_the_front_is(sims, tmp
         sim.simulationStep()
         steps += 1
     assert ego.arrived
+    close_sumo(sim)
+    sims.remove(sim)
+    assert "implied speed" not in (tmp_path / "sumo.log").read_text()
+    assert collisions(tmp_path) == []
+
+
+@pytest.mark.parametrize("follower", [False, True])
+def test_a_front_beyond_a_short_first_edge_inside_a_junction_is_inserted_there(sims, tmp_path, follower):
+    """A 0.2 m first edge right before a wide junction (game/bs3d's 0.28 m one): the front bumper
+    at the start is on the junction's internal lane, where SUMO cannot insert. The ego is added
+    with its front there (it had departed at the first edge's end and been leapt 3.4 m by the
+    first placement, "implied speed" in sumo.log), and only once the place has SUMO's insertion
+    gaps: a car coming along the route behind keeps it waiting until it has gone through."""
+    from sumo_crossroads.sim.driver import MpcDriver
+    from sumo_crossroads.sim.placement import front_bumper_scalar
+
+    network = plain_network(
+        tmp_path, "shortj",
+        '<nodes>\n  <node id="S" x="-60" y="0" type="priority"/>\n  <node id="A" x="0" y="0" type="priority"/>\n'
+        '  <node id="B" x="12" y="0" type="priority"/>\n  <node id="E" x="90" y="0" type="priority"/>\n'
+        '  <node id="N" x="12" y="60" type="priority"/>\n  <node id="D" x="12" y="-60" type="priority"/>\n</nodes>\n',
+        '<edges>\n  <edge id="SA" from="S" to="A" priority="2"/>\n  <edge id="AB" from="A" to="B" priority="2"/>\n'
+        '  <edge id="BE" from="B" to="E" priority="2"/>\n  <edge id="NB" from="N" to="B" numLanes="3" priority="1"/>\n'
+        '  <edge id="BD" from="B" to="D" numLanes="3" priority="1"/>\n</edges>\n', "--no-turnarounds")
+    p = plan(network, "AB", "BE")
+    driver = MpcDriver(p.path, "bicycle")
+    assert driver.front_offset_m > network.net.getEdge("AB").getLength() + 3.0
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    if follower:  # 13.9 m/s, 25 m before the first edge
+        sim.route.add("through", ["SA", "AB", "BE"])
+        sim.vehicle.add("car", "through", depart="now", departPos="35", departSpeed="13.9")
+        sim.simulationStep()
+        assert "car" in sim.vehicle.getIDList()
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.front_offset_m))
+    front = front_bumper_scalar(ego.state.x, ego.state.y, ego.state.theta, ego.front_offset_m)
+    gap_at_departure = None
+    steps = 0
+    while steps < 2000:
+        sim.simulationStep()
+        steps += 1
+        was_departed = ego.departed
+        if not ego.step():
+            break
+        if ego.departed and not was_departed:
+            at = sim.vehicle.getPosition("ego")
+            assert sim.vehicle.getLaneID("ego").startswith(":B_")
+            assert np.hypot(at[0] - front[0], at[1] - front[1]) < 0.2
+            if follower:  # gone through the ego's place, ahead by its minGap at least
+                gap_at_departure = body_gap_m(sim, "ego", "car")
+                assert sim.vehicle.getLanePosition("car") > sim.vehicle.getLanePosition("ego")
+    assert ego.arrived
+    if follower:
+        assert gap_at_departure >= sim.vehicletype.getMinGap("DEFAULT_VEHTYPE")
+        assert ego.stopped_s["insertion"] > 1.0 and ego.stop_foes["insertion"] == {"car"}
+    else:
+        assert ego.insertion_delay_s == pytest.approx(sim.simulation.getDeltaT())
     close_sumo(sim)
     sims.remove(sim)
     assert "implied speed" not in (tmp_path / "sumo.log").read_text()

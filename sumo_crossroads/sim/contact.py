@@ -18,6 +18,8 @@ from .sumo import internal_lane_junction
 
 # a vehicle whose front is farther than this from the ego's cannot touch it (no vehicle is longer) [m]
 _NEAR_M = 30.0
+# a vehicle beside a place to insert at, in line neither way, keeps at least this far from it [m]
+_PLACE_CLEAR_M = 0.3
 
 
 def body_corners(x: float, y: float, angle_deg: float, length_m: float, width_m: float) -> np.ndarray:
@@ -103,3 +105,45 @@ class BodyContacts:
                 record["depth_m"] = round(max(record["depth_m"], -gap), 3)
                 touching[other] = record
         self._touching = touching
+
+
+def heads_into(a: np.ndarray, b: np.ndarray, margin_m: float = 0.3) -> bool:
+    """Whether body a (corners, front edge first as body_corners gives them) driving straight on
+    would run into body b: some of b lies ahead of a's front, within a's width (+ margin_m
+    either side) of a's centre line."""
+    front = 0.5 * (a[0] + a[1])
+    d = front - 0.5 * (a[2] + a[3])
+    d = d / math.hypot(d[0], d[1])
+    rel = b - front
+    along, lat = rel @ d, rel @ np.array([-d[1], d[0]])
+    half = 0.5 * math.hypot(*(a[0] - a[1])) + margin_m
+    return bool(along.max() > 0.0 and lat.min() < half and lat.max() > -half)
+
+
+def place_blocker(sim, ego: np.ndarray, speed_mps: float, decel_mps2: float, min_gap_m: float,
+                  near_m: float = 100.0) -> str | None:
+    """A vehicle that keeps an ego about to be placed at body `ego` (corners) at `speed_mps` out
+    of that place, or None when it is free as SUMO's insertion check would have it: no vehicle
+    the ego would run into nearer than its minGap plus its stopping distance (braking at
+    `decel_mps2`); none driving into the body nearer than its own minGap plus the secure gap
+    SUMO's car-following model gives it to a leader at that speed and deceleration
+    (vehicle.getSecureGap); none else within _PLACE_CLEAR_M. For a place SUMO cannot insert at
+    itself (an internal lane); vehicles within near_m are looked at."""
+    vehicle = sim.vehicle
+    centre = ego.mean(axis=0)
+    for other in vehicle.getIDList():
+        x, y = vehicle.getPosition(other)
+        if (x - centre[0]) ** 2 + (y - centre[1]) ** 2 > near_m * near_m:
+            continue
+        body = body_corners(x, y, vehicle.getAngle(other), vehicle.getLength(other), vehicle.getWidth(other))
+        need = _PLACE_CLEAR_M
+        if heads_into(ego, body):
+            need = max(need, min_gap_m + speed_mps * speed_mps / (2.0 * decel_mps2))
+        if heads_into(body, ego):
+            v = float(vehicle.getSpeed(other))
+            secure = float(vehicle.getSecureGap(other, v, speed_mps, decel_mps2)) if v > 0.0 else 0.0
+            need = max(need, float(vehicle.getMinGap(other)) + secure)
+        if separation_m(ego, body) < need:  # (the separation is at most their distance)
+            return other
+    return None
+

@@ -17,7 +17,7 @@ from ..control.vehicle import VehicleParams
 from ..geometry.polyline import project_to_polyline
 from .placement import front_bumper_scalar
 from .reversing import ReverseWatch
-from .contact import BodyContacts
+from .contact import BodyContacts, body_corners, place_blocker
 from .safety import LongitudinalSafety, SpeedParams
 from .sumo import FCD_DEVICE_PARAM, traci_errors
 
@@ -247,6 +247,7 @@ class EgoVehicle:
         edge's end, the first placement leapt the front forward: 3.4 m from a 0.28 m edge of
         game/bs3d, an "implied speed" warning; on an internal lane it departs at the first
         edge's end, as before)."""
+        self._place_first = False
         if depart_lane is not None or depart_pos is not None:
             return 0
         first = self.route_edges[0]
@@ -257,6 +258,7 @@ class EgoVehicle:
         # the edges that start within the front's offset of the route's start
         starts = np.cumsum((0.0,) + self._edge_lengths[:-1])
         reach = self.route_edges[:int(np.searchsorted(starts, self.front_offset_m, side="right"))]
+        self._place_first = edge.startswith(":")
         if edge == first or edge.startswith(":") or edge not in reach:
             return 0
         return reach.index(edge)
@@ -323,9 +325,36 @@ class EgoVehicle:
         gap = max(sim.lane.getLength(f"{self.route_edges[self._sumo_from]}_{lane}") - pos - DEPART_STOP_MARGIN_M, 0.0)
         b_tau = p.decel_mps2 * float(sim.vehicletype.getTau(type_id))
         self.v = min(self.v, max(-b_tau + math.sqrt(b_tau * b_tau + 2.0 * p.decel_mps2 * gap), 0.0))
-        sim.vehicle.add(self.veh_id, route_id, typeID=type_id, depart="now", departLane=str(lane),
-                        departPos=repr(pos), departSpeed=repr(float(self.v)))
-        sim.vehicle.setSpeedMode(self.veh_id, 0)
+        self._pending_add = dict(typeID=type_id, depart="now", departLane=str(lane), departPos=repr(pos),
+                                 departSpeed=repr(float(self.v)))
+        if not self._place_first:
+            self._add_now(route_id)
+        else:  # SUMO cannot insert on an internal lane: added once the place is free, then placed there
+            self._pending_route = route_id
+            self._insert_in_place()
+
+    def _add_now(self, route_id: str) -> None:
+        self.sim.vehicle.add(self.veh_id, route_id, **self._pending_add)
+        self.sim.vehicle.setSpeedMode(self.veh_id, 0)
+        self._pending_route = None
+
+    def _insert_in_place(self) -> bool:
+        """Where the front bumper at the driver's start is on an internal lane beyond a first
+        edge shorter than the front's offset (SUMO inserts on normal lanes only, at that edge's
+        end: the first placement then leapt the front 3.4 m, an "implied speed" warning, from a
+        0.28 m edge of game/bs3d): once no vehicle keeps the ego out of its place
+        (contact.place_blocker: SUMO's insertion gaps), add it and move it there (moveToXY
+        inserts it in the next step). False while a vehicle keeps it out (`_blocker`)."""
+        xf, yf, angle = front_bumper_scalar(self.state.x, self.state.y, self.state.theta, self.front_offset_m)
+        p = self.params
+        self._blocker = place_blocker(self.sim, body_corners(xf, yf, angle, self.body.length_m, self.body.width_m),
+                                      self.v, p.decel_mps2, p.min_gap_m)
+        if self._blocker is not None:
+            return False
+        self._add_now(self._pending_route)
+        self.sim.vehicle.moveToXY(self.veh_id, "", -1, xf, yf, angle, KEEP_ROUTE)
+        self.sim.vehicle.setSpeed(self.veh_id, float(self.v))
+        return True
 
     def _turnaround_reveal_s(self, from_junctions: tuple[str, ...]) -> dict[int, float]:
         """{m: s} for each route edge m followed by its own reverse (a turnaround): SUMO is given
@@ -679,6 +708,10 @@ class EgoVehicle:
         this step, None when the driver is to step from `state` at `v` and the ego be placed
         (`_place(state, t)`). EgoFleet calls it for all its egos, then steps their drivers at once."""
         if not self.departed:
+            if self._pending_route is not None:
+                if not self._insert_in_place():
+                    self._count_stop("insertion", self._blocker, self.dt)
+                return True
             if self.veh_id not in self.sim.simulation.getDepartedIDList():
                 self._count_stop("insertion", "", self.dt)  # SUMO's insertion check has not found the gap yet
                 return True
