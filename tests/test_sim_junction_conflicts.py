@@ -261,3 +261,39 @@ def test_a_foe_due_just_after_the_ego_set_off_from_the_line_is_yielded_to_withou
     text = log.read_text()
     assert added and ego.arrived and not entered_before_c1
     assert "Vehicle 'ego' performs emergency braking" not in text, text
+
+
+def test_at_a_waiting_point_drawn_on_the_oncoming_path_the_ego_waits_with_its_body_clear_of_it(tmp_path):
+    """netconvert puts a left turn's internal waiting point half a vehicle's width
+    (--internal-junctions.vehicle-width) before the crossing of the centre lines; built with 0
+    it is on the oncoming lane's centre line, as game/bs3d's 269964106 has it (cars on the
+    oncoming lane drove into the ego waiting 1 m before the point). The ego waits where its body
+    keeps 1.3 m from the oncoming paths' centre lines: 0.4 m from an oncoming car's side (it
+    had come within 0.12 m)."""
+    arms = {"W": (-150, 0), "E": (150, 0), "N": (0, 150), "S": (0, -150)}
+    nodes = ('<nodes><node id="C" x="0" y="0" type="priority" radius="20"/>'
+             + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
+    edges = "<edges>" + "".join(
+        f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="2" speed="13.89" priority="{2 if n in "WE" else 1}"/>'
+        for n in arms for a, b in ((n, "C"), ("C", n))) + "</edges>"
+    network = plain_network(tmp_path, "wide", nodes, edges, "--no-turnarounds", "--internal-junctions.vehicle-width", "0")
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "WC", "CN", network=network, depart_pos=100.0, stuck_after_s=60.0)
+        sim.route.add("oncoming", ["EC", "CW"])
+        gap, waited, k = math.inf, False, 0
+        while sim.simulation.getTime() < 200.0:
+            t = sim.simulation.getTime()
+            if t < 40.0 and round(t * 20) % 60 == 0:  # one every 3 s on the inner lane
+                sim.vehicle.add(f"o{k}", "oncoming", depart="now", departLane="1", departSpeed="max")
+                k += 1
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if ego.departed:
+                waited |= sim.vehicle.getLaneID("ego").startswith(":") and sim.vehicle.getSpeed("ego") == 0.0
+                gap = min([gap] + [body_gap_m(sim, "ego", v) for v in sim.vehicle.getIDList() if v[0] == "o"])
+    assert ego.arrived and waited
+    assert gap > 0.3
+    assert "collision" not in log.read_text()

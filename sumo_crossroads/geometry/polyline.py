@@ -19,3 +19,12 @@ def project_to_polyline(points, shape) -> tuple[np.ndarray, np.ndarray]:
     rows = np.arange(len(points))
     start = np.concatenate(([0.0], np.cumsum(seg)))[:-1]
     return d[rows, i], start[i] + t[rows, i] * seg[i]
+
+
+def densified(line: np.ndarray, ds: float) -> np.ndarray:
+    """Polyline `line` (N x 2) with points every `ds` m at most along each segment."""
+    out = [line[:1]]
+    for a, b in zip(line[:-1], line[1:]):
+        n = max(int(np.ceil(np.hypot(*(b - a)) / ds)), 1)
+        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
+    return np.vstack(out)

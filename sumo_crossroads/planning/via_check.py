@@ -9,7 +9,7 @@ import weakref
 import numpy as np
 
 from ..errors import PlanningError
-from ..geometry.polyline import project_to_polyline
+from ..geometry.polyline import densified, project_to_polyline
 from .corridor import internal_lanes
 from .legs import connection, via_shape
 
@@ -110,7 +110,7 @@ def _near_lanes(network, maneuver, clearance_m: float) -> tuple[np.ndarray | Non
     me = node.getLinkIndex(c)
     out = []
     if me >= 0 and len(own) >= 2:
-        own_points = _dense(own)
+        own_points = densified(own, _DS_M)
         for edge in node.getIncoming():
             for conns in edge.getOutgoing().values():
                 for o in conns:
@@ -132,15 +132,6 @@ def _may_be_foes(node, i: int, j: int) -> bool:
         return i < 0 or j < 0 or node.areFoes(i, j) or node.areFoes(j, i)
     except (KeyError, IndexError):
         return True
-
-
-def _dense(line: np.ndarray, ds: float = _DS_M) -> np.ndarray:
-    """`line` with points every `ds` m at most along each segment."""
-    out = [line[:1]]
-    for a, b in zip(line[:-1], line[1:]):
-        n = max(int(np.ceil(np.hypot(*(b - a)) / ds)), 1)
-        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
-    return np.vstack(out)
 
 
 def nearer_to_a_near_lane(network, path, maneuver, clearance_m: float) -> bool:

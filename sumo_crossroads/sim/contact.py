@@ -147,3 +147,14 @@ def place_blocker(sim, ego: np.ndarray, speed_mps: float, decel_mps2: float, min
             return other
     return None
 
+
+def distance_to_bodies(points: np.ndarray, centres: np.ndarray, headings: np.ndarray, length_m: float,
+                       width_m: float) -> np.ndarray:
+    """For each of N bodies (rectangles length_m x width_m at `centres` (N x 2), heading
+    `headings` [rad]) the distance [m] from its outline to the nearest of `points` (M x 2); 0 for
+    a point inside it."""
+    d = np.column_stack([np.cos(headings), np.sin(headings)])
+    rel = points[None, :, :] - centres[:, None, :]
+    along = np.abs(np.einsum("nmk,nk->nm", rel, d)) - 0.5 * length_m
+    across = np.abs(rel[..., 1] * d[:, None, 0] - rel[..., 0] * d[:, None, 1]) - 0.5 * width_m
+    return np.hypot(np.maximum(along, 0.0), np.maximum(across, 0.0)).min(axis=1)

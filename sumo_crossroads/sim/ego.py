@@ -174,6 +174,9 @@ class EgoVehicle:
         self._t_placed = math.nan
         self.lane_track = lane_track
         self.safety.lane_track = lane_track
+        path = getattr(driver, "path", None)
+        if path is not None:
+            self.safety.body_along = self._body_along
         self.reverse_watch = ReverseWatch(sim, veh_id, getattr(driver, "path", None), self.path_front_offset_m,
                                           body.length_m, body.width_m, lane_track)
         self.safety.reverse_s = tuple((span[0], span[1]) for span in self.reverse_watch.spans)
@@ -196,6 +199,12 @@ class EgoVehicle:
             raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
         self.t_departed = math.nan
         self._t_placed = self.t_requested  # a step() before the first simulation step does nothing
+
+    def _body_along(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The body's centres (N x 2) and headings [rad] at progress s (array) along the path."""
+        x, y, theta, _kappa = self.driver.path.evaluate(np.asarray(s, dtype=float))
+        to_centre = self.path_front_offset_m - 0.5 * self.body.length_m
+        return np.column_stack([x + to_centre * np.cos(theta), y + to_centre * np.sin(theta)]), theta
 
     @property
     def insertion_delay_s(self) -> float:

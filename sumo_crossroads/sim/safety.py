@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry.polyline import project_to_polyline
+from ..geometry.polyline import densified, project_to_polyline
+from .contact import distance_to_bodies
 from .sumo import internal_lane_junction
 
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
@@ -54,6 +55,10 @@ _CLEAR_AHEAD_M = 10.0  # and clear of this much of the lane after the junction [
 _OFF_LANE_M = 1.0  # how far the ego's path may run beside its internal lane (PlannerParams.max_via_deviation_m) [m]
 _CROSS_MARGIN_M = 1.0  # kept beyond a crossing foe's half width when the ego's back clears its path [m]
 _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path it occupies [m]
+# waiting at a left turn's internal point the ego's body keeps this far from the centre lines of
+# the foes it waits for there (their half width and 0.3 m) [m], looked at every _POINT_STEP_M
+_POINT_CLEAR_M = 0.5 * _FOE_WIDTH_M + 0.3
+_POINT_STEP_M = 0.1
 # the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
 _UPSTREAM_M = 150.0
 _SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's limit (SUMO's speedFactor)
@@ -207,6 +212,8 @@ class LongitudinalSafety:
         self.lane_track = None  # sim.lanes_along.LaneTrack of the path: lane-change targets ahead
         self.profile = None  # sim.speed_profile.SpeedProfile: the target speed v_target(s) along the path
         self.reverse_s: tuple[tuple[float, float], ...] = ()  # the path's reverse pieces (progress from, to)
+        # s (array) -> the ego's body along its path there: centres (N x 2), headings [rad] (N)
+        self.body_along = None
         self._s = 0.0  # the ego's progress at the last speed() call
         self.at: tuple[str, float] = ("", 0.0)  # and its SUMO lane and lane position then
         self._dt = 0.05  # and its step [s]
@@ -681,7 +688,10 @@ class LongitudinalSafety:
                 return None  # inside the turn's junction: committed
         if lane[0] == ":":  # in a junction: an internal lane has one link on (SUMO names none for a moveToXY vehicle)
             after = self._waiting_point(lane)
-            return None if after is None else self._point_speed(v, v_next, dist - WAITING_POINT_BACK_M, lane, after)
+            if after is None:
+                return None
+            back = self._point_back(lane, after)
+            return self._point_speed(v, v_next, dist - back, lane, after, back)
         if dist > v * v / (2.0 * p.decel_mps2) + p.set_speed_mps * p.yield_margin_s + 10.0:
             return None
         v_stop = sim.vehicle.getStopSpeed(self.veh_id, v, max(dist - LINE_STOP_BACK_M, 0.0))
@@ -702,7 +712,8 @@ class LongitudinalSafety:
         after = self._waiting_point(via, to_lane)
         if after is None:
             return None
-        return self._point_speed(v, v_next, max(dist + self._lane_len(via) - WAITING_POINT_BACK_M, dist), via, after)
+        back = self._point_back(via, after)
+        return self._point_speed(v, v_next, max(dist + self._lane_len(via) - back, dist), via, after, back)
 
     def _turn_speed(self, v: float, v_next: float, dist: float, lane: str, turn: tuple):
         """_yield_speed's answer before a multi-point turn through the junction at the end of
@@ -730,16 +741,54 @@ class LongitudinalSafety:
         to_lane, has_prio, _open, _has_foe, via, _state, direction, length = links[0]
         return self._due(v, d_stop, v_stop, lane, to_lane, via, has_prio, direction, length, turn=turn)
 
-    def _point_speed(self, v: float, v_next: float, d_point: float, first: str, after: tuple):
-        """_yield_speed's answer for the waiting point at the end of internal lane `first`, `d_point`
-        m ahead, and `after`, the link on from there (to the part after the point)."""
-        if d_point + WAITING_POINT_BACK_M < v * v / (2.0 * self.params.emergency_decel_mps2):
+    def _point_speed(self, v: float, v_next: float, d_point: float, first: str, after: tuple, back: float):
+        """_yield_speed's answer for the waiting point at the end of internal lane `first`, where
+        the ego stops `back` m before it (`_point_back`), `d_point` m ahead, and `after`, the link
+        on from there (to the part after the point)."""
+        if d_point + back < v * v / (2.0 * self.params.emergency_decel_mps2):
             return None  # past where it can stop for SUMO's point: committed
         v_point = self.sim.vehicle.getStopSpeed(self.veh_id, v, max(d_point, 0.0))
         if v_point >= v_next:
             return None
         to_lane, _prio, _open, _foe, via, _state, direction, length = after
         return self._due(v, d_point, v_point, first, to_lane, via, False, direction, length)
+
+    def _point_back(self, first: str, after: tuple) -> float:
+        """How far before the waiting point at the end of internal lane `first` the ego's front
+        stops: WAITING_POINT_BACK_M, or, where its body (`body_along` its path) comes nearer than
+        _POINT_CLEAR_M to the path of a foe it waits for there (their lanes' centre lines, the
+        foes of `after`, the link on) before that, to where it is still clear (at most back to
+        where its front enters `first`). SUMO puts the point half a vehicle's width before the
+        crossing of the centre lines; the crossing's angle and the ego's own path can still put
+        its nose in the foe's way: game/bs3d's 269964106 has the point on an oncoming lane's
+        centre line, and the cars on it drove into the waiting ego."""
+        track = self.lane_track
+        key = ("point back", first, after[0])
+        back = self._prio_lanes.get(key)
+        if back is not None:
+            return back
+        back = WAITING_POINT_BACK_M
+        i = track.index_at(self._s) if track is not None and self.body_along is not None else None
+        while i is not None and i < len(track.lane_ids) and track.lane_ids[i] != first:
+            i += 1
+        if i is not None and i + 1 < len(track.lane_ids):
+            s_in, s_point = float(track.s_start[i]), float(track.s_start[i + 1])
+            lanes = self.sim.lane
+            foe_paths = set()
+            for foe in lanes.getFoes(first, after[0]):
+                for inner in ([foe] if foe[0] == ":" else [link[4] for link in lanes.getLinks(foe) if link[4]]):
+                    foe_paths.add(inner)
+                    foe_paths.update(link[4] for link in lanes.getLinks(inner) if link[4])
+            points = [densified(np.asarray(lanes.getShape(inner), float)[:, :2], _POINT_STEP_M) for inner in foe_paths]
+            if points:
+                grid = np.arange(s_in, s_point, _POINT_STEP_M)
+                centres, headings = self.body_along(grid)
+                gap = distance_to_bodies(np.concatenate(points), centres, headings, self.length_m, self._width(self.veh_id))
+                near = np.flatnonzero(gap < _POINT_CLEAR_M)
+                if len(near):
+                    back = max(back, s_point - max(float(grid[near[0]]) - _POINT_STEP_M, s_in))
+        self._prio_lanes[key] = back
+        return back
 
     def _waiting_point(self, via: str, to_lane: str | None = None):
         """The link on from internal lane `via` (to `to_lane`; its only one without) when it leads
