@@ -263,6 +263,42 @@ def test_a_foe_due_just_after_the_ego_set_off_from_the_line_is_yielded_to_withou
     assert "Vehicle 'ego' performs emergency braking" not in text, text
 
 
+@pytest.mark.parametrize("car_after_s", [0.0, 2.0, 4.0, 6.0])
+def test_an_internal_lane_drawn_across_the_egos_that_sumo_makes_no_foe_is_yielded_to(tmp_path, car_after_s):
+    """game/bs3d's light cluster_104171179_...: the two opposite left turns' parts after their
+    waiting points (_22 and _26) are drawn crossing, but SUMO makes them no foes (netconvert
+    lets opposite left turns pass each other), so neither its car nor its collision check heeds
+    the ego there. Both turns on 'g', a car coming for the opposite turn: the ego yields to it
+    and no body touches the other's (a car had driven 2.1 m into the ego)."""
+    from sumo_crossroads.network import load_network, sumo_example_networks
+
+    junction = "cluster_104171179_28142770_28298581_28298587"
+    network = load_network(sumo_example_networks() / "bs3d" / "bs.net.xml")
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        state = ["r"] * len(sim.trafficlight.getRedYellowGreenState(junction))
+        state[8] = state[18] = "g"  # 166445405_1 and 4314834#3_1 turning left, opposite each other
+        sim.trafficlight.setRedYellowGreenState(junction, "".join(state))
+        inner = [f":{junction}_{i}_0" for i in (8, 22, 18, 26)]
+        assert inner[1] not in sim.lane.getInternalFoes(inner[3]) and inner[3] not in sim.lane.getInternalFoes(inner[1])
+        ego = sumo_crossroads.attach_ego(sim, "ego", "4314834#3", "23207363#0", network=network, stuck_after_s=60.0)
+        sim.route.add("opposite", ["166445405", "30425847#0"])
+        gap, added = math.inf, False
+        while sim.simulation.getTime() < 120.0:
+            if not added and sim.simulation.getTime() >= car_after_s:
+                sim.vehicle.add("car", "opposite", depart="now", departLane="1", departPos="10", departSpeed="max")
+                added = True
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if ego.departed and "car" in sim.vehicle.getIDList():
+                gap = min(gap, body_gap_m(sim, "ego", "car"))
+    assert ego.arrived and ego.body_contacts.contacts == []
+    assert gap > 0.3
+    assert "collision" not in log.read_text()
+
+
 def test_at_a_waiting_point_drawn_on_the_oncoming_path_the_ego_waits_with_its_body_clear_of_it(tmp_path):
     """netconvert puts a left turn's internal waiting point half a vehicle's width
     (--internal-junctions.vehicle-width) before the crossing of the centre lines; built with 0

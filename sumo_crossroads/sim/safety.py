@@ -59,6 +59,9 @@ _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path 
 # the foes it waits for there (their half width and 0.3 m) [m], looked at every _POINT_STEP_M
 _POINT_CLEAR_M = 0.5 * _FOE_WIDTH_M + 0.3
 _POINT_STEP_M = 0.1
+# an internal lane that SUMO makes no foe of the ego's, nearer to them than this, is taken for
+# one that crosses them (two bodies on them touch) [m]
+_NON_FOE_NEAR_M = 2.1
 # the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
 _UPSTREAM_M = 150.0
 _SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's limit (SUMO's speedFactor)
@@ -578,24 +581,26 @@ class LongitudinalSafety:
         foe_lanes = tuple(dict.fromkeys(foe_lanes))  # (getFoes names a lane once per link)
         return foe_lanes, crossing, tuple(self._clear_along(via, f, crossing) for f in foe_lanes)
 
-    def _clear_along(self, via: str, foe_lane: str, crossing: tuple[str, ...]) -> float:
-        """How far along internal lane `via` [m] the ego's front must come before its back has
-        cleared the paths of the vehicles from `foe_lane` (minus the ego's length): the last
-        crossing of via's centre line with those of the foe's connections (their internal lanes
-        among `crossing`, with the part after a left turn's waiting point; a foe lane that is
-        internal itself: its own), plus a foe's half width across it and _CROSS_MARGIN_M. Via's
-        whole length where a connection's centre line does not cross via's (a merge into the same
-        lane, say)."""
+    def _clear_along(self, via: str, foe_lane: str, crossing: tuple[str, ...], then: str = "") -> float:
+        """How far along internal lane `via` (and `then`, the ego's part after its waiting point,
+        when given) [m] the ego's front must come before its back has cleared the paths of the
+        vehicles from `foe_lane` (minus the ego's length): the last crossing of its centre line
+        with those of the foe's connections (their internal lanes among `crossing`, with the part
+        after a left turn's waiting point; a foe lane that is internal itself: its own), plus a
+        foe's half width across it and _CROSS_MARGIN_M. The whole length where a connection's
+        centre line does not cross it (a merge into the same lane, say)."""
         sim = self.sim
         if not via:
             return 0.0
-        length = self._lane_len(via)
+        length = self._lane_len(via) + (self._lane_len(then) if then else 0.0)
         if foe_lane[0] == ":":
             firsts = [foe_lane]
         else:
             vias = [link[4] for link in sim.lane.getLinks(foe_lane) if link[4]]
             firsts = [v for v in vias if v in crossing] or vias
         ego = np.asarray(sim.lane.getShape(via), float)[:, :2]
+        if then:
+            ego = np.vstack([ego, np.asarray(sim.lane.getShape(then), float)[1:, :2]])
         total = _polyline_length(ego)
         if not firsts or total <= 0.0:
             return length
@@ -1001,6 +1006,9 @@ class LongitudinalSafety:
                         built.setdefault(link[0], []).append(lane)
                         if link[4]:
                             built.setdefault(link[4], []).append(lane)
+                            for on in sim.lane.getLinks(link[4]):  # the part after a waiting point
+                                if on[4]:
+                                    built.setdefault(on[4], []).append(lane)
                 tables = ({k: tuple(v) for k, v in built.items()}, {k: tuple(v) for k, v in inner.items()})
                 _INCOMING.clear()  # one network at a time is kept
                 _INCOMING[key] = tables
@@ -1060,6 +1068,12 @@ class LongitudinalSafety:
             # merging onto the lanes it takes and those whose internal lanes cross its own
             merging.append(to_lane)
             crossing_only = [name for name in self._crossing_lanes(junction, ego_inner) if name not in own]
+        else:  # internal lanes drawn across the ego's, or so near them that two bodies touch,
+            # that SUMO makes no foes of them (netconvert lets opposite left turns pass each other;
+            # game/bs3d draws two crossing, and two 0.75 m apart)
+            known = {foe for name in ego_inner if name[0] == ":" for foe in self.sim.lane.getInternalFoes(name)}
+            crossing_only = [name for name in self._crossing_lanes(junction, ego_inner, _NON_FOE_NEAR_M)
+                             if name not in own and name not in known]
         merge_foes: dict[str, set[str]] = {}
         cross_foes: dict[str, set[str]] = {}
         for targets, foes in ((merging, merge_foes), (crossing_only, cross_foes)):
@@ -1070,13 +1084,17 @@ class LongitudinalSafety:
                     for link in self.sim.lane.getLinks(before):
                         if link[0] == name or link[4] == name:
                             foes.setdefault(before, set()).add(link[4])
+                        elif link[4] and self._waiting_point(link[4], link[0]) is not None and \
+                                self._waiting_point(link[4], link[0])[4] == name:  # past its waiting point
+                            foes.setdefault(before, set()).update((link[4], name))
         merge_inner = {name for links in merge_foes.values() for name in links if name} - own
         rows: list[tuple[str, tuple[str, ...], float | None]] = [
             (before, tuple(sorted(links)), None) for before, links in merge_foes.items()]
         for before, links in cross_foes.items():
             links = links - merge_foes.get(before, set())  # a link merging onto the ego's lanes is a merge
             if links:
-                along = None if extra else self._clear_along(via, before, tuple(sorted(links)))
+                along = None if extra else self._clear_along(via, before, tuple(sorted(links)),
+                                                             after[4] if after is not None else "")
                 rows.append((before, tuple(sorted(links)), along))
         cross_inner = {name for links in cross_foes.values() for name in links if name} - own - merge_inner
         inner = [(name, math.inf) for name in sorted(merge_inner)]
@@ -1099,16 +1117,25 @@ class LongitudinalSafety:
                                 0.5 * self._width(self.veh_id), _CROSS_MARGIN_M + _OFF_LANE_M)
         return math.inf if last < 0.0 else last * self._lane_len(inner) / total
 
-    def _crossing_lanes(self, junction: str, ego_inner: list[str]) -> list[str]:
-        """The internal lanes of `junction` whose centre lines cross one of `ego_inner`'s."""
+    def _crossing_lanes(self, junction: str, ego_inner: list[str], near_m: float = 0.0) -> list[str]:
+        """The internal lanes of `junction` whose centre lines cross one of `ego_inner`'s, or, with
+        `near_m`, come nearer to one than that away from their ends (where a lane from the same
+        lane parts from it or one merges into the same lane)."""
         lanes = self.sim.lane
         mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
+        ends = np.array([p for line in mine for p in (line[0], line[-1])])
         out = []
         for name in self.internal_lanes(junction):
             if name not in ego_inner:
                 shape = np.asarray(lanes.getShape(name), float)[:, :2]
                 if any(_polylines_cross(shape, other) for other in mine):
                     out.append(name)
+                elif near_m > 0.0:
+                    points = densified(shape, _POINT_STEP_M * 5.0)
+                    away = np.hypot(*(points[:, None, :] - ends[None, :, :]).transpose(2, 0, 1)).min(axis=1) > near_m
+                    if away.any() and any(float(project_to_polyline(points[away], other)[0].min()) < near_m
+                                          for other in mine):
+                        out.append(name)
         return out
 
     def _crossings(self) -> tuple[tuple[float, float, str], ...]:
