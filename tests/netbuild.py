@@ -75,3 +75,15 @@ def unregulated_crossroads(tmp_path):
              '<edge id="n" from="N" to="J" numLanes="1" speed="13.89"/>'
              '<edge id="s" from="J" to="S" numLanes="1" speed="13.89"/></edges>')
     return plain_network(tmp_path, "cross", nodes, edges, "--no-turnarounds")
+
+
+def wide_crossroads(tmp_path, radius_m: float, lanes: int, *options: str):
+    """A priority crossroads C of radius `radius_m` with arms W, E (the main road) and N, S,
+    150 m each, `lanes` lanes each way (roads WC, CW, ...), built with netconvert `options`."""
+    arms = {"W": (-150, 0), "E": (150, 0), "N": (0, 150), "S": (0, -150)}
+    nodes = (f'<nodes><node id="C" x="0" y="0" type="priority" radius="{radius_m}"/>'
+             + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
+    edges = "<edges>" + "".join(
+        f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="{lanes}" speed="13.89" priority="{2 if n in "WE" else 1}"/>'
+        for n in arms for a, b in ((n, "C"), ("C", n))) + "</edges>"
+    return plain_network(tmp_path, "wide", nodes, edges, "--no-turnarounds", *options)

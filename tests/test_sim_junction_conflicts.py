@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from netbuild import body_gap_m, drive_with_stream, plain_network, unregulated_crossroads
+from netbuild import body_gap_m, drive_with_stream, plain_network, unregulated_crossroads, wide_crossroads
 
 import sumo_crossroads
 
@@ -90,13 +90,7 @@ def test_a_vehicle_standing_on_a_parting_lane_behind_the_ego_is_not_waited_for(t
     for MUTUAL_WAIT_S, its body clear of the ego's way on, it waits for the ego (game/DRT: both
     waited until the run ended stuck): the ego goes once the stream has passed. Standing 10 m in,
     where its body is within 0.7 m of the ego's way, it is still waited for, before the line."""
-    arms = {"W": (-150, 0), "E": (150, 0), "N": (0, 150), "S": (0, -150)}
-    nodes = ('<nodes><node id="C" x="0" y="0" type="priority" radius="30"/>'
-             + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
-    edges = "<edges>" + "".join(
-        f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89" priority="{2 if n in "WE" else 1}"/>'
-        for n in arms for a, b in ((n, "C"), ("C", n))) + "</edges>"
-    network = plain_network(tmp_path, "wide", nodes, edges, "--no-turnarounds")
+    network = wide_crossroads(tmp_path, 30, 1)
     straight = network.net.getEdge("WC").getConnections(network.net.getEdge("CE"))[0].getViaLaneID()
     log = tmp_path / "sumo.log"
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
@@ -306,13 +300,7 @@ def test_at_a_waiting_point_drawn_on_the_oncoming_path_the_ego_waits_with_its_bo
     oncoming lane drove into the ego waiting 1 m before the point). The ego waits where its body
     keeps 1.3 m from the oncoming paths' centre lines: 0.4 m from an oncoming car's side (it
     had come within 0.12 m)."""
-    arms = {"W": (-150, 0), "E": (150, 0), "N": (0, 150), "S": (0, -150)}
-    nodes = ('<nodes><node id="C" x="0" y="0" type="priority" radius="20"/>'
-             + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
-    edges = "<edges>" + "".join(
-        f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="2" speed="13.89" priority="{2 if n in "WE" else 1}"/>'
-        for n in arms for a, b in ((n, "C"), ("C", n))) + "</edges>"
-    network = plain_network(tmp_path, "wide", nodes, edges, "--no-turnarounds", "--internal-junctions.vehicle-width", "0")
+    network = wide_crossroads(tmp_path, 20, 2, "--internal-junctions.vehicle-width", "0")
     log = tmp_path / "sumo.log"
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
                                      "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
