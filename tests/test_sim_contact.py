@@ -67,6 +67,37 @@ def test_the_separating_axis_gap_agrees_with_the_clipped_area_and_bounds_the_dis
         assert _outline_distance(a, b) >= gap - 1e-9
 
 
+def _point_to_outline(p: np.ndarray, poly: np.ndarray) -> float:
+    """The distance from point p to convex polygon poly: 0 inside (on one side of every edge),
+    else the least distance to its edges."""
+    edges = [(poly[i], poly[(i + 1) % len(poly)]) for i in range(len(poly))]
+    sides = [(b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) for a, b in edges]
+    if all(x >= 0 for x in sides) or all(x <= 0 for x in sides):
+        return 0.0
+    out = []
+    for a, b in edges:
+        t = min(max(float(np.dot(p - a, b - a) / np.dot(b - a, b - a)), 0.0), 1.0)
+        out.append(float(np.hypot(*(p - a - t * (b - a)))))
+    return min(out)
+
+
+@settings(max_examples=200, deadline=None)
+@given(bodies, st.lists(st.tuples(st.floats(-15, 15), st.floats(-15, 15)), min_size=1, max_size=8))
+def test_the_distance_from_a_body_to_points_agrees_with_the_distance_to_its_outline(body, points):
+    """distance_to_bodies (a body by its centre and heading) against the corners' outline: the
+    least distance of the points to its edges, 0 for a point inside."""
+    from sumo_crossroads.sim.contact import distance_to_bodies
+
+    x, y, angle, length, width = body
+    corners = body_corners(x, y, angle, length, width)
+    heading = np.radians(90.0 - angle)
+    centre = np.array([x, y]) - 0.5 * length * np.array([np.cos(heading), np.sin(heading)])
+    pts = np.array(points, dtype=float)
+    got = float(distance_to_bodies(pts, centre[None, :], np.array([heading]), length, width)[0])
+    want = min(_point_to_outline(p, corners) for p in pts)
+    assert abs(got - want) < 1e-6
+
+
 def test_body_corners_put_the_front_bumper_at_the_position_and_the_body_behind_it():
     corners = body_corners(10.0, 5.0, 90.0, 4.5, 1.8)  # heading east
     assert np.allclose(corners, [[10.0, 5.9], [10.0, 4.1], [5.5, 4.1], [5.5, 5.9]])
