@@ -60,8 +60,8 @@ _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path 
 _POINT_CLEAR_M = 0.5 * _FOE_WIDTH_M + 0.3
 _POINT_STEP_M = 0.1
 # an internal lane that SUMO makes no foe of the ego's, nearer to them than this, is taken for
-# one that crosses them (two bodies on them touch) [m]
-_NON_FOE_NEAR_M = 2.1
+# one that crosses them (two 1.8 m bodies on them, the ego up to 0.15 m nearer, touch) [m]
+_NON_FOE_NEAR_M = 2.0
 # the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
 _UPSTREAM_M = 150.0
 _SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's limit (SUMO's speedFactor)
@@ -1071,9 +1071,11 @@ class LongitudinalSafety:
         else:  # internal lanes drawn across the ego's, or so near them that two bodies touch,
             # that SUMO makes no foes of them (netconvert lets opposite left turns pass each other;
             # game/bs3d draws two crossing, and two 0.75 m apart)
+            # (a link SUMO arbitrates against the ego's by another of its parts is known: the
+            # part before a waiting point crosses the ego's way, the one after it is the foe)
             known = {foe for name in ego_inner if name[0] == ":" for foe in self.sim.lane.getInternalFoes(name)}
             crossing_only = [name for name in self._crossing_lanes(junction, ego_inner, _NON_FOE_NEAR_M)
-                             if name not in own and name not in known]
+                             if name not in own and not known.intersection(self._link_parts(name))]
         merge_foes: dict[str, set[str]] = {}
         cross_foes: dict[str, set[str]] = {}
         for targets, foes in ((merging, merge_foes), (crossing_only, cross_foes)):
@@ -1102,6 +1104,21 @@ class LongitudinalSafety:
         out = (until, tuple(rows), tuple(inner), crossing[0]) if rows else None
         self._prio_lanes[key] = out
         return out
+
+    def _link_parts(self, inner: str) -> tuple[str, ...]:
+        """The internal lanes of the link internal lane `inner` is on: itself, and the part
+        after its waiting point or the part before it."""
+        key = ("parts", inner)
+        parts = self._prio_lanes.get(key)
+        if parts is None:
+            lanes = self.sim.lane
+            after = [link[4] for link in lanes.getLinks(inner) if link[4]]
+            before = [name for name in self._incoming().get(inner, ()) if name[0] == ":"]
+            if not before:  # the internal lane before it: the via of a normal lane's link onto it
+                before = [link[4] for lane in self._incoming().get(inner, ()) for link in lanes.getLinks(lane)
+                          if link[4] and link[4] != inner and inner in (on[4] for on in lanes.getLinks(link[4]))]
+            parts = self._prio_lanes[key] = (inner, *after, *before)
+        return parts
 
     def _cleared_at(self, inner: str, ego_inner: list[str]) -> float:
         """The lane position on internal lane `inner` past which a vehicle's back has cleared the
