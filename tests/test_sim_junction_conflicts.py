@@ -321,3 +321,23 @@ def test_at_a_waiting_point_drawn_on_the_oncoming_path_the_ego_waits_with_its_bo
     assert ego.arrived and waited
     assert gap > 0.3
     assert "collision" not in log.read_text()
+
+
+def test_the_ego_is_never_a_foe_of_its_own(tmp_path):
+    """The lanes looked along for a foe lane's vehicles (safety._lanes_before) may hold the ego
+    itself (game/A10KW: a route out round a roundabout and back through the same junctions): it had found itself due,
+    waited for itself and ended stuck in a "deadlock" with foe "ego". A car on that lane taking
+    the same link is found."""
+    network = _tee(tmp_path)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "w_in", "e_out", network=network, depart_pos=200.0)
+        while not ego.departed:
+            sim.simulationStep()
+            ego.step()
+        via = next(link[4] for link in sim.lane.getLinks("w_in_0") if link[0] == "e_out_0")
+        assert ego.safety._foe_coming("w_in_0", (via,), 60.0, False) is None
+        sim.route.add("same", ["w_in", "e_out"])
+        sim.vehicle.add("car", "same", depart="now", departPos="100", departSpeed="10")
+        sim.simulationStep()
+        ego.step()
+        assert ego.safety._foe_coming("w_in_0", (via,), 60.0, False) == "car"

@@ -819,6 +819,8 @@ class LongitudinalSafety:
         for crossing in crossing_lanes:
             if sim.lane.getLastStepVehicleNumber(crossing):
                 for other in sim.lane.getLastStepVehicleIDs(crossing):
+                    if other == self.veh_id:
+                        continue
                     if v >= _FOE_STANDING_MPS or not self._waits_for_ego(other, crossing, via, to_lane):
                         return v_stop, other
         t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
@@ -843,7 +845,7 @@ class LongitudinalSafety:
             vehicle = sim.vehicle
             for inner, cleared in extra[2]:
                 for other in sim.lane.getLastStepVehicleIDs(inner):
-                    if vehicle.getLanePosition(other) - vehicle.getLength(other) < cleared:
+                    if other != self.veh_id and vehicle.getLanePosition(other) - vehicle.getLength(other) < cleared:
                         return v_stop, other
             entry = extra[3]  # the ego's progress where its front enters the junction
             for foe_lane, conflict, along in extra[1]:
@@ -926,6 +928,8 @@ class LongitudinalSafety:
                 continue
             length = self._lane_len(upstream)
             for foe in ids:
+                if foe == self.veh_id:
+                    continue  # (the ego's own lane is among them where its route comes back through a junction)
                 foe_v = vehicle.getSpeed(foe)
                 if unaware and foe_v >= _FOE_STANDING_MPS:
                     foe_v = max(foe_v, _UNAWARE_SPEED_SHARE * v_limit)
@@ -1075,7 +1079,7 @@ class LongitudinalSafety:
             # part before a waiting point crosses the ego's way, the one after it is the foe)
             known = {foe for name in ego_inner if name[0] == ":" for foe in self.sim.lane.getInternalFoes(name)}
             crossing_only = [name for name in self._crossing_lanes(junction, ego_inner, _NON_FOE_NEAR_M)
-                             if name not in own and not known.intersection(self._link_parts(name))]
+                             if name not in own and name != lane and not known.intersection(self._link_parts(name))]
         merge_foes: dict[str, set[str]] = {}
         cross_foes: dict[str, set[str]] = {}
         for targets, foes in ((merging, merge_foes), (crossing_only, cross_foes)):
