@@ -341,3 +341,40 @@ def test_the_ego_is_never_a_foe_of_its_own(tmp_path):
         sim.simulationStep()
         ego.step()
         assert ego.safety._foe_coming("w_in_0", (via,), 60.0, False) == "car"
+
+
+@pytest.mark.parametrize("car_from_m", [110.0, 140.0])
+def test_a_car_that_must_change_onto_a_foe_lane_is_yielded_to(tmp_path, car_from_m):
+    """The main road's one lane `u` leads onto lane 0 of the short two-lane `f`, whose lane 0
+    only turns right, away from the ego; a car going straight on must change onto lane 1, the
+    foe lane, within f's 40 m. Coming on u, it is on no lane before the foe lane, and it had not
+    been seen until it had changed: the ego went and the car passed 2.4 m in front of it (on
+    spider6x3 such a car drove into the ego). The ego now waits for it, at the line."""
+    nodes = ('<nodes><node id="A" x="-400" y="0"/><node id="M" x="-40" y="0" type="priority"/>'
+             '<node id="J" x="0" y="0" type="priority"/><node id="E" x="200" y="0"/><node id="S" x="0" y="-200"/>'
+             '<node id="N" x="0" y="200"/></nodes>')
+    edges = "<edges>" + "".join(
+        f'<edge id="{e}" from="{a}" to="{b}" numLanes="{n}" speed="13.89" priority="{p}"/>' for e, a, b, n, p in (
+            ("u", "A", "M", 1, 2), ("f", "M", "J", 2, 2), ("fe", "J", "E", 1, 2), ("sj", "S", "J", 1, 1),
+            ("jn", "J", "N", 1, 1), ("js", "J", "S", 1, 1))) + "</edges>"
+    connections = ('<connections><connection from="u" to="f" fromLane="0" toLane="0"/>'
+                   '<connection from="f" to="js" fromLane="0" toLane="0"/>'
+                   '<connection from="f" to="fe" fromLane="1" toLane="0"/>'
+                   '<connection from="sj" to="jn" fromLane="0" toLane="0"/></connections>')
+    network = plain_network(tmp_path, "change", nodes, edges, "--no-turnarounds", connections=connections)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "sj", "jn", network=network, depart_pos=140.0, stuck_after_s=60.0)
+        sim.route.add("through", ["u", "f", "fe"])
+        sim.vehicle.add("car", "through", depart="now", departPos=str(car_from_m), departSpeed="max")
+        gap, lanes = math.inf, set()
+        while sim.simulation.getTime() < 120.0:
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if "car" in sim.vehicle.getIDList():
+                lanes.add(sim.vehicle.getLaneID("car"))
+                if ego.departed:
+                    gap = min(gap, body_gap_m(sim, "ego", "car"))
+    assert {"u_0", "f_1"} <= lanes  # it came along u and changed onto the foe lane
+    assert ego.arrived and "car" in ego.stop_foes.get("yield", set())
+    assert gap > 5.0

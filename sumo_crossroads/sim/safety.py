@@ -654,6 +654,23 @@ class LongitudinalSafety:
             self._prio_lanes[key] = links
         return links
 
+    def _changes_off(self, foe: str, lane: str) -> bool:
+        """Whether vehicle `foe`'s route comes onto `lane`'s road and goes on by none of that
+        lane's links (it changes lanes to go on)."""
+        route, k = self.sim.vehicle.getRoute(foe), self.sim.vehicle.getRouteIndex(foe)
+        edge = self._edge_of(lane)
+        try:
+            k = route.index(edge, max(k, 0))
+        except ValueError:
+            return False
+        if k + 1 == len(route):
+            return False
+        key = ("goes on", lane, route[k + 1])
+        on = self._prio_lanes.get(key)
+        if on is None:
+            on = self._prio_lanes[key] = any(self._edge_of(link[0]) == route[k + 1] for link in self.sim.lane.getLinks(lane))
+        return not on
+
     def _edge_of(self, lane: str) -> str:
         return lane.rsplit("_", 1)[0]
 
@@ -906,7 +923,8 @@ class LongitudinalSafety:
         waits at its own red and can stop there; with `has_prio` (the ego's link has priority)
         only one that can no longer stop. The lanes before a short foe lane are looked along
         (a vehicle two short roads back of a roundabout's entry comes at speed), each vehicle
-        there by its route. `unaware`: SUMO does not make the vehicle yield to the ego there
+        there by its route, and so are the lanes beside foe_lane and those before them, for a
+        vehicle there that changes lanes to go on (`_lanes_to_change_from`). `unaware`: SUMO does not make the vehicle yield to the ego there
         (`_path_conflicts`): a moving one is taken at _UNAWARE_SPEED_SHARE of its lanes' limit
         at least (it speeds up out of a bend before the junction), and, where it `follows` the
         ego onto their lane, it is due until it can follow at SUMO's secure gap behind it,
@@ -920,7 +938,7 @@ class LongitudinalSafety:
             horizon += ((v_max * v_max - v_ego * v_ego) / (2.0 * _UNAWARE_DECEL_MPS2) + v_max * _UNAWARE_TAU_S) / max(v_max, 0.1)
         reach = 1.2 * _SPEED_FACTOR_MAX * v_limit * horizon + _FOE_MARGIN_M  # (the due test below at the fastest speed)
         states = None  # foe_lane's links, asked once for all its foes
-        for upstream, offset in lanes:
+        for upstream, offset, beside in self._lanes_to_change_from(foe_lane, lanes):
             if offset > reach:
                 continue
             ids = sim.lane.getLastStepVehicleIDs(upstream)
@@ -930,6 +948,8 @@ class LongitudinalSafety:
             for foe in ids:
                 if foe == self.veh_id:
                     continue  # (the ego's own lane is among them where its route comes back through a junction)
+                if beside and not self._changes_off(foe, beside):
+                    continue  # it goes on from the lane beside: no lane change onto foe_lane
                 foe_v = vehicle.getSpeed(foe)
                 if unaware and foe_v >= _FOE_STANDING_MPS:
                     foe_v = max(foe_v, _UNAWARE_SPEED_SHARE * v_limit)
@@ -951,6 +971,30 @@ class LongitudinalSafety:
                         continue
                 return foe
         return None
+
+    def _lanes_to_change_from(self, foe_lane: str, lanes) -> tuple[tuple[str, float, str], ...]:
+        """`lanes` (foe_lane's `_lanes_before`) as (lane, offset, "") and then the lanes beside
+        foe_lane on its road with the lanes before them (not among `lanes`) as (lane, offset,
+        the lane beside): a vehicle there whose route does not go on from that lane beside
+        changes lanes, maybe onto foe_lane (on spider6x3 one did, from the road before, after
+        the ego had gone in: that road's lane it was on leads to the lane beside only)."""
+        key = ("change from", foe_lane)
+        found = self._prio_lanes.get(key)
+        if found is None:
+            found = [(lane, offset, "") for lane, offset in lanes]
+            if foe_lane[0] != ":":
+                seen = {lane for lane, _ in lanes}
+                edge = self._edge_of(foe_lane)
+                for i in range(self.sim.edge.getLaneNumber(edge)):
+                    beside = f"{edge}_{i}"
+                    if beside == foe_lane:
+                        continue
+                    for lane, offset in self._lanes_before(beside)[0]:
+                        if lane not in seen:
+                            seen.add(lane)
+                            found.append((lane, offset, beside))
+            found = self._prio_lanes[key] = tuple(found)
+        return found
 
     def _lanes_before(self, foe_lane: str) -> tuple[tuple[tuple[str, float], ...], float]:
         """`foe_lane` (offset 0) and the lanes leading to it within _UPSTREAM_M of its end, each
