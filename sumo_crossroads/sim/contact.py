@@ -75,7 +75,8 @@ class BodyContacts:
             if lane_pos - self._left_at > self.length_m:
                 self._junction = ""
         if not self._junction:
-            self._touching = {}
+            if self._touching:
+                self._touching = {}
             return
         vehicle, on_lane = self.sim.vehicle, self.sim.lane.getLastStepVehicleIDs
         ego = here = None

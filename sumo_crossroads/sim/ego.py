@@ -177,7 +177,7 @@ class EgoVehicle:
         path = getattr(driver, "path", None)
         if path is not None:
             self.safety.body_along = self._body_along
-        self.reverse_watch = ReverseWatch(sim, veh_id, getattr(driver, "path", None), self.path_front_offset_m,
+        self.reverse_watch = ReverseWatch(sim, veh_id, path, self.path_front_offset_m,
                                           body.length_m, body.width_m, lane_track)
         self.safety.reverse_s = tuple((span[0], span[1]) for span in self.reverse_watch.spans)
         # overlaps of its body with others' that SUMO's collision check does not see
@@ -254,8 +254,8 @@ class EgoVehicle:
         shorter than the front's offset, the one SUMO maps the front bumper at the driver's start
         onto (convertRoad) among those starting within that offset (departing at the first
         edge's end, the first placement leapt the front forward: 3.4 m from a 0.28 m edge of
-        game/bs3d, an "implied speed" warning; on an internal lane it departs at the first
-        edge's end, as before)."""
+        game/bs3d, an "implied speed" warning). A front on an internal lane sets `_place_first`:
+        the ego is then placed there itself (`_insert_in_place`)."""
         self._place_first = False
         if depart_lane is not None or depart_pos is not None:
             return 0

@@ -62,6 +62,7 @@ _POINT_STEP_M = 0.1
 # an internal lane that SUMO makes no foe of the ego's, nearer to them than this, is taken for
 # one that crosses them (two 1.8 m bodies on them, the ego up to 0.15 m nearer, touch) [m]
 _NON_FOE_NEAR_M = 2.0
+_NEAR_STEP_M = 0.5  # their centre lines are looked at every this far [m]
 # the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
 _UPSTREAM_M = 150.0
 _SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's limit (SUMO's speedFactor)
@@ -626,26 +627,19 @@ class LongitudinalSafety:
         a foe that must change lanes first: then all of them)."""
         if foe_lane[0] == ":" or not crossing_lanes:
             return None
-        vehicle = self.sim.vehicle
-        route, k = vehicle.getRoute(foe), vehicle.getRouteIndex(foe)
-        if k < 0 or k >= len(route):
+        on = self._road_after(foe, self._edge_of(foe_lane))
+        if on is None:
             return None
-        edge = self._edge_of(foe_lane)
-        before = route[k] != edge  # a vehicle on a lane before the foe lane
-        if before:
-            try:
-                k = route.index(edge, k + 1)
-            except ValueError:
-                return ()  # its route does not come this way
-        if k + 1 == len(route):
-            return ()
-        key = ("foe links", foe_lane, route[k + 1], crossing_lanes, before)
+        next_road, before = on
+        if not next_road:
+            return ()  # its route does not come this way, or ends on that road
+        key = ("foe links", foe_lane, next_road, crossing_lanes, before)
         links = self._prio_lanes.get(key, False)
         if links is False:
             lanes = self.sim.lane
             crossing = set(crossing_lanes)
             ahead = [(i, link) for i, link in enumerate(lanes.getLinks(foe_lane))
-                     if self._edge_of(link[0]) == route[k + 1]]
+                     if self._edge_of(link[0]) == next_road]
             if not ahead:  # it changes lanes before the junction: onto another one, coming from before
                 links = () if before else None
             else:
@@ -654,22 +648,33 @@ class LongitudinalSafety:
             self._prio_lanes[key] = links
         return links
 
+    def _road_after(self, foe: str, edge: str) -> tuple[str, bool] | None:
+        """(the road vehicle `foe`'s route takes after `edge`, from where it is on; "" when its
+        route does not come onto `edge` or ends there, whether it is still on a road before it),
+        or None when its route position is not known."""
+        vehicle = self.sim.vehicle
+        route, k = vehicle.getRoute(foe), vehicle.getRouteIndex(foe)
+        if k < 0 or k >= len(route):
+            return None
+        before = route[k] != edge  # a vehicle on a lane before the road
+        if before:
+            try:
+                k = route.index(edge, k + 1)
+            except ValueError:
+                return "", before
+        return (route[k + 1] if k + 1 < len(route) else ""), before
+
     def _changes_off(self, foe: str, lane: str) -> bool:
         """Whether vehicle `foe`'s route comes onto `lane`'s road and goes on by none of that
         lane's links (it changes lanes to go on)."""
-        route, k = self.sim.vehicle.getRoute(foe), self.sim.vehicle.getRouteIndex(foe)
-        edge = self._edge_of(lane)
-        try:
-            k = route.index(edge, max(k, 0))
-        except ValueError:
+        on = self._road_after(foe, self._edge_of(lane))
+        if on is None or not on[0]:
             return False
-        if k + 1 == len(route):
-            return False
-        key = ("goes on", lane, route[k + 1])
-        on = self._prio_lanes.get(key)
-        if on is None:
-            on = self._prio_lanes[key] = any(self._edge_of(link[0]) == route[k + 1] for link in self.sim.lane.getLinks(lane))
-        return not on
+        key = ("goes on", lane, on[0])
+        goes_on = self._prio_lanes.get(key)
+        if goes_on is None:
+            goes_on = self._prio_lanes[key] = any(self._edge_of(link[0]) == on[0] for link in self.sim.lane.getLinks(lane))
+        return not goes_on
 
     def _edge_of(self, lane: str) -> str:
         return lane.rsplit("_", 1)[0]
@@ -1134,9 +1139,10 @@ class LongitudinalSafety:
                     for link in self.sim.lane.getLinks(before):
                         if link[0] == name or link[4] == name:
                             foes.setdefault(before, set()).add(link[4])
-                        elif link[4] and self._waiting_point(link[4], link[0]) is not None and \
-                                self._waiting_point(link[4], link[0])[4] == name:  # past its waiting point
-                            foes.setdefault(before, set()).update((link[4], name))
+                        elif link[4]:
+                            past = self._waiting_point(link[4], link[0])
+                            if past is not None and past[4] == name:  # the part after its waiting point
+                                foes.setdefault(before, set()).update((link[4], name))
         merge_inner = {name for links in merge_foes.values() for name in links if name} - own
         rows: list[tuple[str, tuple[str, ...], float | None]] = [
             (before, tuple(sorted(links)), None) for before, links in merge_foes.items()]
@@ -1161,10 +1167,9 @@ class LongitudinalSafety:
         if parts is None:
             lanes = self.sim.lane
             after = [link[4] for link in lanes.getLinks(inner) if link[4]]
-            before = [name for name in self._incoming().get(inner, ()) if name[0] == ":"]
-            if not before:  # the internal lane before it: the via of a normal lane's link onto it
-                before = [link[4] for lane in self._incoming().get(inner, ()) for link in lanes.getLinks(lane)
-                          if link[4] and link[4] != inner and inner in (on[4] for on in lanes.getLinks(link[4]))]
+            # the part before it: the via of a normal lane's link whose waiting point leads onto it
+            before = [link[4] for lane in self._incoming().get(inner, ()) for link in lanes.getLinks(lane)
+                      if link[4] and link[4] != inner and inner in (on[4] for on in lanes.getLinks(link[4]))]
             parts = self._prio_lanes[key] = (inner, *after, *before)
         return parts
 
@@ -1196,7 +1201,7 @@ class LongitudinalSafety:
                 if any(_polylines_cross(shape, other) for other in mine):
                     out.append(name)
                 elif near_m > 0.0:
-                    points = densified(shape, _POINT_STEP_M * 5.0)
+                    points = densified(shape, _NEAR_STEP_M)
                     away = np.hypot(*(points[:, None, :] - ends[None, :, :]).transpose(2, 0, 1)).min(axis=1) > near_m
                     if away.any() and any(float(project_to_polyline(points[away], other)[0].min()) < near_m
                                           for other in mine):
