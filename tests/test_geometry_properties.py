@@ -222,3 +222,23 @@ def test_project_returns_points_placed_at_known_s_and_offset(path, placements):
     sg, dg = path.project(points)
     assert np.all(np.abs(dg) <= np.abs(offset) + 1e-9)
     assert np.abs(_points_at(path, sg, dg) - points).max() <= 1e-9
+
+
+_coords = st.floats(-50.0, 50.0, allow_nan=False)
+
+
+@given(st.lists(st.tuples(_coords, _coords), min_size=2, max_size=8), st.tuples(_coords, _coords))
+def test_nearest_point_agrees_with_a_dense_sampling_of_the_polyline(vertices, point):
+    """polyline.nearest_point against the nearest of 2000 points per segment: the same distance
+    (to the sampling's resolution), and the point it names lies on the polyline at it."""
+    from sumo_crossroads.geometry.polyline import nearest_point, project_to_polyline
+
+    shape, p = np.array(vertices, float), np.array(point, float)
+    d, foot = nearest_point(shape, p)
+    t = np.linspace(0.0, 1.0, 2001)[:, None]
+    samples = np.vstack([a + t * (b - a) for a, b in zip(shape[:-1], shape[1:])])
+    brute = float(np.hypot(*(samples - p).T).min())
+    step = max(float(np.hypot(*(b - a)) / 2000.0) for a, b in zip(shape[:-1], shape[1:]))
+    assert brute - step - 1e-9 <= d <= brute + 1e-6  # (segments under a micrometre: to within one)
+    assert math.isclose(float(np.hypot(*(foot - p))), d, abs_tol=1e-9)
+    assert float(project_to_polyline(foot[None, :], shape)[0][0]) < 1e-6

@@ -378,3 +378,51 @@ def test_a_car_that_must_change_onto_a_foe_lane_is_yielded_to(tmp_path, car_from
     assert {"u_0", "f_1"} <= lanes  # it came along u and changed onto the foe lane
     assert ego.arrived and "car" in ego.stop_foes.get("yield", set())
     assert gap > 5.0
+
+
+def test_a_car_standing_on_an_internal_lane_the_egos_front_swings_over_is_waited_for(tmp_path):
+    """fokr_bs_demo's junction 38: the ego turns right from -2.10's lane 3 through :38_13_0 and
+    :38_45_0; its front swings 1.85 m out over them, onto :38_13_1, the right turn from the lane
+    beside, which SUMO makes no foe (the two turn side by side). A car stands there: the ego
+    waits until it has gone, and SUMO has the ego on its own internal lanes all through (it
+    had it on :38_13_1, then leapt 19.8 m back, an "implied speed" warning) while the ego
+    drove 0.23 m into the car."""
+    from sumo_crossroads.network import load_network, sumo_example_networks
+    from sumo_crossroads.sim.contact import body_corners, separation_m
+
+    network = load_network(sumo_example_networks() / "fokr_bs_demo" / "fokr_bs.net.xml.gz")
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        state = list(sim.trafficlight.getRedYellowGreenState("38"))
+        state[13] = state[14] = "G"  # -2.10_3 and -2.10_4 turning right
+        sim.trafficlight.setRedYellowGreenState("38", "".join(state))
+        sim.trafficlight.setPhaseDuration("38", 1000.0)
+        assert ":38_13_1" not in sim.lane.getInternalFoes(":38_45_0")
+        ego = sumo_crossroads.attach_ego(sim, "ego", "-2.10", "5", network=network, stuck_after_s=80.0)
+        assert ego.plan.lane_plan.junctions[0].from_lane == 3
+        sim.route.add("beside", ["-2.10", "5"])
+        sim.vehicle.add("car", "beside", depart="0", departLane="4", departPos="5", departSpeed="0")
+        stopped, gap, lanes = None, math.inf, set()
+        while sim.simulation.getTime() < 120.0:
+            sim.simulationStep()
+            t = sim.simulation.getTime()
+            if "car" in sim.vehicle.getIDList():
+                if stopped is None and sim.vehicle.getLaneID("car") == ":38_13_1" and sim.vehicle.getLanePosition("car") >= 12.0:
+                    sim.vehicle.setSpeed("car", 0.0)
+                    stopped = t
+                elif stopped is not None and t > stopped + 30.0:
+                    sim.vehicle.setSpeed("car", -1.0)
+            if not ego.step():
+                break
+            if ego.departed:
+                lanes.add(sim.vehicle.getLaneID("ego"))
+                if "car" in sim.vehicle.getIDList():  # (the ego's real front: SUMO is told one nearer its lane)
+                    ego_body = body_corners(*ego.front_xy, sim.vehicle.getAngle("ego"), 4.5, 1.8)
+                    x, y = sim.vehicle.getPosition("car")
+                    gap = min(gap, separation_m(ego_body, body_corners(x, y, sim.vehicle.getAngle("car"), 5.0, 1.8)))
+    text = log.read_text()
+    assert stopped is not None and ego.arrived and ego.body_contacts.contacts == []
+    assert gap > 0.3 and ego.stopped_s.get("yield", 0.0) > 20.0
+    assert ":38_13_1" not in lanes and ":38_45_0" in lanes
+    assert "collision" not in text and "implied speed" not in text, text

@@ -21,6 +21,18 @@ def project_to_polyline(points, shape) -> tuple[np.ndarray, np.ndarray]:
     return d[rows, i], start[i] + t[rows, i] * seg[i]
 
 
+def nearest_point(shape: np.ndarray, point: np.ndarray) -> tuple[float, np.ndarray]:
+    """The distance from one point (2,) to polyline `shape` (M >= 2, 2) and the nearest point of
+    the polyline: `project_to_polyline` for a single point, without its batching (the per-step
+    path)."""
+    a, ab = shape[:-1], np.diff(shape, axis=0)
+    t = np.clip(((point - a) * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-12), 0.0, 1.0)
+    feet = a + t[:, None] * ab
+    d = np.hypot(*(feet - point).T)
+    j = int(d.argmin())
+    return float(d[j]), feet[j]
+
+
 def densified(line: np.ndarray, ds: float) -> np.ndarray:
     """Polyline `line` (N x 2) with points every `ds` m at most along each segment."""
     out = [line[:1]]

@@ -66,7 +66,10 @@ class BodyContacts:
         self._touching: dict[str, dict] = {}  # foe -> its open contact record
         self._bodies: dict[str, tuple[float, float]] = {}  # vehicle -> (length, width) of its vType
 
-    def check(self, t: float, lane: str, lane_pos: float) -> None:
+    def check(self, t: float, lane: str, lane_pos: float, front_xy: tuple[float, float] | None = None) -> None:
+        """Record the contacts of the ego's body, its front bumper at `front_xy` (SUMO's position
+        of it when not given), with the vehicles on the internal lanes of the junction it is in
+        or its back may still be in (`lane`, `lane_pos`: its SUMO lane and position)."""
         if lane.startswith(":"):
             self._junction, self._left_at = internal_lane_junction(lane), None
         elif self._junction:
@@ -86,7 +89,7 @@ class BodyContacts:
                 if other == self.veh_id:
                     continue
                 if here is None:
-                    here = vehicle.getPosition(self.veh_id)
+                    here = front_xy if front_xy is not None else vehicle.getPosition(self.veh_id)
                 ex, ey = here
                 x, y = vehicle.getPosition(other)
                 if (x - ex) ** 2 + (y - ey) ** 2 > _NEAR_M * _NEAR_M:

@@ -14,12 +14,12 @@ from traci import constants as tc
 
 from ..errors import SimulationError
 from ..control.vehicle import VehicleParams
-from ..geometry.polyline import project_to_polyline
+from ..geometry.polyline import nearest_point, project_to_polyline
 from .placement import front_bumper_scalar
 from .reversing import ReverseWatch
 from .contact import BodyContacts, body_corners, place_blocker
 from .safety import LongitudinalSafety, SpeedParams
-from .sumo import FCD_DEVICE_PARAM, traci_errors
+from .sumo import FCD_DEVICE_PARAM, internal_lane_junction, traci_errors
 
 KEEP_ROUTE = 3  # moveToXY: map onto the ego's own route only (1) and keep the exact position (2)
 TRAJECTORY_FIELDS = ("t", "x", "y", "theta", "s", "v", "phi")
@@ -38,6 +38,8 @@ TURNAROUND_AFTER_M = 10.0  # a turnaround's lane positions are watched this far 
 LEAP_SLACK_M = 1.0  # SUMO's lane position of the front this much further along the route than the front moved is a leap [m]
 JUNCTION_LEAP_WATCH_M = 10.0  # a junction where SUMO's lane position leaps is watched this far around the leap [m]
 JUNCTION_LEAP_NEAR_M = 1.0  # there the front is placed first on the furthest lane it is within this much of beyond half its width [m]
+MATCH_MARGIN_M = 0.05  # SUMO is given a front this much nearer to the ego's internal lane than to another of its junction's route lanes [m]
+MATCH_SHARES = (0.75, 0.5, 0.25, 0.0)  # the shares of the front's offset from that lane tried, in turn, to get there
 
 
 @dataclass(slots=True)
@@ -313,10 +315,13 @@ class EgoVehicle:
         self._junctions = tuple(sim.edge.getToJunction(e) for e in self.route_edges)
         self._edge_lengths = tuple(sim.lane.getLength(f"{e}_0") for e in self.route_edges)
         self._reveal_s = self._turnaround_reveal_s(tuple(sim.edge.getFromJunction(e) for e in self.route_edges))
-        vclass = sim.vehicletype.getVehicleClass(type_id)
+        vclass = self._vclass = sim.vehicletype.getVehicleClass(type_id)
         self._leap_watch = ([(s0, s1, lanes, False) for s0, s1, lanes in self._turnaround_lanes(vclass)]
                             + [(s0, s1, lanes, True) for s0, s1, lanes in self._junction_leaps(vclass)])
-        self._front_xy: tuple[float, float] | None = None
+        self._front_xy: tuple[float, float] | None = None  # where SUMO was told the front bumper is
+        self.front_xy: tuple[float, float] | None = None  # and where it is
+        self._rivals: dict[int, tuple] = {}  # lane track run -> _match_rivals
+        self._match_hint = 0
         self._window_end, self._window_until_s = self._route_window(0, self.state.s)
         self._sumo_from = self._depart_edge(depart_lane, depart_pos)  # the route index of the first edge of the route SUMO holds
         self._window_end = max(self._window_end, self._sumo_from + 1)
@@ -615,8 +620,10 @@ class EgoVehicle:
     def _place(self, state: EgoState, t: float) -> None:
         xf, yf, angle = front_bumper_scalar(state.x, state.y, state.theta, self.front_offset_m)
         vehicle = self.sim.vehicle
+        self.front_xy = (xf, yf)
         if self.departed:  # before the move: SUMO maps it along the route it holds then
             self._update_route()
+            xf, yf = self._matched_front(xf, yf, state.s)
             if self._leap_watch:
                 self._relocate_leap(xf, yf, state.s)
         vehicle.moveToXY(self.veh_id, "", -1, xf, yf, angle, KEEP_ROUTE)
@@ -628,6 +635,100 @@ class EgoVehicle:
         s = state
         self._log.append((t, s.x, s.y, s.theta, s.s, v, s.phi))
         self._t_placed = t
+
+    def _matched_front(self, xf: float, yf: float, s: float) -> tuple[float, float]:
+        """Where SUMO is told the front bumper (xf, yf) is, at progress s, so that its map matching
+        puts it on the internal lane it is on (the lane track's): SUMO takes the nearest lane of
+        the route's edges and of the internal edges between them, any of their lanes; where
+        another lane of the junction's internal edges is as near (fokr_bs's junction 38: a right
+        turn's front swung out 1.85 m from its lane, 1.75 m from the turn from the lane beside),
+        SUMO had the ego there, where its follower did not see it, then leapt 19.8 m back onto
+        its lane ("implied speed"). There the point is moved towards the ego's lane by the first
+        of MATCH_SHARES of its offset that makes it nearer to that lane than to any other by
+        MATCH_MARGIN_M, and within half that lane's width while the other is not within half its
+        own (a rule of SUMO's matching in some versions); unchanged where none does. The body
+        checks (`front_xy`) keep the real front."""
+        rivals = self._match_rivals(s)
+        if not rivals:
+            return xf, yf
+        own, half, others = rivals
+        point = np.array([xf, yf])
+        d_own, foot = nearest_point(own, point)
+        if self._matches(point, d_own, half, others):
+            return xf, yf
+        for share in MATCH_SHARES:
+            q = foot + share * (point - foot)
+            if self._matches(q, share * d_own, half, others):
+                return float(q[0]), float(q[1])
+        return xf, yf
+
+    @staticmethod
+    def _matches(point: np.ndarray, d_own: float, half: float, others) -> bool:
+        off_own = max(d_own - half, 0.0)
+        for shape, other_half in others:
+            d, _foot = nearest_point(shape, point)
+            if d <= d_own + MATCH_MARGIN_M or max(d - other_half, 0.0) <= off_own + (MATCH_MARGIN_M if off_own > 0.0 else 0.0):
+                return False
+        return True
+
+    def _match_rivals(self, s: float):
+        """(the ego's internal lane's shape, its half width, ((shape, half width) of each other
+        lane of the internal edges the lane track crosses that junction by)) at progress s, or
+        None off a junction's internal lanes or with no other lane there. Worked out once per
+        run of the lane track."""
+        track = self.lane_track
+        if track is None:
+            return None
+        i = self._match_hint = track.index_at(s, self._match_hint)
+        lane = track.lane_ids[i]
+        if lane[0] != ":":
+            return None
+        found = self._rivals.get(i)
+        if found is None:
+            junction = internal_lane_junction(lane)
+            k0 = k1 = i
+            while k0 > 0 and track.lane_ids[k0 - 1][0] == ":" and internal_lane_junction(track.lane_ids[k0 - 1]) == junction:
+                k0 -= 1
+            while k1 + 1 < len(track.lane_ids) and track.lane_ids[k1 + 1][0] == ":" \
+                    and internal_lane_junction(track.lane_ids[k1 + 1]) == junction:
+                k1 += 1
+            mine = set(track.lane_ids[k0:k1 + 1])
+            sim_lane = self.sim.lane
+            edges = list(dict.fromkeys(track.edge_ids[k0:k1 + 1]))
+            if k0 > 0 and k1 + 1 < len(track.lane_ids):  # and those of the parts the track has no sample on
+                edges += [edge for edge in self._internal_edges(track.edge_ids[k0 - 1], track.edge_ids[k1 + 1])
+                          if edge not in edges]
+            others = []
+            for edge in edges:
+                for index in range(self.sim.edge.getLaneNumber(edge)):
+                    other = f"{edge}_{index}"
+                    if other not in mine and self._allows(other):  # (SUMO matches onto lanes its class may use only)
+                        others.append((np.asarray(sim_lane.getShape(other), float)[:, :2], 0.5 * sim_lane.getWidth(other)))
+            own = np.asarray(sim_lane.getShape(lane), float)[:, :2]
+            found = self._rivals[i] = (own, 0.5 * sim_lane.getWidth(lane), tuple(others)) if others and len(own) >= 2 else ()
+        return found or None
+
+    def _allows(self, lane: str) -> bool:
+        """Whether the ego's vehicle class may drive on `lane`."""
+        allowed, disallowed = self.sim.lane.getAllowed(lane), self.sim.lane.getDisallowed(lane)
+        return self._vclass not in disallowed and (not allowed or self._vclass in allowed)
+
+    def _internal_edges(self, edge_in: str, edge_out: str) -> list[str]:
+        """The internal edges of the connections from road `edge_in` to road `edge_out` (each
+        part of one with an internal waiting point): those whose lanes SUMO's map matching takes
+        for that stretch of the route."""
+        sim_lane, out = self.sim.lane, []
+        for index in range(self.sim.edge.getLaneNumber(edge_in)):
+            for link in sim_lane.getLinks(f"{edge_in}_{index}"):
+                via = link[4]
+                if not via or link[0].rsplit("_", 1)[0] != edge_out:
+                    continue
+                while via:
+                    edge = via.rsplit("_", 1)[0]
+                    if edge not in out:
+                        out.append(edge)
+                    via = next((on[4] for on in sim_lane.getLinks(via) if on[4]), "")
+        return out
 
     def _look_behind(self) -> None:
         """Before a reverse piece stop short of its cusp, and on one stop, while a vehicle is
@@ -734,7 +835,7 @@ class EgoVehicle:
             self.arrived = True
             return False
         self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
-        self.body_contacts.check(t, *self.safety.at)
+        self.body_contacts.check(t, *self.safety.at, front_xy=self.front_xy)
         if self.reverse_watch.spans:
             self._look_behind()
         if self.v < STANDING_MPS:

@@ -63,6 +63,12 @@ _POINT_STEP_M = 0.1
 # one that crosses them (two 1.8 m bodies on them, the ego up to 0.15 m nearer, touch) [m]
 _NON_FOE_NEAR_M = 2.0
 _NEAR_STEP_M = 0.5  # their centre lines are looked at every this far [m]
+# and so is one whose centre line comes nearer than this to the ego's body along its own path
+# through the junction (a foe's half width and 0.2 m), away from where it parts from or merges
+# into the ego's lanes: the ego's front swings out beyond its internal lane in a turn [m]
+_BODY_NEAR_M = 0.5 * _FOE_WIDTH_M + 0.2
+_BODY_STEP_M = 0.25  # the body is looked at every this far along the path [m]
+_SHARED_END_M = 0.5  # lanes whose ends are this near part from or merge into one another [m]
 # the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
 _UPSTREAM_M = 150.0
 _SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's limit (SUMO's speedFactor)
@@ -1127,7 +1133,8 @@ class LongitudinalSafety:
             # (a link SUMO arbitrates against the ego's by another of its parts is known: the
             # part before a waiting point crosses the ego's way, the one after it is the foe)
             known = {foe for name in ego_inner if name[0] == ":" for foe in self.sim.lane.getInternalFoes(name)}
-            crossing_only = [name for name in self._crossing_lanes(junction, ego_inner, _NON_FOE_NEAR_M)
+            crossing_only = [name for name in self._crossing_lanes(junction, ego_inner, _NON_FOE_NEAR_M,
+                                                                   self._body_through(crossing))
                              if name not in own and name != lane and not known.intersection(self._link_parts(name))]
         merge_foes: dict[str, set[str]] = {}
         cross_foes: dict[str, set[str]] = {}
@@ -1187,26 +1194,48 @@ class LongitudinalSafety:
                                 0.5 * self._width(self.veh_id), _CROSS_MARGIN_M + _OFF_LANE_M)
         return math.inf if last < 0.0 else last * self._lane_len(inner) / total
 
-    def _crossing_lanes(self, junction: str, ego_inner: list[str], near_m: float = 0.0) -> list[str]:
+    def _crossing_lanes(self, junction: str, ego_inner: list[str], near_m: float = 0.0, body=None) -> list[str]:
         """The internal lanes of `junction` whose centre lines cross one of `ego_inner`'s, or, with
         `near_m`, come nearer to one than that away from their ends (where a lane from the same
-        lane parts from it or one merges into the same lane)."""
+        lane parts from it or one merges into the same lane), or, with `body` (the ego's body
+        along its path through the junction: centres, headings), come nearer than _BODY_NEAR_M
+        to it there, unless they part from or merge into the ego's lanes (fokr_bs's junction 38:
+        a right turn's front swung 1.85 m out over its internal lane, onto the turn from the lane
+        beside, and drove into a car standing there)."""
         lanes = self.sim.lane
         mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
         ends = np.array([p for line in mine for p in (line[0], line[-1])])
+        starts, finishes = np.array([line[0] for line in mine]), np.array([line[-1] for line in mine])
         out = []
         for name in self.internal_lanes(junction):
             if name not in ego_inner:
                 shape = np.asarray(lanes.getShape(name), float)[:, :2]
                 if any(_polylines_cross(shape, other) for other in mine):
                     out.append(name)
-                elif near_m > 0.0:
-                    points = densified(shape, _NEAR_STEP_M)
-                    away = np.hypot(*(points[:, None, :] - ends[None, :, :]).transpose(2, 0, 1)).min(axis=1) > near_m
-                    if away.any() and any(float(project_to_polyline(points[away], other)[0].min()) < near_m
-                                          for other in mine):
+                    continue
+                if near_m <= 0.0:
+                    continue
+                points = densified(shape, _NEAR_STEP_M)
+                away = np.hypot(*(points[:, None, :] - ends[None, :, :]).transpose(2, 0, 1)).min(axis=1) > near_m
+                if away.any() and any(float(project_to_polyline(points[away], other)[0].min()) < near_m
+                                      for other in mine):
+                    out.append(name)
+                elif body is not None and away.any() \
+                        and np.hypot(*(starts - shape[0]).T).min() > _SHARED_END_M \
+                        and np.hypot(*(finishes - shape[-1]).T).min() > _SHARED_END_M:
+                    centres, headings = body
+                    gap = distance_to_bodies(points[away], centres, headings, self.length_m, self._width(self.veh_id))
+                    if float(gap.min()) < _BODY_NEAR_M:
                         out.append(name)
         return out
+
+    def _body_through(self, crossing: tuple[float, float, str]):
+        """The ego's body (centres, headings: `body_along`) every _BODY_STEP_M of its progress
+        from where its front enters the junction of `crossing` until its back has left it; None
+        without `body_along`."""
+        if self.body_along is None:
+            return None
+        return self.body_along(np.arange(crossing[0], crossing[1] + self.length_m, _BODY_STEP_M))
 
     def _crossings(self) -> tuple[tuple[float, float, str], ...]:
         """(entry, exit, junction) of each junction crossing of the path: the ego's progress where
