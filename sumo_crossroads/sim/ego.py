@@ -693,42 +693,15 @@ class EgoVehicle:
                     and internal_lane_junction(track.lane_ids[k1 + 1]) == junction:
                 k1 += 1
             mine = set(track.lane_ids[k0:k1 + 1])
-            sim_lane = self.sim.lane
-            edges = list(dict.fromkeys(track.edge_ids[k0:k1 + 1]))
-            if k0 > 0 and k1 + 1 < len(track.lane_ids):  # and those of the parts the track has no sample on
-                edges += [edge for edge in self._internal_edges(track.edge_ids[k0 - 1], track.edge_ids[k1 + 1])
-                          if edge not in edges]
-            others = []
-            for edge in edges:
-                for index in range(self.sim.edge.getLaneNumber(edge)):
-                    other = f"{edge}_{index}"
-                    if other not in mine and self._allows(other):  # (SUMO matches onto lanes its class may use only)
-                        others.append((np.asarray(sim_lane.getShape(other), float)[:, :2], 0.5 * sim_lane.getWidth(other)))
-            own = np.asarray(sim_lane.getShape(lane), float)[:, :2]
-            found = self._rivals[i] = (own, 0.5 * sim_lane.getWidth(lane), tuple(others)) if others and len(own) >= 2 else ()
+            found = ()
+            if k0 > 0 and k1 + 1 < len(track.lane_ids):
+                lanes = self._connection_lanes(track.edge_ids[k0 - 1], track.edge_ids[k1 + 1], self._vclass)
+                others = tuple((shape, half) for name, (_o, _l, shape, half, internal) in lanes.items()
+                               if internal and name not in mine)
+                if lane in lanes and others:
+                    found = (lanes[lane][2], lanes[lane][3], others)
+            self._rivals[i] = found
         return found or None
-
-    def _allows(self, lane: str) -> bool:
-        """Whether the ego's vehicle class may drive on `lane`."""
-        allowed, disallowed = self.sim.lane.getAllowed(lane), self.sim.lane.getDisallowed(lane)
-        return self._vclass not in disallowed and (not allowed or self._vclass in allowed)
-
-    def _internal_edges(self, edge_in: str, edge_out: str) -> list[str]:
-        """The internal edges of the connections from road `edge_in` to road `edge_out` (each
-        part of one with an internal waiting point): those whose lanes SUMO's map matching takes
-        for that stretch of the route."""
-        sim_lane, out = self.sim.lane, []
-        for index in range(self.sim.edge.getLaneNumber(edge_in)):
-            for link in sim_lane.getLinks(f"{edge_in}_{index}"):
-                via = link[4]
-                if not via or link[0].rsplit("_", 1)[0] != edge_out:
-                    continue
-                while via:
-                    edge = via.rsplit("_", 1)[0]
-                    if edge not in out:
-                        out.append(edge)
-                    via = next((on[4] for on in sim_lane.getLinks(via) if on[4]), "")
-        return out
 
     def _look_behind(self) -> None:
         """Before a reverse piece stop short of its cusp, and on one stop, while a vehicle is
