@@ -426,3 +426,32 @@ def test_a_car_standing_on_an_internal_lane_the_egos_front_swings_over_is_waited
     assert gap > 0.3 and ego.stopped_s.get("yield", 0.0) > 20.0
     assert ":38_13_1" not in lanes and ":38_45_0" in lanes
     assert "collision" not in text and "implied speed" not in text, text
+
+
+def test_a_car_beside_that_turns_away_from_the_egos_turn_is_not_waited_for(tmp_path):
+    """The ego turns right from the main road's lane 0 while a car comes up on lane 1 beside it
+    to turn left. The front's swing in a turn reaches over the lane beside, and a vehicle coming
+    up there is yielded to, unless its own link keeps 1.5 m clear of the ego's body through the
+    junction: this one turns away. The ego had stopped for it at the line (game/cross: on green,
+    and then waited out the green for the turns merging onto its lane). It drives on, clear of
+    the car."""
+    network = wide_crossroads(tmp_path, 8, 2)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log",
+                                     "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "WC", "CS", network=network, depart_pos=100.0, stuck_after_s=60.0)
+        assert ego.plan.lane_plan.junctions[0].from_lane == 0
+        sim.route.add("left", ["WC", "CN"])
+        reasons, gap = set(), math.inf
+        while sim.simulation.getTime() < 150.0:
+            if abs(sim.simulation.getTime() - 6.0) < 1e-6:  # behind the ego as it comes to the line
+                sim.vehicle.add("car", "left", depart="now", departLane="1", departPos="60", departSpeed="10")
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if ego.departed:
+                reasons.add((ego.safety.reason, ego.safety.foe))
+                if "car" in sim.vehicle.getIDList():
+                    gap = min(gap, body_gap_m(sim, "ego", "car"))
+    assert ego.arrived and ego.body_contacts.contacts == []
+    assert ("yield", "car") not in reasons and "yield" not in ego.stopped_s
+    assert gap > 0.5

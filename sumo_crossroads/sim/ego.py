@@ -40,6 +40,8 @@ JUNCTION_LEAP_WATCH_M = 10.0  # a junction where SUMO's lane position leaps is w
 JUNCTION_LEAP_NEAR_M = 1.0  # there the front is placed first on the furthest lane it is within this much of beyond half its width [m]
 MATCH_MARGIN_M = 0.05  # SUMO is given a front this much nearer to the ego's internal lane than to another of its junction's route lanes [m]
 MATCH_SHARES = (0.75, 0.5, 0.25, 0.0)  # the shares of the front's offset from that lane tried, in turn, to get there
+MATCH_ROAD_MARGIN_M = 0.2  # and an offset from it this much within SUMO's limit for a vehicle on the road [m]
+MATCH_MAX_M = 1.0  # the point is moved no further than this [m]
 
 
 @dataclass(slots=True)
@@ -320,7 +322,7 @@ class EgoVehicle:
                             + [(s0, s1, lanes, True) for s0, s1, lanes in self._junction_leaps(vclass)])
         self._front_xy: tuple[float, float] | None = None  # where SUMO was told the front bumper is
         self.front_xy: tuple[float, float] | None = None  # and where it is
-        self._rivals: dict[int, tuple] = {}  # lane track run -> _match_rivals
+        self._rivals: dict[int, tuple] = {}  # lane track run -> _match_lanes
         self._match_hint = 0
         self._window_end, self._window_until_s = self._route_window(0, self.state.s)
         self._sumo_from = self._depart_edge(depart_lane, depart_pos)  # the route index of the first edge of the route SUMO holds
@@ -637,28 +639,37 @@ class EgoVehicle:
         self._t_placed = t
 
     def _matched_front(self, xf: float, yf: float, s: float) -> tuple[float, float]:
-        """Where SUMO is told the front bumper (xf, yf) is, at progress s, so that its map matching
-        puts it on the internal lane it is on (the lane track's): SUMO takes the nearest lane of
-        the route's edges and of the internal edges between them, any of their lanes; where
-        another lane of the junction's internal edges is as near (fokr_bs's junction 38: a right
-        turn's front swung out 1.85 m from its lane, 1.75 m from the turn from the lane beside),
-        SUMO had the ego there, where its follower did not see it, then leapt 19.8 m back onto
-        its lane ("implied speed"). There the point is moved towards the ego's lane by the first
-        of MATCH_SHARES of its offset that makes it nearer to that lane than to any other by
+        """Where SUMO is told the front bumper (xf, yf) is, at progress s, so that it keeps the
+        ego on the internal lane it is on (the lane track's). SUMO takes the nearest lane of the
+        route's edges and of the internal edges between them, any of their lanes: where another
+        lane of the junction's internal edges is as near (fokr_bs's junction 38: a right turn's
+        front swung out 1.85 m from its lane, 1.75 m from the turn from the lane beside), SUMO
+        had the ego there, where its follower did not see it, then leapt 19.8 m back onto its
+        lane ("implied speed"). And it takes a vehicle whose offset from its lane is half their
+        widths or more off the road (a spider junction's left turn: the front 2.5-2.8 m out from
+        the first part of its internal lane; off the road for 4.6 s, its follower drove into
+        it). There the point is moved towards the ego's lane, to the offset within
+        MATCH_ROAD_MARGIN_M of that limit or, where that is not enough, by the first of
+        MATCH_SHARES of its offset that makes it nearer to that lane than to any other by
         MATCH_MARGIN_M, and within half that lane's width while the other is not within half its
-        own (a rule of SUMO's matching in some versions); unchanged where none does. The body
-        checks (`front_xy`) keep the real front."""
-        rivals = self._match_rivals(s)
-        if not rivals:
+        own (a rule of SUMO's matching in some versions); by MATCH_MAX_M at most (moved 2.6 m,
+        SUMO's picture of the ego was in its follower's way, and SUMO saw a collision where the
+        bodies kept apart); unchanged where none does. The body checks (`front_xy`) keep the
+        real front."""
+        lanes = self._match_lanes(s)
+        if lanes is None:
             return xf, yf
-        own, half, others = rivals
+        own, half, others = lanes
+        limit = half + 0.5 * self.body.width_m - MATCH_ROAD_MARGIN_M  # (SUMO's, less the margin)
         point = np.array([xf, yf])
         d_own, foot = nearest_point(own, point)
-        if self._matches(point, d_own, half, others):
+        if d_own <= limit and self._matches(point, d_own, half, others):
             return xf, yf
-        for share in MATCH_SHARES:
+        for share in (min(limit / d_own, 1.0),) + MATCH_SHARES:
             q = foot + share * (point - foot)
-            if self._matches(q, share * d_own, half, others):
+            if (1.0 - share) * d_own > MATCH_MAX_M:
+                break  # (SUMO's picture of the ego would be too far from it: its collision check and its drivers use it)
+            if share * d_own <= limit and self._matches(q, share * d_own, half, others):
                 return float(q[0]), float(q[1])
         return xf, yf
 
@@ -671,10 +682,10 @@ class EgoVehicle:
                 return False
         return True
 
-    def _match_rivals(self, s: float):
-        """(the ego's internal lane's shape, its half width, ((shape, half width) of each other
-        lane of the internal edges the lane track crosses that junction by)) at progress s, or
-        None off a junction's internal lanes or with no other lane there. Worked out once per
+    def _match_lanes(self, s: float):
+        """(the shape of the internal lane the lane track has the front on at progress s, its
+        half width, ((shape, half width) of each other lane of the internal edges the track
+        crosses that junction by)), or None off a junction's internal lanes. Worked out once per
         run of the lane track."""
         track = self.lane_track
         if track is None:
@@ -692,15 +703,13 @@ class EgoVehicle:
             while k1 + 1 < len(track.lane_ids) and track.lane_ids[k1 + 1][0] == ":" \
                     and internal_lane_junction(track.lane_ids[k1 + 1]) == junction:
                 k1 += 1
-            mine = set(track.lane_ids[k0:k1 + 1])
-            found = ()
+            mine, others = set(track.lane_ids[k0:k1 + 1]), ()
             if k0 > 0 and k1 + 1 < len(track.lane_ids):
                 lanes = self._connection_lanes(track.edge_ids[k0 - 1], track.edge_ids[k1 + 1], self._vclass)
                 others = tuple((shape, half) for name, (_o, _l, shape, half, internal) in lanes.items()
                                if internal and name not in mine)
-                if lane in lanes and others:
-                    found = (lanes[lane][2], lanes[lane][3], others)
-            self._rivals[i] = found
+            shape = np.asarray(self.sim.lane.getShape(lane), float)[:, :2]
+            found = self._rivals[i] = (shape, 0.5 * self.sim.lane.getWidth(lane), others) if len(shape) >= 2 else ()
         return found or None
 
     def _look_behind(self) -> None:

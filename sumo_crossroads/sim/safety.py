@@ -69,6 +69,10 @@ _NEAR_STEP_M = 0.5  # their centre lines are looked at every this far [m]
 _BODY_NEAR_M = 0.5 * _FOE_WIDTH_M + 0.2
 _BODY_STEP_M = 0.25  # the body is looked at every this far along the path [m]
 _SHARED_END_M = 0.5  # lanes whose ends are this near part from or merge into one another [m]
+# a vehicle on the lane beside a turn's outside whose own link's centre line keeps this far from
+# the ego's body through the junction (a foe's half width and 0.5 m: SUMO's sublane drivers sit
+# off their lane's centre) does not meet the body's swing there [m]
+_SIDE_CLEAR_M = 0.5 * _FOE_WIDTH_M + 0.5
 # the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
 _UPSTREAM_M = 150.0
 _SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's limit (SUMO's speedFactor)
@@ -894,9 +898,37 @@ class LongitudinalSafety:
                     o_v = sim.vehicle.getSpeed(other)
                     # moving, and level with or behind the ego: it would pass it in the junction
                     if o_v >= _FOE_STANDING_MPS and o_dist >= dist - self.length_m and \
-                            o_dist <= 1.2 * o_v * horizon + _FOE_MARGIN_M:
+                            o_dist <= 1.2 * o_v * horizon + _FOE_MARGIN_M and not self._side_link_clear(other, via):
                         return v_stop, other
         return None
+
+    def _side_link_clear(self, other: str, via: str) -> bool:
+        """Whether vehicle `other`'s next link (its internal lanes: the part after a waiting
+        point too) keeps its centre line _SIDE_CLEAR_M or more from the ego's body along its
+        path through the junction of `via` (`_body_through`): a car on the lane beside that
+        turns away from the ego's turn (a left turn beside a right one, game/cross) passes
+        nowhere near the body's swing; the ego had stopped for it at the line, on green, and
+        then waited out the green for the turns merging onto its lane while it stood."""
+        links = self.sim.vehicle.getNextLinks(other)
+        inner = links[0][4] if links else ""
+        if not inner or not via or self.body_along is None:
+            return False
+        junction = internal_lane_junction(via)
+        if internal_lane_junction(inner) != junction:
+            return False
+        crossing = next((c for c in self._crossings() if c[2] == junction and c[1] > self._s), None)
+        if crossing is None:
+            return False
+        key = ("side clear", inner, crossing)
+        clear = self._prio_lanes.get(key)
+        if clear is None:
+            lanes = self.sim.lane
+            parts = [inner] + [on[4] for on in lanes.getLinks(inner) if on[4]]
+            points = np.vstack([densified(np.asarray(lanes.getShape(part), float)[:, :2], _NEAR_STEP_M) for part in parts])
+            centres, headings = self._body_through(crossing)
+            gap = distance_to_bodies(points, centres, headings, self.length_m, self._width(self.veh_id))
+            clear = self._prio_lanes[key] = bool(float(gap.min()) >= _SIDE_CLEAR_M)
+        return clear
 
     def _waits_for_ego(self, other: str, crossing: str, via: str, to_lane: str) -> bool:
         """Whether vehicle `other`, on internal lane `crossing` of the junction the ego (standing)
