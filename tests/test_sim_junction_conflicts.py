@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from netbuild import body_gap_m, drive_with_stream, plain_network, unregulated_crossroads, wide_crossroads
 
@@ -455,3 +456,40 @@ def test_a_car_beside_that_turns_away_from_the_egos_turn_is_not_waited_for(tmp_p
     assert ego.arrived and ego.body_contacts.contacts == []
     assert ("yield", "car") not in reasons and "yield" not in ego.stopped_s
     assert gap > 0.5
+
+
+def test_a_front_swung_out_beyond_sumos_road_is_kept_on_its_internal_lane(tmp_path):
+    """netgenerate's spider (5 arms, 2 rings), the route B1C1 -> C2C1: its left turn from C1C2
+    onto C2B2 (sized to the exit lane's lane change after it) swings the front up to 5 m out
+    from its internal lanes (:C2_2_0, then :C2_8_0). SUMO takes a vehicle
+    whose offset from its lane is half their widths or more (here 2.5 m) off the road, where no
+    follower sees it (one drove into it). The ego is placed with the front moved back to 0.2 m
+    within that wherever a move of 1 m at most does it: in every such step SUMO has the ego on
+    the lane track's internal lane, and it is off the road only where the move would be longer."""
+    from sumo_crossroads.geometry.polyline import nearest_point
+    from sumo_crossroads.network import build_spider, load_network
+
+    network = load_network(build_spider(tmp_path, arms=5, circles=2))
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "B1C1", "C2C1", network=network)
+        kept = off = 0
+        placed = None  # the lane track's lane at the front just placed and its offset from it
+        while sim.simulation.getTime() < 100.0:  # (C2 is passed first at about 80-86 s)
+            sim.simulationStep()  # (the placement takes effect here)
+            if placed is not None:
+                lane, offset = placed
+                limit = 0.5 * (sim.lane.getWidth(lane) + 1.8)
+                if limit - 0.2 < offset <= limit + 0.8:
+                    assert sim.vehicle.getLaneID("ego") == lane, (sim.simulation.getTime(), offset)
+                    kept += 1
+                elif offset > limit + 0.8:
+                    off += 1
+            if not ego.step():
+                break
+            track = ego.lane_track
+            lane = track.lane_ids[track.index_at(ego.state.s)]
+            placed = None
+            if ego.departed and lane.startswith(":"):
+                offset, _foot = nearest_point(np.asarray(sim.lane.getShape(lane), float)[:, :2], np.asarray(ego.front_xy))
+                placed = (lane, offset)
+    assert kept >= 10 and off > 0
