@@ -242,3 +242,18 @@ def test_nearest_point_agrees_with_a_dense_sampling_of_the_polyline(vertices, po
     assert brute - step - 1e-9 <= d <= brute + 1e-6  # (segments under a micrometre: to within one)
     assert math.isclose(float(np.hypot(*(foot - p))), d, abs_tol=1e-9)
     assert float(project_to_polyline(foot[None, :], shape)[0][0]) < 1e-6
+
+
+@given(st.floats(0.0, 30.0), st.floats(0.1, 5.0), st.floats(0.0, 40.0), st.floats(0.0, 20.0))
+def test_a_foes_reach_is_a_rollout_of_its_accel_up_to_its_top_speed(v, accel, v_top, horizon):
+    """safety.reach_m (how far a foe can drive within the ego's horizon) against a 1 ms rollout
+    of the same driver: accelerate at `accel` while below v_top, never slower than it started."""
+    from sumo_crossroads.sim.safety import reach_m
+
+    dt, x, speed = 0.001, 0.0, v
+    for _ in range(int(round(horizon / dt))):
+        nxt = min(speed + accel * dt, max(v_top, v))
+        x += 0.5 * (speed + nxt) * dt
+        speed = nxt
+    x += speed * (horizon - round(horizon / dt) * dt)
+    assert math.isclose(reach_m(v, accel, v_top, horizon), x, rel_tol=1e-3, abs_tol=1e-2)

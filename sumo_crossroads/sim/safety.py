@@ -178,6 +178,15 @@ def _polylines_cross(a: np.ndarray, b: np.ndarray) -> bool:
     return bool((np.hypot(*(points[:, None, :] - ends[None, :, :]).transpose(2, 0, 1)).min(axis=1) > 0.1).any())
 
 
+def reach_m(v: float, accel: float, v_top: float, horizon: float) -> float:
+    """The distance [m] covered in `horizon` s from speed v [m/s] accelerating at `accel` up to
+    v_top and going on at it (at v throughout where v is at v_top already or above)."""
+    if v >= v_top or accel <= 0.0:
+        return v * horizon
+    t_up = min((v_top - v) / accel, horizon)
+    return v * t_up + 0.5 * accel * t_up * t_up + v_top * (horizon - t_up)
+
+
 def _time_to_cover(d: float, v: float, accel: float, v_max: float) -> float:
     """Time to drive d metres from speed v accelerating at `accel` up to v_max."""
     if d <= 0:
@@ -214,6 +223,7 @@ class LongitudinalSafety:
         self._lane_length: dict[str, float] = {}
         self._side_lanes: dict[tuple[str, str], tuple[str, ...]] = {}
         self._widths: dict[str, float] = {}  # vehicle widths (vType's, cached per vehicle)
+        self._foe_terms: dict[str, tuple[float, float, float]] = {}  # vehicle -> accel, speed factor, max speed (_foe_reach)
         self._lane_widths: dict[str, float] = {}
         self._edge_lanes: dict[str, int] = {}  # lane -> the number of lanes of its edge
         self._next_lanes: dict[str, tuple[str, ...]] = {}  # lane -> the lanes its links lead to
@@ -962,7 +972,8 @@ class LongitudinalSafety:
                     unaware: bool = False, follows: bool = True) -> str | None:
         """A vehicle on `foe_lane`, or on the lanes before it within reach, that takes a link
         from it meeting the ego's (its internal lane among `conflict`, `_foe_links`) and reaches
-        the junction within `horizon` s (at 1.2 times its speed, plus _FOE_MARGIN_M), unless it
+        the junction within `horizon` s (at 1.2 times its speed, no farther than it can drive
+        then at its top speed, `_foe_reach`, plus _FOE_MARGIN_M), unless it
         waits at its own red and can stop there; with `has_prio` (the ego's link has priority)
         only one that can no longer stop. The lanes before a short foe lane are looked along
         (a vehicle two short roads back of a roundabout's entry comes at speed), each vehicle
@@ -975,6 +986,7 @@ class LongitudinalSafety:
         `horizon`)."""
         sim, vehicle = self.sim, self.sim.vehicle
         lanes, v_limit = self._lanes_before(foe_lane)
+        on_way = self._prio_lanes[("limit on way", foe_lane)]
         if unaware and follows:
             v_max = _SPEED_FACTOR_MAX * v_limit
             v_ego = min(self.params.set_speed_mps, v_max)
@@ -993,11 +1005,12 @@ class LongitudinalSafety:
                     continue  # (the ego's own lane is among them where its route comes back through a junction)
                 if beside and not self._changes_off(foe, beside):
                     continue  # it goes on from the lane beside: no lane change onto foe_lane
-                foe_v = vehicle.getSpeed(foe)
+                foe_v = v_now = vehicle.getSpeed(foe)
                 if unaware and foe_v >= _FOE_STANDING_MPS:
                     foe_v = max(foe_v, _UNAWARE_SPEED_SHARE * v_limit)
                 foe_dist = offset + length - vehicle.getLanePosition(foe)
-                if foe_dist > 1.2 * foe_v * horizon + _FOE_MARGIN_M:
+                top = self._foe_reach(foe, v_now, horizon, on_way.get(upstream, v_limit))
+                if foe_dist > min(1.2 * foe_v * horizon, top) + _FOE_MARGIN_M:
                     continue
                 links = self._foe_links(foe, foe_lane, conflict)
                 if links == ():
@@ -1014,6 +1027,19 @@ class LongitudinalSafety:
                         continue
                 return foe
         return None
+
+    def _foe_reach(self, foe: str, v: float, horizon: float, v_limit: float) -> float:
+        """The farthest vehicle `foe`, at speed v, can drive in `horizon` s on lanes whose limit
+        is at most v_limit: at its accel up to its top speed there (the limit times its speed
+        factor, at most its vType's max speed; SUMO's drivers never exceed either), then at that
+        speed (at v where it is already faster). A due test at 1.2 times the speed overrates a
+        vehicle already at its top speed by a fifth: `_foe_coming` takes the lesser."""
+        terms = self._foe_terms.get(foe)
+        if terms is None:
+            vehicle = self.sim.vehicle
+            terms = self._foe_terms[foe] = (vehicle.getAccel(foe), vehicle.getSpeedFactor(foe), vehicle.getMaxSpeed(foe))
+        accel, factor, v_max = terms
+        return reach_m(v, accel, min(factor * v_limit, v_max), horizon)
 
     def _lanes_to_change_from(self, foe_lane: str, lanes) -> tuple[tuple[str, float, str], ...]:
         """`lanes` (foe_lane's `_lanes_before`) as (lane, offset, "") and then the lanes beside
@@ -1043,14 +1069,17 @@ class LongitudinalSafety:
         """`foe_lane` (offset 0) and the lanes leading to it within _UPSTREAM_M of its end, each
         with the distance from its end to foe_lane's end along the lanes between (their lengths;
         the internal lanes' left out: a vehicle there is nearer than that), and the highest
-        speed limit among them [m/s]. The internal lanes of the junctions between are among
+        speed limit among them [m/s] (and, kept as ("limit on way", foe_lane), the highest from
+        each of them on to foe_lane's end). The internal lanes of the junctions between are among
         them, each with the distance from its end: a vehicle crossing such a junction comes
         too (one on the internal lane before a spider centre's arm was not seen and drove
         into the ego). An internal foe lane: itself only."""
         key = ("before", foe_lane)
         found = self._prio_lanes.get(key)
         if found is None:
+            limit_of = self.sim.lane.getMaxSpeed
             out, seen, frontier = [(foe_lane, 0.0)], {foe_lane}, [(foe_lane, 0.0)]
+            on_way = {foe_lane: limit_of(foe_lane)}  # lane -> the highest limit from it to foe_lane's end
             if foe_lane[0] != ":":
                 incoming, links_of = self._incoming(), self.sim.lane.getLinks
                 while frontier:
@@ -1059,6 +1088,7 @@ class LongitudinalSafety:
                     if reach >= _UPSTREAM_M:
                         continue
                     for before in incoming.get(lane, ()):
+                        way = on_way[lane]
                         for link in links_of(before):
                             if link[0] != lane or not link[4]:
                                 continue
@@ -1066,15 +1096,19 @@ class LongitudinalSafety:
                             parts += [after[4] for after in links_of(link[4]) if after[0] == lane and after[4]]
                             end = reach
                             for part in reversed(parts):
+                                way = max(way, limit_of(part))
                                 if part not in seen:
                                     seen.add(part)
                                     out.append((part, end))
+                                    on_way[part] = way
                                 end += self._lane_len(part)
                         if before not in seen:
                             seen.add(before)
                             out.append((before, reach))
+                            on_way[before] = max(way, limit_of(before))
                             frontier.append((before, reach))
-            v_limit = max(self.sim.lane.getMaxSpeed(lane) for lane, _ in out)
+            v_limit = max(on_way.values())
+            self._prio_lanes[("limit on way", foe_lane)] = on_way
             found = self._prio_lanes[key] = (tuple(out), v_limit)
         return found
 
