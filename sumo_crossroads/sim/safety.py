@@ -972,8 +972,9 @@ class LongitudinalSafety:
                     unaware: bool = False, follows: bool = True) -> str | None:
         """A vehicle on `foe_lane`, or on the lanes before it within reach, that takes a link
         from it meeting the ego's (its internal lane among `conflict`, `_foe_links`) and reaches
-        the junction within `horizon` s (at 1.2 times its speed, no farther than it can drive
-        then at its top speed, `_foe_reach`, plus _FOE_MARGIN_M), unless it
+        the junction within `horizon` s (at 1.2 times its speed, plus _FOE_MARGIN_M; one that only
+        crosses the ego's path where SUMO does not make it yield, no farther than it can drive
+        then at its top speed, `_foe_reach`), unless it
         waits at its own red and can stop there; with `has_prio` (the ego's link has priority)
         only one that can no longer stop. The lanes before a short foe lane are looked along
         (a vehicle two short roads back of a roundabout's entry comes at speed), each vehicle
@@ -1009,8 +1010,10 @@ class LongitudinalSafety:
                 if unaware and foe_v >= _FOE_STANDING_MPS:
                     foe_v = max(foe_v, _UNAWARE_SPEED_SHARE * v_limit)
                 foe_dist = offset + length - vehicle.getLanePosition(foe)
-                top = self._foe_reach(foe, v_now, horizon, on_way.get(upstream, v_limit))
-                if foe_dist > min(1.2 * foe_v * horizon, top) + _FOE_MARGIN_M:
+                ahead = 1.2 * foe_v * horizon
+                if unaware and not follows:  # crossing only: no farther than it can drive at its top speed
+                    ahead = min(ahead, self._foe_reach(foe, v_now, horizon, on_way.get(upstream, v_limit)))
+                if foe_dist > ahead + _FOE_MARGIN_M:
                     continue
                 links = self._foe_links(foe, foe_lane, conflict)
                 if links == ():
@@ -1033,7 +1036,11 @@ class LongitudinalSafety:
         is at most v_limit: at its accel up to its top speed there (the limit times its speed
         factor, at most its vType's max speed; SUMO's drivers never exceed either), then at that
         speed (at v where it is already faster). A due test at 1.2 times the speed overrates a
-        vehicle already at its top speed by a fifth: `_foe_coming` takes the lesser."""
+        vehicle already at its top speed by a fifth: `_foe_coming` takes the lesser for a
+        vehicle that only crosses the ego's path unaware of it (at a spider's unregulated centre).
+        (Not for a foe whose link merges onto the ego's lanes or that SUMO makes yield: there the
+        fifth is the margin that spares it braking for the ego, one had braked to 3.5 m/s for a
+        three-point turn onto its road.)"""
         terms = self._foe_terms.get(foe)
         if terms is None:
             vehicle = self.sim.vehicle
