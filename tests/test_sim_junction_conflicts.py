@@ -419,9 +419,11 @@ def test_a_car_standing_on_an_internal_lane_the_egos_front_swings_over_is_waited
             if ego.departed:
                 lanes.add(sim.vehicle.getLaneID("ego"))
                 if "car" in sim.vehicle.getIDList():  # (the ego's real front: SUMO is told one nearer its lane)
-                    ego_body = body_corners(*ego.front_xy, sim.vehicle.getAngle("ego"), 4.5, 1.8)
+                    ego_body = body_corners(*ego.front_xy, sim.vehicle.getAngle("ego"), ego.body.length_m, ego.body.width_m)
                     x, y = sim.vehicle.getPosition("car")
-                    gap = min(gap, separation_m(ego_body, body_corners(x, y, sim.vehicle.getAngle("car"), 5.0, 1.8)))
+                    car_body = body_corners(x, y, sim.vehicle.getAngle("car"), sim.vehicle.getLength("car"),
+                                            sim.vehicle.getWidth("car"))
+                    gap = min(gap, separation_m(ego_body, car_body))
     text = log.read_text()
     assert stopped is not None and ego.arrived and ego.body_contacts.contacts == []
     assert gap > 0.3 and ego.stopped_s.get("yield", 0.0) > 20.0

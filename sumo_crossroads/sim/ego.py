@@ -322,7 +322,7 @@ class EgoVehicle:
                             + [(s0, s1, lanes, True) for s0, s1, lanes in self._junction_leaps(vclass)])
         self._front_xy: tuple[float, float] | None = None  # where SUMO was told the front bumper is
         self.front_xy: tuple[float, float] | None = None  # and where it is
-        self._rivals: dict[int, tuple] = {}  # lane track run -> _match_lanes
+        self._match_cache: dict[int, tuple] = {}  # lane track run -> _match_lanes
         self._match_hint = 0
         self._window_end, self._window_until_s = self._route_window(0, self.state.s)
         self._sumo_from = self._depart_edge(depart_lane, depart_pos)  # the route index of the first edge of the route SUMO holds
@@ -665,7 +665,7 @@ class EgoVehicle:
         d_own, foot = nearest_point(own, point)
         if d_own <= limit and self._matches(point, d_own, half, others):
             return xf, yf
-        for share in (min(limit / d_own, 1.0),) + MATCH_SHARES:
+        for share in ((limit / d_own if d_own > limit else 1.0),) + MATCH_SHARES:
             q = foot + share * (point - foot)
             if (1.0 - share) * d_own > MATCH_MAX_M:
                 break  # (SUMO's picture of the ego would be too far from it: its collision check and its drivers use it)
@@ -694,7 +694,7 @@ class EgoVehicle:
         lane = track.lane_ids[i]
         if lane[0] != ":":
             return None
-        found = self._rivals.get(i)
+        found = self._match_cache.get(i)
         if found is None:
             junction = internal_lane_junction(lane)
             k0 = k1 = i
@@ -709,7 +709,7 @@ class EgoVehicle:
                 others = tuple((shape, half) for name, (_o, _l, shape, half, internal) in lanes.items()
                                if internal and name not in mine)
             shape = np.asarray(self.sim.lane.getShape(lane), float)[:, :2]
-            found = self._rivals[i] = (shape, 0.5 * self.sim.lane.getWidth(lane), others) if len(shape) >= 2 else ()
+            found = self._match_cache[i] = (shape, 0.5 * self.sim.lane.getWidth(lane), others) if len(shape) >= 2 else ()
         return found or None
 
     def _look_behind(self) -> None:

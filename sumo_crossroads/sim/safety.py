@@ -926,7 +926,7 @@ class LongitudinalSafety:
         junction = internal_lane_junction(via)
         if internal_lane_junction(inner) != junction:
             return False
-        crossing = next((c for c in self._crossings() if c[2] == junction and c[1] > self._s), None)
+        crossing = self._crossing_ahead(junction)
         if crossing is None:
             return False
         key = ("side clear", inner, crossing)
@@ -986,8 +986,7 @@ class LongitudinalSafety:
         braking to the ego's set speed (one that only crosses the ego's path is due until the
         `horizon`)."""
         sim, vehicle = self.sim, self.sim.vehicle
-        lanes, v_limit = self._lanes_before(foe_lane)
-        on_way = self._prio_lanes[("limit on way", foe_lane)]
+        lanes, v_limit, on_way = self._lanes_before(foe_lane)
         if unaware and follows:
             v_max = _SPEED_FACTOR_MAX * v_limit
             v_ego = min(self.params.set_speed_mps, v_max)
@@ -1072,12 +1071,11 @@ class LongitudinalSafety:
             found = self._prio_lanes[key] = tuple(found)
         return found
 
-    def _lanes_before(self, foe_lane: str) -> tuple[tuple[tuple[str, float], ...], float]:
+    def _lanes_before(self, foe_lane: str) -> tuple[tuple[tuple[str, float], ...], float, dict[str, float]]:
         """`foe_lane` (offset 0) and the lanes leading to it within _UPSTREAM_M of its end, each
         with the distance from its end to foe_lane's end along the lanes between (their lengths;
         the internal lanes' left out: a vehicle there is nearer than that), and the highest
-        speed limit among them [m/s] (and, kept as ("limit on way", foe_lane), the highest from
-        each of them on to foe_lane's end). The internal lanes of the junctions between are among
+        speed limit among them [m/s], and {lane: the highest limit from it on to foe_lane's end}. The internal lanes of the junctions between are among
         them, each with the distance from its end: a vehicle crossing such a junction comes
         too (one on the internal lane before a spider centre's arm was not seen and drove
         into the ego). An internal foe lane: itself only."""
@@ -1114,9 +1112,7 @@ class LongitudinalSafety:
                             out.append((before, reach))
                             on_way[before] = max(way, limit_of(before))
                             frontier.append((before, reach))
-            v_limit = max(on_way.values())
-            self._prio_lanes[("limit on way", foe_lane)] = on_way
-            found = self._prio_lanes[key] = (tuple(out), v_limit)
+            found = self._prio_lanes[key] = (tuple(out), max(on_way.values()), on_way)
         return found
 
     def _incoming(self) -> dict[str, tuple[str, ...]]:
@@ -1170,7 +1166,7 @@ class LongitudinalSafety:
         if not via or self.lane_track is None:
             return None
         junction = internal_lane_junction(via)
-        crossing = next((c for c in self._crossings() if c[2] == junction and c[1] > self._s), None)
+        crossing = self._crossing_ahead(junction)
         if crossing is None:
             return None
         key = ("path", crossing)
@@ -1277,8 +1273,8 @@ class LongitudinalSafety:
         beside, and drove into a car standing there)."""
         lanes = self.sim.lane
         mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
-        ends = np.array([p for line in mine for p in (line[0], line[-1])])
         starts, finishes = np.array([line[0] for line in mine]), np.array([line[-1] for line in mine])
+        ends = np.vstack([starts, finishes])
         out = []
         for name in self.internal_lanes(junction):
             if name not in ego_inner:
@@ -1302,13 +1298,21 @@ class LongitudinalSafety:
                         out.append(name)
         return out
 
+    def _crossing_ahead(self, junction: str) -> tuple[float, float, str] | None:
+        """The junction crossing (`_crossings`) of `junction` the ego has not left yet, or None."""
+        return next((c for c in self._crossings() if c[2] == junction and c[1] > self._s), None)
+
     def _body_through(self, crossing: tuple[float, float, str]):
         """The ego's body (centres, headings: `body_along`) every _BODY_STEP_M of its progress
         from where its front enters the junction of `crossing` until its back has left it; None
-        without `body_along`."""
+        without `body_along`. Worked out once per crossing."""
         if self.body_along is None:
             return None
-        return self.body_along(np.arange(crossing[0], crossing[1] + self.length_m, _BODY_STEP_M))
+        key = ("body", crossing)
+        body = self._prio_lanes.get(key)
+        if body is None:
+            body = self._prio_lanes[key] = self.body_along(np.arange(crossing[0], crossing[1] + self.length_m, _BODY_STEP_M))
+        return body
 
     def _crossings(self) -> tuple[tuple[float, float, str], ...]:
         """(entry, exit, junction) of each junction crossing of the path: the ego's progress where
