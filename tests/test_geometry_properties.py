@@ -257,3 +257,26 @@ def test_a_foes_reach_is_a_rollout_of_its_accel_up_to_its_top_speed(v, accel, v_
         speed = nxt
     x += speed * (horizon - round(horizon / dt) * dt)
     assert math.isclose(reach_m(v, accel, v_top, horizon), x, rel_tol=1e-3, abs_tol=1e-2)
+
+
+@given(st.floats(5.0, 95.0), st.floats(0.55, math.pi - 0.55), st.floats(0.1, 3.0), st.floats(0.0, 2.0),
+       st.lists(st.floats(0.01, 0.99), max_size=5), poses)
+def test_where_a_band_about_a_crossing_line_is_first_and_last_met_is_its_edges(c, angle, half, margin, cuts, pose):
+    """safety._first_crossing_m and _last_crossing_m (where the ego's front first comes into a
+    crossing foe's way, and where it has left it) on a straight 100 m line cut into segments at
+    `cuts`, crossed at `c` m by a line at `angle`, moved to `pose`: the edges of the band `half`
+    wide either side of the crossing line, c -/+ half / sin(angle), widened by `margin` (the
+    first no less than 0), as plane geometry gives them."""
+    from sumo_crossroads.sim.safety import _first_crossing_m, _last_crossing_m
+
+    def placed(points):
+        rot = np.array([[math.cos(pose.theta), -math.sin(pose.theta)], [math.sin(pose.theta), math.cos(pose.theta)]])
+        return np.asarray(points) @ rot.T + [pose.x, pose.y]
+
+    line = placed([[0.0, 0.0]] + [[100.0 * t, 0.0] for t in sorted(cuts)] + [[100.0, 0.0]])
+    d = np.array([math.cos(angle), math.sin(angle)])
+    other = placed([np.array([c, 0.0]) - 30.0 * d, np.array([c, 0.0]) + 30.0 * d])
+    across = half / math.sin(angle)
+    assert math.isclose(_first_crossing_m(line, [other], half, margin), max(c - across - margin, 0.0), abs_tol=1e-6)
+    assert math.isclose(_last_crossing_m(line, [other], half, margin), c + across + margin, abs_tol=1e-6)
+    assert _first_crossing_m(line, [placed([[0.0, 5.0], [100.0, 5.0]])], half, margin) == -1.0

@@ -495,3 +495,131 @@ def test_a_front_swung_out_beyond_sumos_road_is_kept_on_its_internal_lane(tmp_pa
                 offset, _foot = nearest_point(np.asarray(sim.lane.getShape(lane), float)[:, :2], np.asarray(ego.front_xy))
                 placed = (lane, offset)
     assert kept >= 10 and off > 0
+
+
+@pytest.mark.parametrize("car_back_m, yields", [(40.0, False), (120.0, True)])
+def test_a_foe_that_will_have_passed_before_the_ego_comes_into_its_way_is_not_waited_for(tmp_path, car_back_m, yields):
+    """A wide unregulated crossroads (radius 25 m): the ego goes straight across, and the road
+    from the north crosses its path halfway, 25 m on. One car at 13.9 m/s, `car_back_m` before
+    its line when the ego is 6 m before its own. From 40 m back the car has passed the ego's
+    path before the ego could be there (at 0.8 of its speed, with the yield margin), and the ego
+    drives on as SUMO's drivers do, by the foe's leave time: it had stopped at the line for any
+    car due before its back had cleared the crossing (netgenerate's spider centre, a 30 m wide
+    junction crossed at 3 m/s: 2.3 times SUMO's driver's time). From 120 m back the car comes
+    while the ego is in its way: the ego yields."""
+    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="N" x="0" y="300"/>'
+             '<node id="S" x="0" y="-300"/><node id="J" x="0" y="0" type="unregulated" radius="25"/></nodes>')
+    edges = ('<edges><edge id="a" from="W" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="b" from="J" to="E" numLanes="1" speed="13.89"/>'
+             '<edge id="n" from="N" to="J" numLanes="1" speed="13.89"/>'
+             '<edge id="s" from="J" to="S" numLanes="1" speed="13.89"/></edges>')
+    network = plain_network(tmp_path, "wide_cross", nodes, edges, "--no-turnarounds")
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        via = next(link[4] for link in sim.lane.getLinks("a_0") if link[0] == "b_0")
+        assert sim.lane.getLength(via) > 45.0 and sim.lane.getFoes("a_0", "b_0") == ()
+        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "a", "b", network=network, depart_pos=200.0)
+        sim.route.add("stream", ["n", "s"])
+        a_length, n_length = sim.lane.getLength("a_0"), sim.lane.getLength("n_0")
+        added, gap, car_passed_first = False, math.inf, False
+        while sim.simulation.getTime() < 150.0:
+            if not added and sim.vehicle.getRoadID("ego") == "a" and a_length - sim.vehicle.getLanePosition("ego") < 6.0:
+                sim.vehicle.add("c", "stream", depart="now", departPos=str(n_length - car_back_m), departSpeed="max")
+                added = True
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if "c" in sim.vehicle.getIDList():
+                gap = min(gap, body_gap_m(sim, "ego", "c"))
+                car_passed_first |= sim.vehicle.getRoadID("c") == "s" and sim.vehicle.getRoadID("ego") != "b"
+    text = log.read_text()
+    assert ego.arrived and added and car_passed_first
+    assert "collision" not in text and "emergency braking" not in text, text
+    assert gap > 1.0, gap
+    if yields:
+        assert ego.stopped_s.get("yield", 0.0) > 1.0, ego.stopped_s
+    else:
+        assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
+
+
+@pytest.mark.parametrize("car_back_m, yields", [(40.0, False), (120.0, True)])
+def test_a_main_road_car_that_will_have_passed_before_the_ego_comes_into_its_way_is_not_waited_for(
+        tmp_path, car_back_m, yields):
+    """The same on a wide priority crossroads (radius 25 m): the ego crosses the main road
+    from the minor one, and a car on the main road from the east (the far half of the junction,
+    the ego's path 25 m on) is `car_back_m` before its line when the ego is 6 m before its own.
+    SUMO's link makes it the ego's foe; from 40 m back it has passed before the ego could be in
+    its way, and the ego does not stop for it; from 120 m back it yields."""
+    network = wide_crossroads(tmp_path, 25.0, 1)
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        assert "EC_0" in sim.lane.getFoes("SC_0", "CN_0")
+        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "SC", "CN", network=network, depart_pos=60.0)
+        sim.route.add("main", ["EC", "CW"])
+        sc_length, ec_length = sim.lane.getLength("SC_0"), sim.lane.getLength("EC_0")
+        added, gap, car_passed_first = False, math.inf, False
+        while sim.simulation.getTime() < 150.0:
+            if not added and sim.vehicle.getRoadID("ego") == "SC" and sc_length - sim.vehicle.getLanePosition("ego") < 6.0:
+                sim.vehicle.add("c", "main", depart="now", departPos=str(ec_length - car_back_m), departSpeed="max")
+                added = True
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if "c" in sim.vehicle.getIDList():
+                gap = min(gap, body_gap_m(sim, "ego", "c"))
+                car_passed_first |= sim.vehicle.getRoadID("c") == "CW" and sim.vehicle.getRoadID("ego") != "CN"
+    text = log.read_text()
+    assert ego.arrived and added and car_passed_first
+    assert "collision" not in text and "emergency braking" not in text, text
+    assert gap > 1.0, gap
+    if yields:
+        assert ego.stopped_s.get("yield", 0.0) > 1.0, ego.stopped_s
+    else:
+        assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
+
+
+def test_a_foe_link_that_keeps_clear_of_the_egos_body_is_not_waited_for(tmp_path):
+    """A T junction of two-lane roads: the ego turns left from the minor road onto the main
+    road's inner lane; a stream on the main road's outer lane goes straight on beside it, a car
+    every 4 s. SUMO makes that lane the ego's foe (both links go onto the same road), but the
+    stream's path keeps clear of the ego's body through the junction: the ego turns without
+    waiting for the stream's end (at a spider ring's junction it had waited 73 s so, 1.4 times
+    SUMO's driver's time), and the cars pass beside it."""
+    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="S" x="0" y="-300"/>'
+             '<node id="J" x="0" y="0" type="priority"/></nodes>')
+    edges = "<edges>" + "".join(
+        f'<edge id="{e}" from="{a}" to="{b}" numLanes="2" speed="13.89" priority="{p}"/>' for e, a, b, p in (
+            ("w_in", "W", "J", 2), ("w_out", "J", "W", 2), ("e_in", "E", "J", 2), ("e_out", "J", "E", 2),
+            ("s_in", "S", "J", 1), ("s_out", "J", "S", 1))) + "</edges>"
+    network = plain_network(tmp_path, "tee2", nodes, edges, "--no-turnarounds")
+    log = tmp_path / "sumo.log"
+    stream_until = 100.0
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        assert "e_in_0" in sim.lane.getFoes("s_in_1", "w_out_1")
+        ego = sumo_crossroads.attach_ego(sim, "ego", "s_in", "w_out", network=network, depart_pos=200.0)
+        sim.route.add("stream", ["e_in", "w_out"])
+        k, gap, on_w_out = 0, math.inf, []
+        while sim.simulation.getTime() < 200.0:
+            t = sim.simulation.getTime()
+            if t < stream_until and round(t * 20) % 80 == 0:
+                sim.vehicle.add(f"c{k}", "stream", depart="now", departLane="0", departSpeed="max")
+                sim.vehicle.setLaneChangeMode(f"c{k}", 0)
+                k += 1
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if not on_w_out and sim.vehicle.getRoadID("ego") == "w_out":
+                on_w_out.append(t)
+            for car in sim.vehicle.getIDList():
+                if car != "ego" and sim.vehicle.getRoadID(car) in (":J_0", "w_out"):
+                    gap = min(gap, body_gap_m(sim, "ego", car))
+    text = log.read_text()
+    assert ego.arrived and on_w_out and on_w_out[0] < stream_until - 20.0, on_w_out
+    assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
+    assert "collision" not in text and "emergency braking" not in text, text
+    assert gap > 0.5, gap

@@ -94,6 +94,10 @@ _TLS_SKIP_RATE = 2.0
 _TLS_SKIP_MARGIN_M = 5.0
 _TLS_SKIP_STEPS = 20
 _REACH_MARGIN_M = 5.0  # LongitudinalSafety._reach_m's margin
+_MAJOR_STATES = frozenset("GM")  # link states whose vehicles stop for nobody but their leader
+_LAG_MIN_MPS = 3.0  # a foe slower than this is not taken to pass before the ego (`_passes_before`)
+_LAG_SPEED_SHARE = 0.8  # it is taken to keep this share of its speed (or of its link's limit) at least
+_LAG_LEADER_M = 10.0  # and to have no leader within this beyond where its back clears the ego's way [m]
 _OVERHANG_MAX_M = 25.0  # no vehicle is longer: a lane's end farther than this beyond reach has no overhang within it
 
 
@@ -165,6 +169,26 @@ def _last_crossing_m(line: np.ndarray, others: list[np.ndarray], half_width_m: f
             sin = np.abs(den) / np.maximum(seg_len[i] * np.hypot(d[:, 0], d[:, 1]), 1e-9)
             last = max(last, float((starts[i] + t * seg_len[i] + half_width_m / np.maximum(sin, 0.5) + margin_m).max()))
     return last
+
+
+def _first_crossing_m(line: np.ndarray, others: list[np.ndarray], half_width_m: float, margin_m: float) -> float:
+    """How far along polyline `line` (N x 2) a body `half_width_m` wide either side of one of the
+    polylines `others` is first reached: the first crossing's arc length, less that half width
+    across `line` (divided by the sine of the crossing angle, at most doubled) and margin_m (0 at
+    least); -1 where none crosses (the counterpart of `_last_crossing_m`)."""
+    seg = np.diff(line, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    starts = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
+    first = math.inf
+    for other in others:
+        if len(other) < 2:
+            continue
+        i, j, t, den = _segment_hits(line, other, 1e-9)
+        if len(i):
+            d = np.diff(other, axis=0)[j]
+            sin = np.abs(den) / np.maximum(seg_len[i] * np.hypot(d[:, 0], d[:, 1]), 1e-9)
+            first = min(first, float((starts[i] + t * seg_len[i] - half_width_m / np.maximum(sin, 0.5) - margin_m).min()))
+    return -1.0 if first == math.inf else max(first, 0.0)
 
 
 def _polylines_cross(a: np.ndarray, b: np.ndarray) -> bool:
@@ -613,16 +637,12 @@ class LongitudinalSafety:
         sim = self.sim
         if not via:
             return 0.0
-        length = self._lane_len(via) + (self._lane_len(then) if then else 0.0)
+        ego, length, total = self._ego_line(via, then)
         if foe_lane[0] == ":":
             firsts = [foe_lane]
         else:
             vias = [link[4] for link in sim.lane.getLinks(foe_lane) if link[4]]
             firsts = [v for v in vias if v in crossing] or vias
-        ego = np.asarray(sim.lane.getShape(via), float)[:, :2]
-        if then:
-            ego = np.vstack([ego, np.asarray(sim.lane.getShape(then), float)[1:, :2]])
-        total = _polyline_length(ego)
         if not firsts or total <= 0.0:
             return length
         last = 0.0
@@ -873,10 +893,22 @@ class LongitudinalSafety:
         t_clear = max(t_clear, t_turn)
         horizon = t_clear + p.yield_margin_s
         for foe_lane, along in zip(foe_lanes, clear_along):
-            # by when the ego's back has cleared this foe's path (not the whole junction)
+            # by when the ego's back has cleared this foe's path (not the whole junction; each
+            # link's own where the foe's route is known, `_link_terms`)
             foe_horizon = max(_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2,
                                              p.set_speed_mps), t_turn) + p.yield_margin_s
-            foe = self._foe_coming(foe_lane, crossing_lanes, foe_horizon, has_prio)
+            per_link = None
+            if turn is None and via and foe_lane[0] != ":":
+                key = ("foe terms", via, foe_lane, crossing_lanes, self._crossing_ahead(internal_lane_junction(via)))
+                terms = self._prio_lanes.get(key)
+                if terms is None:
+                    terms = self._prio_lanes[key] = self._link_terms(via, "", foe_lane, set(crossing_lanes), [via])
+                per_link = {k: (_time_to_cover(dist + min(a, length) + self.length_m, v, p.accel_mps2, p.set_speed_mps)
+                                + p.yield_margin_s, d_in,
+                                None if reaches is None else (self._time_in(v, dist + reaches), cleared, v_lim), clear)
+                            for k, (a, d_in, reaches, cleared, v_lim, clear) in terms.items()}
+                foe_horizon = max([foe_horizon] + [term[0] for term in per_link.values()])
+            foe = self._foe_coming(foe_lane, crossing_lanes, foe_horizon, has_prio, per_link=per_link)
             if foe is not None:
                 return v_stop, foe
         # where the ego's path leaves SUMO's link (onto another lane after the junction, or
@@ -885,19 +917,28 @@ class LongitudinalSafety:
         if extra:
             t_path = max(t_clear, self._path_time(v, extra[0])) + p.yield_margin_s
             vehicle = sim.vehicle
-            for inner, cleared in extra[2]:
+            for inner, cleared, reaches in extra[2]:
                 for other in sim.lane.getLastStepVehicleIDs(inner):
                     if other != self.veh_id and vehicle.getLanePosition(other) - vehicle.getLength(other) < cleared:
+                        if reaches is not None and turn is None and self._passes_before(
+                                other, vehicle.getSpeed(other), cleared - vehicle.getLanePosition(other),
+                                self._time_in(v, dist + reaches), sim.lane.getMaxSpeed(inner)):
+                            continue  # it will have passed before the ego comes into its way
                         return v_stop, other
             entry = extra[3]  # the ego's progress where its front enters the junction
-            for foe_lane, conflict, along in extra[1]:
+            for foe_lane, conflict, along, terms in extra[1]:
+                # each link's own terms where the foe's route is known (`_link_terms`, `_merge_terms`)
+                per_link = None if turn is not None or not terms else {
+                    k: (None if a is None else self._cross_horizon(v, dist, length, entry, a), d_in,
+                        None if reaches is None else (self._time_in(v, dist + reaches), cleared, v_lim), clear)
+                    for k, (a, d_in, reaches, cleared, v_lim, clear) in terms.items()}
                 if along is None:  # merging onto the ego's lanes: due until it could follow the ego
-                    foe = self._foe_coming(foe_lane, conflict, t_path, False, unaware=True)
+                    foe = self._foe_coming(foe_lane, conflict, t_path, False, unaware=True, per_link=per_link)
                 else:  # crossing only: due until the ego's back has cleared its path
-                    t_cross = max(_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2,
-                                                 p.set_speed_mps), self._path_time(v, entry + along))
-                    foe = self._foe_coming(foe_lane, conflict, t_cross + p.yield_margin_s, False,
-                                           unaware=True, follows=False)
+                    horizon = max([self._cross_horizon(v, dist, length, entry, along)] +
+                                  [term[0] for term in (per_link or {}).values()])
+                    foe = self._foe_coming(foe_lane, conflict, horizon, False, unaware=True, follows=False,
+                                           per_link=per_link)
                 if foe is not None:
                     return v_stop, foe
         if direction in _TURNS and lane[0] != ":":  # in a turn the body's front swings out over the lane beside it
@@ -911,6 +952,19 @@ class LongitudinalSafety:
                             o_dist <= 1.2 * o_v * horizon + _FOE_MARGIN_M and not self._side_link_clear(other, via):
                         return v_stop, other
         return None
+
+    def _cross_horizon(self, v: float, dist: float, length: float, entry: float, along: float) -> float:
+        """By when [s] the ego's back has cleared a crossing path `along` m along its link's
+        internal lane (`length` m, entered `dist` m ahead, at progress `entry`), plus
+        yield_margin_s: at its accel up to its set speed, or by its path's own time."""
+        p = self.params
+        return max(_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2, p.set_speed_mps),
+                   self._path_time(v, entry + along)) + p.yield_margin_s
+
+    def _time_in(self, v: float, d: float) -> float:
+        """The soonest the ego's front, at speed v, can be d m on [s], less yield_margin_s."""
+        p = self.params
+        return _time_to_cover(d, v, p.accel_mps2, p.set_speed_mps) - p.yield_margin_s
 
     def _side_link_clear(self, other: str, via: str) -> bool:
         """Whether vehicle `other`'s next link (its internal lanes: the part after a waiting
@@ -969,7 +1023,7 @@ class LongitudinalSafety:
         return all(float(project_to_polyline(body, line)[0].min()) > need for line in way if len(line) >= 2)
 
     def _foe_coming(self, foe_lane: str, conflict: tuple[str, ...], horizon: float, has_prio: bool,
-                    unaware: bool = False, follows: bool = True) -> str | None:
+                    unaware: bool = False, follows: bool = True, per_link: dict | None = None) -> str | None:
         """A vehicle on `foe_lane`, or on the lanes before it within reach, that takes a link
         from it meeting the ego's (its internal lane among `conflict`, `_foe_links`) and reaches
         the junction within `horizon` s (at 1.2 times its speed, plus _FOE_MARGIN_M; one that only
@@ -984,7 +1038,15 @@ class LongitudinalSafety:
         at least (it speeds up out of a bend before the junction), and, where it `follows` the
         ego onto their lane, it is due until it can follow at SUMO's secure gap behind it,
         braking to the ego's set speed (one that only crosses the ego's path is due until the
-        `horizon`)."""
+        `horizon`). `per_link`: {index of a link from foe_lane: (its horizon [s], None: `horizon`; how far past
+        foe_lane's end a vehicle's front is in the ego's way there [m]; None, or (the soonest the
+        ego comes into that way, less its margin [s]; how far past foe_lane's end the vehicle's
+        front is when its back has cleared it, less its length [m]; the lowest limit on the
+        link [m/s]); whether the link keeps clear of the ego's body)}: a vehicle whose route takes
+        links all named there is due by them: never where they all keep clear of the body, else while
+        it reaches the ego's way within its links' horizon, unless, on foe_lane, it will have
+        passed before the ego comes into its way (`_passes_before`), as SUMO's drivers take a
+        foe's leave time. (`horizon`, the longest, for the others.)"""
         sim, vehicle = self.sim, self.sim.vehicle
         lanes, v_limit, on_way = self._lanes_before(foe_lane)
         if unaware and follows:
@@ -1017,6 +1079,17 @@ class LongitudinalSafety:
                 links = self._foe_links(foe, foe_lane, conflict)
                 if links == ():
                     continue  # its route leaves the junction by a link that does not meet the ego's
+                own = [per_link[k] for k in links] if per_link and links and all(k in per_link for k in links) else None
+                if own is not None and all(term[3] for term in own):
+                    continue  # its links keep clear of the ego's body (`_clear_of_body`)
+                if own is not None and all(term[0] is not None for term in own):
+                    # by its own links: their horizon, from where it comes into the ego's way
+                    h_own = max(term[0] for term in own)
+                    ahead = 1.2 * foe_v * h_own
+                    if unaware and not follows:
+                        ahead = min(ahead, self._foe_reach(foe, v_now, h_own, on_way.get(upstream, v_limit)))
+                    if foe_dist + min(term[1] for term in own) > ahead + _FOE_MARGIN_M:
+                        continue
                 if links is None:
                     held = self._held(foe_lane, conflict)
                 else:
@@ -1027,6 +1100,11 @@ class LongitudinalSafety:
                 if has_prio:  # the ego's link has priority (G): only a foe that cannot stop is due
                     if foe_v < _FOE_STANDING_MPS or foe_v * foe_v / (2.0 * vehicle.getDecel(foe)) < foe_dist - _FOE_MARGIN_M:
                         continue
+                if own is not None and upstream == foe_lane and all(term[2] is not None for term in own):
+                    states = sim.lane.getLinks(foe_lane) if states is None else states
+                    if all(states[k][5] in _MAJOR_STATES for k in links) and all(
+                            self._passes_before(foe, v_now, foe_dist + term[2][1], term[2][0], term[2][2]) for term in own):
+                        continue  # it will have passed before the ego comes into its way
                 return foe
         return None
 
@@ -1040,12 +1118,16 @@ class LongitudinalSafety:
         (Not for a foe whose link merges onto the ego's lanes or that SUMO makes yield: there the
         fifth is the margin that spares it braking for the ego, one had braked to 3.5 m/s for a
         three-point turn onto its road.)"""
+        accel, factor, v_max = self._terms_of(foe)
+        return reach_m(v, accel, min(factor * v_limit, v_max), horizon)
+
+    def _terms_of(self, foe: str) -> tuple[float, float, float]:
+        """Vehicle `foe`'s accel, speed factor and max speed (asked once)."""
         terms = self._foe_terms.get(foe)
         if terms is None:
             vehicle = self.sim.vehicle
             terms = self._foe_terms[foe] = (vehicle.getAccel(foe), vehicle.getSpeedFactor(foe), vehicle.getMaxSpeed(foe))
-        accel, factor, v_max = terms
-        return reach_m(v, accel, min(factor * v_limit, v_max), horizon)
+        return terms
 
     def _lanes_to_change_from(self, foe_lane: str, lanes) -> tuple[tuple[str, float, str], ...]:
         """`lanes` (foe_lane's `_lanes_before`) as (lane, offset, "") and then the lanes beside
@@ -1220,20 +1302,156 @@ class LongitudinalSafety:
                             if past is not None and past[4] == name:  # the part after its waiting point
                                 foes.setdefault(before, set()).update((link[4], name))
         merge_inner = {name for links in merge_foes.values() for name in links if name} - own
-        rows: list[tuple[str, tuple[str, ...], float | None]] = [
-            (before, tuple(sorted(links)), None) for before, links in merge_foes.items()]
+        then = after[4] if after is not None else ""
+        rows: list[tuple[str, tuple[str, ...], float | None, dict | None]] = [
+            (before, tuple(sorted(links)), None, None if extra else self._merge_terms(via, then, before, links))
+            for before, links in merge_foes.items()]
         for before, links in cross_foes.items():
             links = links - merge_foes.get(before, set())  # a link merging onto the ego's lanes is a merge
             if links:
-                along = None if extra else self._clear_along(via, before, tuple(sorted(links)),
-                                                             after[4] if after is not None else "")
-                rows.append((before, tuple(sorted(links)), along))
+                along = None if extra else self._clear_along(via, before, tuple(sorted(links)), then)
+                terms = None if extra else self._link_terms(via, then, before, links, ego_inner)
+                rows.append((before, tuple(sorted(links)), along, terms))
         cross_inner = {name for links in cross_foes.values() for name in links if name} - own - merge_inner
-        inner = [(name, math.inf) for name in sorted(merge_inner)]
-        inner += [(name, math.inf if extra else self._cleared_at(name, ego_inner)) for name in sorted(cross_inner)]
+        inner = [(name, math.inf, None) for name in sorted(merge_inner)]
+        inner += [(name, math.inf, None) if extra else
+                  (name, self._cleared_at(name, ego_inner),
+                   None if self._waiting_point(name) is not None else self._ego_reaches(via, then, [name]))
+                  for name in sorted(cross_inner)]
         out = (until, tuple(rows), tuple(inner), crossing[0]) if rows else None
         self._prio_lanes[key] = out
         return out
+
+    def _ego_line(self, via: str, then: str) -> tuple[np.ndarray, float, float]:
+        """The centre line of internal lane `via` and `then` (its part after a waiting point, or
+        ""), their length [m] and the line's own (SUMO's lengths and shapes may differ)."""
+        lanes = self.sim.lane
+        line = np.asarray(lanes.getShape(via), float)[:, :2]
+        length = self._lane_len(via)
+        if then:
+            line = np.vstack([line, np.asarray(lanes.getShape(then), float)[1:, :2]])
+            length += self._lane_len(then)
+        return line, length, _polyline_length(line)
+
+    def _ego_reaches(self, via: str, then: str, foe_parts: list[str]) -> float | None:
+        """How far along internal lane `via` (and `then`, its part after a waiting point) the
+        ego's front first comes within a foe's half width, _CROSS_MARGIN_M and the ego's
+        allowance off its lanes (_OFF_LANE_M) of the centre line of one of internal lanes
+        `foe_parts` [m of via's length], or None where none crosses it."""
+        lanes = self.sim.lane
+        ego, length, total = self._ego_line(via, then)
+        first = _first_crossing_m(ego, [np.asarray(lanes.getShape(part), float)[:, :2] for part in foe_parts],
+                                  0.5 * _FOE_WIDTH_M, _CROSS_MARGIN_M + _OFF_LANE_M)
+        return None if first < 0.0 or total <= 0.0 else first * length / total
+
+    def _link_terms(self, via: str, then: str, before: str, links: set[str], ego_inner: list[str]
+                    ) -> dict[int, tuple[float, float, float | None, float | None, float, bool]]:
+        """For each link from lane `before` (its index into lane.getLinks) whose internal lanes
+        (`links` names them) cross the ego's way (`via`, `then`; all its internal lanes
+        `ego_inner`), where the two meet: (how far along via the ego's front must come before
+        its back has cleared that link's path, `_clear_along`'s for it alone; how far along the
+        link's internal lanes a vehicle's front comes before it is in the ego's way (across their
+        centre lines the ego's half width, _CROSS_MARGIN_M and the ego's allowance off its lanes,
+        _OFF_LANE_M; 0 where they do not cross); how far along via the ego's front first comes
+        into that vehicle's way, `_ego_reaches`, and how far past before's end the vehicle's front
+        is when its back has cleared the ego's way, less its length (both None where the link's
+        lanes do not cross the ego's: it only comes near); the lowest limit on its lanes [m/s];
+        whether its lanes keep clear of the ego's body, `_clear_of_body`)."""
+        lanes = self.sim.lane
+        ego, length, total = self._ego_line(via, then)
+        mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
+        half = 0.5 * self._width(self.veh_id)
+        out = {}
+        for k, link in enumerate(lanes.getLinks(before)):
+            if not link[4]:
+                continue
+            path = [link[4]] + [on[4] for on in lanes.getLinks(link[4]) if on[4]]
+            if not links.intersection(path):
+                continue
+            shapes = [np.asarray(lanes.getShape(part), float)[:, :2] for part in path]
+            crossed = _last_crossing_m(ego, shapes, 0.5 * _FOE_WIDTH_M, _CROSS_MARGIN_M) if total > 0.0 else -1.0
+            along = length if crossed < 0.0 else min(length, crossed * length / total)
+            foe_line = np.vstack([shapes[0]] + [shape[1:] for shape in shapes[1:]])
+            foe_total, foe_length = _polyline_length(foe_line), sum(self._lane_len(part) for part in path)
+            entered = _first_crossing_m(foe_line, mine, half, _CROSS_MARGIN_M + _OFF_LANE_M) if foe_total > 0.0 else -1.0
+            d_in = 0.0 if entered < 0.0 else entered * foe_length / foe_total
+            offset, cleared = 0.0, math.inf
+            for part in path:
+                at = self._cleared_at(part, ego_inner)
+                if at < math.inf:
+                    cleared = offset + at if cleared == math.inf else max(cleared, offset + at)
+                offset += self._lane_len(part)
+            reaches = self._ego_reaches(via, then, path)
+            if reaches is None or cleared == math.inf or len(path) > 1:  # (or it may stop at a waiting point)
+                reaches = cleared = None
+            out[k] = (along, d_in, reaches, cleared, min(lanes.getMaxSpeed(part) for part in path),
+                      self._clear_of_body(via, path))
+        return out
+
+    def _clear_of_body(self, via: str, path: list[str]) -> bool:
+        """Whether the centre lines of internal lanes `path` (a link's) keep _SIDE_CLEAR_M or more
+        from the ego's body along its path through the junction of `via` (`_body_through`):
+        a link SUMO makes the ego's foe that comes no nearer than that (a straight one onto the
+        lane beside the ego's after a spider ring's left turn, 3.2 m from it, had kept the ego
+        waiting for 73 s) meets the ego nowhere. False without the body."""
+        crossing = self._crossing_ahead(internal_lane_junction(via)) if self.body_along is not None else None
+        if crossing is None:
+            return False
+        key = ("clear of body", crossing, tuple(path))
+        clear = self._prio_lanes.get(key)
+        if clear is None:
+            lanes = self.sim.lane
+            points = np.vstack([densified(np.asarray(lanes.getShape(part), float)[:, :2], _NEAR_STEP_M) for part in path])
+            centres, headings = self._body_through(crossing)
+            gap = distance_to_bodies(points, centres, headings, self.length_m, self._width(self.veh_id))
+            clear = self._prio_lanes[key] = bool(float(gap.min()) >= _SIDE_CLEAR_M)
+        return clear
+
+    def _merge_terms(self, via: str, then: str, before: str, links: set[str]
+                     ) -> dict[int, tuple[None, float, float | None, float, float, bool]]:
+        """For each link from lane `before` (its index into lane.getLinks) whose internal lanes
+        (`links` names them) merge onto the ego's lanes after `via` (and `then`), `_link_terms`'
+        row without a horizon of its own (None: a merging vehicle is due until it could follow
+        the ego) and with 0 for where it comes into the ego's way: how far along via the ego's
+        front first comes within both half widths, _CROSS_MARGIN_M and the ego's allowance off
+        its lanes (_OFF_LANE_M) of the link's centre line (None: nowhere), and how far past
+        before's end a vehicle's front is at the link's end (its back is then on the ego's
+        lane ahead of it, less its length)."""
+        lanes = self.sim.lane
+        ego, length, total = self._ego_line(via, then)
+        near = 0.5 * (self._width(self.veh_id) + _FOE_WIDTH_M) + _CROSS_MARGIN_M + _OFF_LANE_M
+        points = densified(ego, _NEAR_STEP_M) if total > 0.0 else ego
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+        out = {}
+        for k, link in enumerate(lanes.getLinks(before)):
+            if not link[4]:
+                continue
+            path = [link[4]] + [on[4] for on in lanes.getLinks(link[4]) if on[4]]
+            if not links.intersection(path):
+                continue
+            foe_line = np.vstack([np.asarray(lanes.getShape(part), float)[:, :2] for part in path])
+            hit = np.flatnonzero(project_to_polyline(points, foe_line)[0] < near) if total > 0.0 else []
+            reaches = float(arc[hit[0]]) * length / total if len(hit) and len(path) == 1 else None
+            out[k] = (None, 0.0, reaches, sum(self._lane_len(part) for part in path),
+                      min(lanes.getMaxSpeed(part) for part in path), False)
+        return out
+
+    def _passes_before(self, foe: str, v: float, d_clear: float, t_in: float, v_lim: float) -> bool:
+        """Whether vehicle `foe`, at speed v, has cleared the ego's way (its front d_clear m on,
+        and its length) before the ego could come into it, `t_in` s from now (its margin taken
+        off): at _LAG_SPEED_SHARE of its speed, or of its way's limit `v_lim` times its speed
+        factor where that is lower, with no leader to slow it within _LAG_LEADER_M beyond. As
+        SUMO's drivers take a foe's leave time: the ego sets off behind a foe that will have
+        passed, and waits only for those that come while it is in their way."""
+        if t_in <= 0.0 or v < _LAG_MIN_MPS:
+            return False
+        vehicle = self.sim.vehicle
+        need = d_clear + vehicle.getLength(foe)
+        v_low = _LAG_SPEED_SHARE * min(v, self._terms_of(foe)[1] * v_lim)
+        if v_low <= 0.0 or need > v_low * t_in:
+            return False
+        leader = vehicle.getLeader(foe, need + _LAG_LEADER_M)
+        return not (leader and leader[0])
 
     def _link_parts(self, inner: str) -> tuple[str, ...]:
         """The internal lanes of the link internal lane `inner` is on: itself, and the part
