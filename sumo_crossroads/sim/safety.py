@@ -1038,15 +1038,17 @@ class LongitudinalSafety:
         at least (it speeds up out of a bend before the junction), and, where it `follows` the
         ego onto their lane, it is due until it can follow at SUMO's secure gap behind it,
         braking to the ego's set speed (one that only crosses the ego's path is due until the
-        `horizon`). `per_link`: {index of a link from foe_lane: (its horizon [s], None: `horizon`; how far past
-        foe_lane's end a vehicle's front is in the ego's way there [m]; None, or (the soonest the
-        ego comes into that way, less its margin [s]; how far past foe_lane's end the vehicle's
-        front is when its back has cleared it, less its length [m]; the lowest limit on the
-        link [m/s]); whether the link keeps clear of the ego's body)}: a vehicle whose route takes
-        links all named there is due by them: never where they all keep clear of the body, else while
-        it reaches the ego's way within its links' horizon, unless, on foe_lane, it will have
-        passed before the ego comes into its way (`_passes_before`), as SUMO's drivers take a
-        foe's leave time. (`horizon`, the longest, for the others.)"""
+        `horizon`).
+
+        `per_link` ({index of a link from foe_lane: (horizon [s] or None for `horizon`; how far
+        past foe_lane's end a vehicle's front comes into the ego's way [m]; None or (the soonest
+        the ego comes into that way, less its margin [s]; how far past foe_lane's end the
+        vehicle's front is when its back has cleared it, less its length [m]; the link's lowest
+        limit [m/s]); whether the link keeps clear of the ego's body)}): a vehicle whose route
+        takes links all named there is due by them: never where they all keep clear of the
+        body; else while it reaches the ego's way within their horizon, unless, on foe_lane, it
+        will have passed before the ego comes into its way (`_passes_before`), as SUMO's
+        drivers take a foe's leave time. (`horizon`, the longest, for the others.)"""
         sim, vehicle = self.sim, self.sim.vehicle
         lanes, v_limit, on_way = self._lanes_before(foe_lane)
         if unaware and follows:
@@ -1418,10 +1420,6 @@ class LongitudinalSafety:
         before's end a vehicle's front is at the link's end (its back is then on the ego's
         lane ahead of it, less its length)."""
         lanes = self.sim.lane
-        ego, length, total = self._ego_line(via, then)
-        near = 0.5 * (self._width(self.veh_id) + _FOE_WIDTH_M) + _CROSS_MARGIN_M + _OFF_LANE_M
-        points = densified(ego, _NEAR_STEP_M) if total > 0.0 else ego
-        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
         out = {}
         for k, link in enumerate(lanes.getLinks(before)):
             if not link[4]:
@@ -1430,11 +1428,24 @@ class LongitudinalSafety:
             if not links.intersection(path):
                 continue
             foe_line = np.vstack([np.asarray(lanes.getShape(part), float)[:, :2] for part in path])
-            hit = np.flatnonzero(project_to_polyline(points, foe_line)[0] < near) if total > 0.0 else []
-            reaches = float(arc[hit[0]]) * length / total if len(hit) and len(path) == 1 else None
+            reaches = self._ego_nears(via, then, foe_line) if len(path) == 1 else None
             out[k] = (None, 0.0, reaches, sum(self._lane_len(part) for part in path),
                       min(lanes.getMaxSpeed(part) for part in path), False)
         return out
+
+    def _ego_nears(self, via: str, then: str, foe_line: np.ndarray) -> float | None:
+        """How far along internal lane `via` (and `then`) the ego's front first comes within both
+        half widths, _CROSS_MARGIN_M and the ego's allowance off its lanes (_OFF_LANE_M) of
+        polyline `foe_line` (a link merging onto the ego's lane) [m of via's length], or None."""
+        ego, length, total = self._ego_line(via, then)
+        if total <= 0.0:
+            return None
+        near = 0.5 * (self._width(self.veh_id) + _FOE_WIDTH_M) + _CROSS_MARGIN_M + _OFF_LANE_M
+        points = densified(ego, _NEAR_STEP_M)
+        hit = np.flatnonzero(project_to_polyline(points, foe_line)[0] < near)
+        if not len(hit):
+            return None
+        return float(np.hypot(*np.diff(points[: hit[0] + 1], axis=0).T).sum()) * length / total
 
     def _passes_before(self, foe: str, v: float, d_clear: float, t_in: float, v_lim: float) -> bool:
         """Whether vehicle `foe`, at speed v, has cleared the ego's way (its front d_clear m on,
