@@ -497,6 +497,42 @@ def test_a_front_swung_out_beyond_sumos_road_is_kept_on_its_internal_lane(tmp_pa
     assert kept >= 10 and off > 0
 
 
+def _one_car_as_the_ego_comes(sim, ego, ego_roads, car, car_back_m: float) -> tuple[float, bool]:
+    """Step SUMO and the ego until it arrives (150 s at most), adding one car on route car[0] at
+    its maximum speed, `car_back_m` before the end of lane car[1], when the ego is 6 m before the
+    end of its road ego_roads[0]: (the least gap between their bodies, whether the car was on
+    its road after the junction, car[2], before the ego was on ego_roads[1])."""
+    (before, after), (route, lane, exit_road) = ego_roads, car
+    ego_length, car_length = sim.lane.getLength(f"{before}_0"), sim.lane.getLength(lane)
+    added, gap, car_passed_first = False, math.inf, False
+    while sim.simulation.getTime() < 150.0:
+        if not added and sim.vehicle.getRoadID("ego") == before and ego_length - sim.vehicle.getLanePosition("ego") < 6.0:
+            sim.vehicle.add("c", route, depart="now", departPos=str(car_length - car_back_m), departSpeed="max")
+            added = True
+        sim.simulationStep()
+        if not ego.step():
+            break
+        if "c" in sim.vehicle.getIDList():
+            gap = min(gap, body_gap_m(sim, "ego", "c"))
+            car_passed_first |= sim.vehicle.getRoadID("c") == exit_road and sim.vehicle.getRoadID("ego") != after
+    assert added
+    return gap, car_passed_first
+
+
+def _assert_passed_or_yielded(ego, log, gap: float, car_passed_first: bool, yields: bool) -> None:
+    """The ego arrived after the car had passed, with no collision or emergency braking in SUMO's
+    log and its body more than 1 m from the car's; it yielded (stood more than 1 s) or did not
+    stop at all."""
+    text = log.read_text()
+    assert ego.arrived and car_passed_first
+    assert "collision" not in text and "emergency braking" not in text, text
+    assert gap > 1.0, gap
+    if yields:
+        assert ego.stopped_s.get("yield", 0.0) > 1.0, ego.stopped_s
+    else:
+        assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
+
+
 @pytest.mark.parametrize("car_back_m, yields", [(40.0, False), (120.0, True)])
 def test_a_foe_that_will_have_passed_before_the_ego_comes_into_its_way_is_not_waited_for(tmp_path, car_back_m, yields):
     """A wide unregulated crossroads (radius 25 m): the ego goes straight across, and the road
@@ -522,26 +558,8 @@ def test_a_foe_that_will_have_passed_before_the_ego_comes_into_its_way_is_not_wa
         sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
         ego = sumo_crossroads.attach_ego(sim, "ego", "a", "b", network=network, depart_pos=200.0)
         sim.route.add("stream", ["n", "s"])
-        a_length, n_length = sim.lane.getLength("a_0"), sim.lane.getLength("n_0")
-        added, gap, car_passed_first = False, math.inf, False
-        while sim.simulation.getTime() < 150.0:
-            if not added and sim.vehicle.getRoadID("ego") == "a" and a_length - sim.vehicle.getLanePosition("ego") < 6.0:
-                sim.vehicle.add("c", "stream", depart="now", departPos=str(n_length - car_back_m), departSpeed="max")
-                added = True
-            sim.simulationStep()
-            if not ego.step():
-                break
-            if "c" in sim.vehicle.getIDList():
-                gap = min(gap, body_gap_m(sim, "ego", "c"))
-                car_passed_first |= sim.vehicle.getRoadID("c") == "s" and sim.vehicle.getRoadID("ego") != "b"
-    text = log.read_text()
-    assert ego.arrived and added and car_passed_first
-    assert "collision" not in text and "emergency braking" not in text, text
-    assert gap > 1.0, gap
-    if yields:
-        assert ego.stopped_s.get("yield", 0.0) > 1.0, ego.stopped_s
-    else:
-        assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
+        gap, car_passed_first = _one_car_as_the_ego_comes(sim, ego, ("a", "b"), ("stream", "n_0", "s"), car_back_m)
+    _assert_passed_or_yielded(ego, log, gap, car_passed_first, yields)
 
 
 @pytest.mark.parametrize("car_back_m, yields", [(40.0, False), (120.0, True)])
@@ -560,26 +578,8 @@ def test_a_main_road_car_that_will_have_passed_before_the_ego_comes_into_its_way
         sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
         ego = sumo_crossroads.attach_ego(sim, "ego", "SC", "CN", network=network, depart_pos=60.0)
         sim.route.add("main", ["EC", "CW"])
-        sc_length, ec_length = sim.lane.getLength("SC_0"), sim.lane.getLength("EC_0")
-        added, gap, car_passed_first = False, math.inf, False
-        while sim.simulation.getTime() < 150.0:
-            if not added and sim.vehicle.getRoadID("ego") == "SC" and sc_length - sim.vehicle.getLanePosition("ego") < 6.0:
-                sim.vehicle.add("c", "main", depart="now", departPos=str(ec_length - car_back_m), departSpeed="max")
-                added = True
-            sim.simulationStep()
-            if not ego.step():
-                break
-            if "c" in sim.vehicle.getIDList():
-                gap = min(gap, body_gap_m(sim, "ego", "c"))
-                car_passed_first |= sim.vehicle.getRoadID("c") == "CW" and sim.vehicle.getRoadID("ego") != "CN"
-    text = log.read_text()
-    assert ego.arrived and added and car_passed_first
-    assert "collision" not in text and "emergency braking" not in text, text
-    assert gap > 1.0, gap
-    if yields:
-        assert ego.stopped_s.get("yield", 0.0) > 1.0, ego.stopped_s
-    else:
-        assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
+        gap, car_passed_first = _one_car_as_the_ego_comes(sim, ego, ("SC", "CN"), ("main", "EC_0", "CW"), car_back_m)
+    _assert_passed_or_yielded(ego, log, gap, car_passed_first, yields)
 
 
 def test_a_foe_link_that_keeps_clear_of_the_egos_body_is_not_waited_for(tmp_path):

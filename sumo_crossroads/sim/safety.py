@@ -151,15 +151,14 @@ def _polyline_length(line: np.ndarray) -> float:
     return float(np.hypot(*np.diff(line, axis=0).T).sum()) if len(line) >= 2 else 0.0
 
 
-def _last_crossing_m(line: np.ndarray, others: list[np.ndarray], half_width_m: float, margin_m: float) -> float:
-    """How far along polyline `line` (N x 2) a body `half_width_m` wide either side of one of the
-    polylines `others` is left behind: the last crossing's arc length, plus that half width
-    across `line` (divided by the sine of the crossing angle, at most doubled) and margin_m; -1
-    where none crosses."""
+def _band_crossings(line: np.ndarray, others: list[np.ndarray], half_width_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(arc length along polyline `line` (N x 2) of each crossing of one of the polylines
+    `others`, and the half width `half_width_m` across `line` there: divided by the sine of the
+    crossing angle, at most doubled)."""
     seg = np.diff(line, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
     starts = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
-    last = -1.0
+    arcs, across = [], []
     for other in others:
         if len(other) < 2:
             continue
@@ -167,28 +166,27 @@ def _last_crossing_m(line: np.ndarray, others: list[np.ndarray], half_width_m: f
         if len(i):
             d = np.diff(other, axis=0)[j]
             sin = np.abs(den) / np.maximum(seg_len[i] * np.hypot(d[:, 0], d[:, 1]), 1e-9)
-            last = max(last, float((starts[i] + t * seg_len[i] + half_width_m / np.maximum(sin, 0.5) + margin_m).max()))
-    return last
+            arcs.append(starts[i] + t * seg_len[i])
+            across.append(half_width_m / np.maximum(sin, 0.5))
+    if not arcs:
+        return np.empty(0), np.empty(0)
+    return np.concatenate(arcs), np.concatenate(across)
+
+
+def _last_crossing_m(line: np.ndarray, others: list[np.ndarray], half_width_m: float, margin_m: float) -> float:
+    """How far along polyline `line` (N x 2) a body `half_width_m` wide either side of one of the
+    polylines `others` is left behind: the last crossing's arc length, plus that half width
+    across `line` (`_band_crossings`) and margin_m; -1 where none crosses."""
+    arcs, across = _band_crossings(line, others, half_width_m)
+    return float((arcs + across).max()) + margin_m if len(arcs) else -1.0
 
 
 def _first_crossing_m(line: np.ndarray, others: list[np.ndarray], half_width_m: float, margin_m: float) -> float:
     """How far along polyline `line` (N x 2) a body `half_width_m` wide either side of one of the
     polylines `others` is first reached: the first crossing's arc length, less that half width
-    across `line` (divided by the sine of the crossing angle, at most doubled) and margin_m (0 at
-    least); -1 where none crosses (the counterpart of `_last_crossing_m`)."""
-    seg = np.diff(line, axis=0)
-    seg_len = np.hypot(seg[:, 0], seg[:, 1])
-    starts = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
-    first = math.inf
-    for other in others:
-        if len(other) < 2:
-            continue
-        i, j, t, den = _segment_hits(line, other, 1e-9)
-        if len(i):
-            d = np.diff(other, axis=0)[j]
-            sin = np.abs(den) / np.maximum(seg_len[i] * np.hypot(d[:, 0], d[:, 1]), 1e-9)
-            first = min(first, float((starts[i] + t * seg_len[i] - half_width_m / np.maximum(sin, 0.5) - margin_m).min()))
-    return -1.0 if first == math.inf else max(first, 0.0)
+    across `line` (`_band_crossings`) and margin_m (0 at least); -1 where none crosses."""
+    arcs, across = _band_crossings(line, others, half_width_m)
+    return max(float((arcs - across).min()) - margin_m, 0.0) if len(arcs) else -1.0
 
 
 def _polylines_cross(a: np.ndarray, b: np.ndarray) -> bool:
@@ -903,11 +901,14 @@ class LongitudinalSafety:
                 terms = self._prio_lanes.get(key)
                 if terms is None:
                     terms = self._prio_lanes[key] = self._link_terms(via, "", foe_lane, set(crossing_lanes), [via])
-                per_link = {k: (_time_to_cover(dist + min(a, length) + self.length_m, v, p.accel_mps2, p.set_speed_mps)
-                                + p.yield_margin_s, d_in,
-                                None if reaches is None else (self._time_in(v, dist + reaches), cleared, v_lim), clear)
-                            for k, (a, d_in, reaches, cleared, v_lim, clear) in terms.items()}
-                foe_horizon = max([foe_horizon] + [term[0] for term in per_link.values()])
+
+                def horizon_of(a: float) -> float:
+                    return _time_to_cover(dist + min(a, length) + self.length_m, v, p.accel_mps2,
+                                          p.set_speed_mps) + p.yield_margin_s
+
+                if terms:
+                    foe_horizon = max(foe_horizon, horizon_of(max(t[0] for t in terms.values())))
+                per_link = self._link_table(terms, v, dist, horizon_of)
             foe = self._foe_coming(foe_lane, crossing_lanes, foe_horizon, has_prio, per_link=per_link)
             if foe is not None:
                 return v_stop, foe
@@ -928,15 +929,14 @@ class LongitudinalSafety:
             entry = extra[3]  # the ego's progress where its front enters the junction
             for foe_lane, conflict, along, terms in extra[1]:
                 # each link's own terms where the foe's route is known (`_link_terms`, `_merge_terms`)
-                per_link = None if turn is not None or not terms else {
-                    k: (None if a is None else self._cross_horizon(v, dist, length, entry, a), d_in,
-                        None if reaches is None else (self._time_in(v, dist + reaches), cleared, v_lim), clear)
-                    for k, (a, d_in, reaches, cleared, v_lim, clear) in terms.items()}
+                def horizon_of(a: float) -> float:
+                    return self._cross_horizon(v, dist, length, entry, a)
+
+                per_link = None if turn is not None or not terms else self._link_table(terms, v, dist, horizon_of)
                 if along is None:  # merging onto the ego's lanes: due until it could follow the ego
                     foe = self._foe_coming(foe_lane, conflict, t_path, False, unaware=True, per_link=per_link)
                 else:  # crossing only: due until the ego's back has cleared its path
-                    horizon = max([self._cross_horizon(v, dist, length, entry, along)] +
-                                  [term[0] for term in (per_link or {}).values()])
+                    horizon = horizon_of(max([along] + [t[0] for t in (terms or {}).values() if t[0] is not None]))
                     foe = self._foe_coming(foe_lane, conflict, horizon, False, unaware=True, follows=False,
                                            per_link=per_link)
                 if foe is not None:
@@ -952,6 +952,20 @@ class LongitudinalSafety:
                             o_dist <= 1.2 * o_v * horizon + _FOE_MARGIN_M and not self._side_link_clear(other, via):
                         return v_stop, other
         return None
+
+    def _link_table(self, terms: dict, v: float, dist: float, horizon_of):
+        """`_foe_coming`'s per_link, from `_link_terms` or `_merge_terms` (the ego at speed v,
+        `dist` m before its link; horizon_of(along) [s]), as a function that works it out when
+        first asked (most steps no vehicle is near enough to ask)."""
+        table: dict = {}
+
+        def get() -> dict:
+            if not table and terms:
+                table.update({k: (None if a is None else horizon_of(a), d_in,
+                                  None if reaches is None else (self._time_in(v, dist + reaches), cleared, v_lim), clear)
+                              for k, (a, d_in, reaches, cleared, v_lim, clear) in terms.items()})
+            return table
+        return get
 
     def _cross_horizon(self, v: float, dist: float, length: float, entry: float, along: float) -> float:
         """By when [s] the ego's back has cleared a crossing path `along` m along its link's
@@ -1023,7 +1037,7 @@ class LongitudinalSafety:
         return all(float(project_to_polyline(body, line)[0].min()) > need for line in way if len(line) >= 2)
 
     def _foe_coming(self, foe_lane: str, conflict: tuple[str, ...], horizon: float, has_prio: bool,
-                    unaware: bool = False, follows: bool = True, per_link: dict | None = None) -> str | None:
+                    unaware: bool = False, follows: bool = True, per_link=None) -> str | None:
         """A vehicle on `foe_lane`, or on the lanes before it within reach, that takes a link
         from it meeting the ego's (its internal lane among `conflict`, `_foe_links`) and reaches
         the junction within `horizon` s (at 1.2 times its speed, plus _FOE_MARGIN_M; one that only
@@ -1040,11 +1054,11 @@ class LongitudinalSafety:
         braking to the ego's set speed (one that only crosses the ego's path is due until the
         `horizon`).
 
-        `per_link` ({index of a link from foe_lane: (horizon [s] or None for `horizon`; how far
+        `per_link` (a function giving {index of a link from foe_lane: (horizon [s] or None for `horizon`; how far
         past foe_lane's end a vehicle's front comes into the ego's way [m]; None or (the soonest
         the ego comes into that way, less its margin [s]; how far past foe_lane's end the
         vehicle's front is when its back has cleared it, less its length [m]; the link's lowest
-        limit [m/s]); whether the link keeps clear of the ego's body)}): a vehicle whose route
+        limit [m/s]); whether the link keeps clear of the ego's body)}, `_link_table`): a vehicle whose route
         takes links all named there is due by them: never where they all keep clear of the
         body; else while it reaches the ego's way within their horizon, unless, on foe_lane, it
         will have passed before the ego comes into its way (`_passes_before`), as SUMO's
@@ -1081,7 +1095,8 @@ class LongitudinalSafety:
                 links = self._foe_links(foe, foe_lane, conflict)
                 if links == ():
                     continue  # its route leaves the junction by a link that does not meet the ego's
-                own = [per_link[k] for k in links] if per_link and links and all(k in per_link for k in links) else None
+                table = per_link() if per_link is not None and links else None
+                own = [table[k] for k in links] if table and all(k in table for k in links) else None
                 if own is not None and all(term[3] for term in own):
                     continue  # its links keep clear of the ego's body (`_clear_of_body`)
                 if own is not None and all(term[0] is not None for term in own):
@@ -1364,12 +1379,7 @@ class LongitudinalSafety:
         mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
         half = 0.5 * self._width(self.veh_id)
         out = {}
-        for k, link in enumerate(lanes.getLinks(before)):
-            if not link[4]:
-                continue
-            path = [link[4]] + [on[4] for on in lanes.getLinks(link[4]) if on[4]]
-            if not links.intersection(path):
-                continue
+        for k, path in self._link_paths(before, links):
             shapes = [np.asarray(lanes.getShape(part), float)[:, :2] for part in path]
             crossed = _last_crossing_m(ego, shapes, 0.5 * _FOE_WIDTH_M, _CROSS_MARGIN_M) if total > 0.0 else -1.0
             along = length if crossed < 0.0 else min(length, crossed * length / total)
@@ -1409,6 +1419,16 @@ class LongitudinalSafety:
             clear = self._prio_lanes[key] = bool(float(gap.min()) >= _SIDE_CLEAR_M)
         return clear
 
+    def _link_paths(self, before: str, links: set[str]):
+        """(index into lane.getLinks, its internal lanes: the part after a waiting point too) of
+        each link from lane `before` whose internal lanes `links` names."""
+        lanes = self.sim.lane
+        for k, link in enumerate(lanes.getLinks(before)):
+            if link[4]:
+                path = [link[4]] + [on[4] for on in lanes.getLinks(link[4]) if on[4]]
+                if links.intersection(path):
+                    yield k, path
+
     def _merge_terms(self, via: str, then: str, before: str, links: set[str]
                      ) -> dict[int, tuple[None, float, float | None, float, float, bool]]:
         """For each link from lane `before` (its index into lane.getLinks) whose internal lanes
@@ -1421,12 +1441,7 @@ class LongitudinalSafety:
         lane ahead of it, less its length)."""
         lanes = self.sim.lane
         out = {}
-        for k, link in enumerate(lanes.getLinks(before)):
-            if not link[4]:
-                continue
-            path = [link[4]] + [on[4] for on in lanes.getLinks(link[4]) if on[4]]
-            if not links.intersection(path):
-                continue
+        for k, path in self._link_paths(before, links):
             foe_line = np.vstack([np.asarray(lanes.getShape(part), float)[:, :2] for part in path])
             reaches = self._ego_nears(via, then, foe_line) if len(path) == 1 else None
             out[k] = (None, 0.0, reaches, sum(self._lane_len(part) for part in path),
