@@ -213,3 +213,21 @@ def test_reroute_around_a_turn_that_cannot_stay_on_the_lanes(tmp_path, monkeypat
     assert p.route.cost >= shortest.cost
     with pytest.raises(ValueError, match="reroutes"):
         PlannerParams(reroutes=-1)
+
+
+def test_a_junction_crossed_twice_keeps_both_turns_near_their_internal_lanes(tmp_path):
+    """netgenerate's spider (5 arms, 2 rings), B1C1 -> C2C1: the route crosses C2 twice, by a left
+    turn and at its end by a right turn, which is shifted to the outside of its turn to stay
+    within the lanes. The planner keys that shift by the junction, so the left turn was shifted
+    too, and a shifted junction was left out of the check of how far a path runs from its
+    internal lane: the left turn ran up to 6 m from it, off SUMO's road (SUMO then had the ego on
+    the turn's second part behind where it was, and its follower drove into it). Both turns are
+    now checked and the left one is sized to its lanes."""
+    from sumo_crossroads.planning.via_check import deviation_from_internal_lane
+
+    network = load_network(build_spider(tmp_path, 5, 2))
+    p = plan(network, "B1C1", "C2C1")
+    turns = [m for m in p.maneuvers if m.junction == "C2"]
+    assert len(turns) == 2
+    deviations = [deviation_from_internal_lane(network, p.path, m) for m in turns]
+    assert deviations[0] < 1.5 and deviations[1] < 2.0, deviations

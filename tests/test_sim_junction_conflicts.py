@@ -461,19 +461,23 @@ def test_a_car_beside_that_turns_away_from_the_egos_turn_is_not_waited_for(tmp_p
 
 
 def test_a_front_swung_out_beyond_sumos_road_is_kept_on_its_internal_lane(tmp_path):
-    """netgenerate's spider (5 arms, 2 rings), the route B1C1 -> C2C1: its left turn from C1C2
-    onto C2B2 (sized to the exit lane's lane change after it) swings the front up to 5 m out
-    from its internal lanes (:C2_2_0, then :C2_8_0). SUMO takes a vehicle
+    """netgenerate's spider (5 arms, 2 rings), the route B1C1 -> C2C1, planned with the check of
+    a path's distance from its internal lanes relaxed to 8 m (PlannerParams.max_via_deviation_m):
+    its left turn from C1C2 onto C2B2 is then the corner turn, shifted for the right turn at the
+    route's second pass through C2, and swings the front up to 5 m out from its internal lanes
+    (:C2_2_0, then :C2_8_0), as the planner had planned it. SUMO takes a vehicle
     whose offset from its lane is half their widths or more (here 2.5 m) off the road, where no
     follower sees it (one drove into it). The ego is placed with the front moved back to 0.2 m
     within that wherever a move of 1 m at most does it: in every such step SUMO has the ego on
     the lane track's internal lane, and it is off the road only where the move would be longer."""
     from sumo_crossroads.geometry.polyline import nearest_point
     from sumo_crossroads.network import build_spider, load_network
+    from sumo_crossroads.planning import PlannerParams
 
     network = load_network(build_spider(tmp_path, arms=5, circles=2))
+    planner = PlannerParams(max_via_deviation_m=8.0)
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
-        ego = sumo_crossroads.attach_ego(sim, "ego", "B1C1", "C2C1", network=network)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "B1C1", "C2C1", network=network, planner=planner)
         kept = off = 0
         placed = None  # the lane track's lane at the front just placed and its offset from it
         while sim.simulation.getTime() < 100.0:  # (C2 is passed first at about 80-86 s)

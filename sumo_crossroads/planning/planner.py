@@ -203,7 +203,9 @@ def _along_internal_lanes(p: Plan, network, route, params, depart_pos, depart_la
     following them fails keeps its corner turn and the others are tried again without it (one such
     junction had left the other four of a route at 2.8 m from their lanes, where SUMO loses the
     ego's position and its follower drove into it)."""
-    skip = via | wide | around | frozenset(shift or ())
+    # (a shifted junction is checked too: shifts are keyed by junction, so where a route crosses
+    # one twice the other crossing's turn is shifted as well, and had run 6 m from its lane)
+    skip = via | wide | around
 
     def off(q: Plan) -> frozenset:
         return junctions_off_their_lanes(network, q.path, q.maneuvers, params.max_via_deviation_m,
