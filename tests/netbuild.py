@@ -65,11 +65,13 @@ def body_gap_m(sim, a: str, b: str) -> float:
     return separation_m(body(a), body(b))
 
 
-def unregulated_crossroads(tmp_path):
+def unregulated_crossroads(tmp_path, radius_m: float | None = None):
     """A crossroads J of one-lane roads, unregulated (SUMO arbitrates nothing there): `a` from the
-    west onto `b` to the east, `n` from the north onto `s` to the south."""
+    west onto `b` to the east, `n` from the north onto `s` to the south; J's radius `radius_m`
+    (netconvert's default without)."""
+    radius = f' radius="{radius_m}"' if radius_m is not None else ""
     nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="N" x="0" y="300"/>'
-             '<node id="S" x="0" y="-300"/><node id="J" x="0" y="0" type="unregulated"/></nodes>')
+             f'<node id="S" x="0" y="-300"/><node id="J" x="0" y="0" type="unregulated"{radius}/></nodes>')
     edges = ('<edges><edge id="a" from="W" to="J" numLanes="1" speed="13.89"/>'
              '<edge id="b" from="J" to="E" numLanes="1" speed="13.89"/>'
              '<edge id="n" from="N" to="J" numLanes="1" speed="13.89"/>'

@@ -222,12 +222,16 @@ def test_a_junction_crossed_twice_keeps_both_turns_near_their_internal_lanes(tmp
     too, and a shifted junction was left out of the check of how far a path runs from its
     internal lane: the left turn ran up to 6 m from it, off SUMO's road (SUMO then had the ego on
     the turn's second part behind where it was, and its follower drove into it). Both turns are
-    now checked and the left one is sized to its lanes."""
+    now checked and the left one is sized to its lanes: both keep within SUMO's limit for a
+    vehicle on its lane, half the lane's width and half the body's from its centre line."""
+    from sumo_crossroads.control.vehicle import VehicleParams
     from sumo_crossroads.planning.via_check import deviation_from_internal_lane
 
     network = load_network(build_spider(tmp_path, 5, 2))
     p = plan(network, "B1C1", "C2C1")
     turns = [m for m in p.maneuvers if m.junction == "C2"]
     assert len(turns) == 2
-    deviations = [deviation_from_internal_lane(network, p.path, m) for m in turns]
-    assert deviations[0] < 1.5 and deviations[1] < 2.0, deviations
+    for m in turns:
+        lane_width = network.edge(m.from_road).getLane(m.from_lane).getWidth()
+        limit = 0.5 * (lane_width + VehicleParams().width_m)
+        assert deviation_from_internal_lane(network, p.path, m) < limit, (m, limit)

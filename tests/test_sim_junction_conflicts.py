@@ -14,15 +14,16 @@ from netbuild import body_gap_m, drive_with_stream, plain_network, unregulated_c
 import sumo_crossroads
 
 
-def _tee(tmp_path):
-    """A T junction: the main road west-east (priority 2), a minor road from the south."""
+def _tee(tmp_path, lanes: int = 1):
+    """A T junction: the main road west-east (priority 2), a minor road from the south; `lanes`
+    lanes each way."""
     nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="S" x="0" y="-300"/>'
              '<node id="J" x="0" y="0" type="priority"/></nodes>')
     edges = "<edges>" + "".join(
-        f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89" priority="{p}"/>' for e, a, b, p in (
+        f'<edge id="{e}" from="{a}" to="{b}" numLanes="{lanes}" speed="13.89" priority="{p}"/>' for e, a, b, p in (
             ("w_in", "W", "J", 2), ("w_out", "J", "W", 2), ("e_in", "E", "J", 2), ("e_out", "J", "E", 2),
             ("s_in", "S", "J", 1), ("s_out", "J", "S", 1))) + "</edges>"
-    return plain_network(tmp_path, "tee", nodes, edges, "--no-turnarounds")
+    return plain_network(tmp_path, f"tee{lanes}", nodes, edges, "--no-turnarounds")
 
 
 @pytest.mark.parametrize("stream_to, yields", [("s_out", False), ("e_out", True)])
@@ -547,13 +548,7 @@ def test_a_foe_that_will_have_passed_before_the_ego_comes_into_its_way_is_not_wa
     car due before its back had cleared the crossing (netgenerate's spider centre, a 30 m wide
     junction crossed at 3 m/s: 2.3 times SUMO's driver's time). From 120 m back the car comes
     while the ego is in its way: the ego yields."""
-    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="N" x="0" y="300"/>'
-             '<node id="S" x="0" y="-300"/><node id="J" x="0" y="0" type="unregulated" radius="25"/></nodes>')
-    edges = ('<edges><edge id="a" from="W" to="J" numLanes="1" speed="13.89"/>'
-             '<edge id="b" from="J" to="E" numLanes="1" speed="13.89"/>'
-             '<edge id="n" from="N" to="J" numLanes="1" speed="13.89"/>'
-             '<edge id="s" from="J" to="S" numLanes="1" speed="13.89"/></edges>')
-    network = plain_network(tmp_path, "wide_cross", nodes, edges, "--no-turnarounds")
+    network = unregulated_crossroads(tmp_path, radius_m=25.0)
     log = tmp_path / "sumo.log"
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
                                      "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
@@ -593,13 +588,7 @@ def test_a_foe_link_that_keeps_clear_of_the_egos_body_is_not_waited_for(tmp_path
     stream's path keeps clear of the ego's body through the junction: the ego turns without
     waiting for the stream's end (at a spider ring's junction it had waited 73 s so, 1.4 times
     SUMO's driver's time), and the cars pass beside it."""
-    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/><node id="S" x="0" y="-300"/>'
-             '<node id="J" x="0" y="0" type="priority"/></nodes>')
-    edges = "<edges>" + "".join(
-        f'<edge id="{e}" from="{a}" to="{b}" numLanes="2" speed="13.89" priority="{p}"/>' for e, a, b, p in (
-            ("w_in", "W", "J", 2), ("w_out", "J", "W", 2), ("e_in", "E", "J", 2), ("e_out", "J", "E", 2),
-            ("s_in", "S", "J", 1), ("s_out", "J", "S", 1))) + "</edges>"
-    network = plain_network(tmp_path, "tee2", nodes, edges, "--no-turnarounds")
+    network = _tee(tmp_path, lanes=2)
     log = tmp_path / "sumo.log"
     stream_until = 100.0
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),

@@ -890,22 +890,23 @@ class LongitudinalSafety:
         t_turn = self._path_time(v, turn[1]) if turn is not None else 0.0
         t_clear = max(t_clear, t_turn)
         horizon = t_clear + p.yield_margin_s
+
+        def horizon_of(a: float) -> float:  # by when the ego's back has cleared a path `a` m along via
+            return max(_time_to_cover(dist + min(a, length) + self.length_m, v, p.accel_mps2, p.set_speed_mps),
+                       t_turn) + p.yield_margin_s
+
+        by_link = turn is None and bool(via)
+        crossing_ahead = self._crossing_ahead(internal_lane_junction(via)) if by_link else None
         for foe_lane, along in zip(foe_lanes, clear_along):
             # by when the ego's back has cleared this foe's path (not the whole junction; each
             # link's own where the foe's route is known, `_link_terms`)
-            foe_horizon = max(_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2,
-                                             p.set_speed_mps), t_turn) + p.yield_margin_s
+            foe_horizon = horizon_of(along)
             per_link = None
-            if turn is None and via and foe_lane[0] != ":":
-                key = ("foe terms", via, foe_lane, crossing_lanes, self._crossing_ahead(internal_lane_junction(via)))
+            if by_link and foe_lane[0] != ":":
+                key = ("foe terms", via, foe_lane, crossing_lanes, crossing_ahead)
                 terms = self._prio_lanes.get(key)
                 if terms is None:
                     terms = self._prio_lanes[key] = self._link_terms(via, "", foe_lane, set(crossing_lanes), [via])
-
-                def horizon_of(a: float) -> float:
-                    return _time_to_cover(dist + min(a, length) + self.length_m, v, p.accel_mps2,
-                                          p.set_speed_mps) + p.yield_margin_s
-
                 if terms:
                     foe_horizon = max(foe_horizon, horizon_of(max(t[0] for t in terms.values())))
                 per_link = self._link_table(terms, v, dist, horizon_of)
@@ -989,24 +990,9 @@ class LongitudinalSafety:
         then waited out the green for the turns merging onto its lane while it stood."""
         links = self.sim.vehicle.getNextLinks(other)
         inner = links[0][4] if links else ""
-        if not inner or not via or self.body_along is None:
+        if not inner or not via or internal_lane_junction(inner) != internal_lane_junction(via):
             return False
-        junction = internal_lane_junction(via)
-        if internal_lane_junction(inner) != junction:
-            return False
-        crossing = self._crossing_ahead(junction)
-        if crossing is None:
-            return False
-        key = ("side clear", inner, crossing)
-        clear = self._prio_lanes.get(key)
-        if clear is None:
-            lanes = self.sim.lane
-            parts = [inner] + [on[4] for on in lanes.getLinks(inner) if on[4]]
-            points = np.vstack([densified(np.asarray(lanes.getShape(part), float)[:, :2], _NEAR_STEP_M) for part in parts])
-            centres, headings = self._body_through(crossing)
-            gap = distance_to_bodies(points, centres, headings, self.length_m, self._width(self.veh_id))
-            clear = self._prio_lanes[key] = bool(float(gap.min()) >= _SIDE_CLEAR_M)
-        return clear
+        return self._clear_of_body(via, [inner] + [on[4] for on in self.sim.lane.getLinks(inner) if on[4]])
 
     def _waits_for_ego(self, other: str, crossing: str, via: str, to_lane: str) -> bool:
         """Whether vehicle `other`, on internal lane `crossing` of the junction the ego (standing)
@@ -1087,10 +1073,13 @@ class LongitudinalSafety:
                 if unaware and foe_v >= _FOE_STANDING_MPS:
                     foe_v = max(foe_v, _UNAWARE_SPEED_SHARE * v_limit)
                 foe_dist = offset + length - vehicle.getLanePosition(foe)
-                ahead = 1.2 * foe_v * horizon
-                if unaware and not follows:  # crossing only: no farther than it can drive at its top speed
-                    ahead = min(ahead, self._foe_reach(foe, v_now, horizon, on_way.get(upstream, v_limit)))
-                if foe_dist > ahead + _FOE_MARGIN_M:
+                crossing_only = unaware and not follows  # no farther than it can drive at its top speed
+
+                def ahead(h: float) -> float:
+                    far = 1.2 * foe_v * h
+                    return min(far, self._foe_reach(foe, v_now, h, on_way.get(upstream, v_limit))) if crossing_only else far
+
+                if foe_dist > ahead(horizon) + _FOE_MARGIN_M:
                     continue
                 links = self._foe_links(foe, foe_lane, conflict)
                 if links == ():
@@ -1101,11 +1090,7 @@ class LongitudinalSafety:
                     continue  # its links keep clear of the ego's body (`_clear_of_body`)
                 if own is not None and all(term[0] is not None for term in own):
                     # by its own links: their horizon, from where it comes into the ego's way
-                    h_own = max(term[0] for term in own)
-                    ahead = 1.2 * foe_v * h_own
-                    if unaware and not follows:
-                        ahead = min(ahead, self._foe_reach(foe, v_now, h_own, on_way.get(upstream, v_limit)))
-                    if foe_dist + min(term[1] for term in own) > ahead + _FOE_MARGIN_M:
+                    if foe_dist + min(term[1] for term in own) > ahead(max(term[0] for term in own)) + _FOE_MARGIN_M:
                         continue
                 if links is None:
                     held = self._held(foe_lane, conflict)
@@ -1387,12 +1372,9 @@ class LongitudinalSafety:
             foe_total, foe_length = _polyline_length(foe_line), sum(self._lane_len(part) for part in path)
             entered = _first_crossing_m(foe_line, mine, half, _CROSS_MARGIN_M + _OFF_LANE_M) if foe_total > 0.0 else -1.0
             d_in = 0.0 if entered < 0.0 else entered * foe_length / foe_total
-            offset, cleared = 0.0, math.inf
-            for part in path:
-                at = self._cleared_at(part, ego_inner)
-                if at < math.inf:
-                    cleared = offset + at if cleared == math.inf else max(cleared, offset + at)
-                offset += self._lane_len(part)
+            offsets = np.cumsum([0.0] + [self._lane_len(part) for part in path[:-1]])
+            ats = [off + at for off, part in zip(offsets, path) if (at := self._cleared_at(part, ego_inner)) < math.inf]
+            cleared = max(ats, default=math.inf)  # (the farthest part that crosses the ego's lanes)
             reaches = self._ego_reaches(via, then, path)
             if reaches is None or cleared == math.inf or len(path) > 1:  # (or it may stop at a waiting point)
                 reaches = cleared = None
