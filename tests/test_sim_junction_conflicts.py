@@ -9,9 +9,11 @@ import math
 
 import numpy as np
 import pytest
+import sumolib
 from netbuild import body_gap_m, drive_with_stream, plain_network, unregulated_crossroads, wide_crossroads
 
 import sumo_crossroads
+from sumo_crossroads.network import build_spider, load_network
 
 
 def _tee(tmp_path, lanes: int = 1):
@@ -325,6 +327,55 @@ def test_at_a_waiting_point_drawn_on_the_oncoming_path_the_ego_waits_with_its_bo
     assert "collision" not in log.read_text()
 
 
+def test_a_car_whose_back_has_cleared_the_egos_way_in_the_junction_no_longer_holds_it(tmp_path):
+    """On a wide priority crossroads (radius 25 m) the ego turns left from the minor road SC onto
+    CW across the main road's eastbound link (WC -> CE). A car on that link's internal lane holds the ego until its back has passed
+    where that lane crosses the ego's internal lane, by the ego's half width and margins; then,
+    moving, it drives on away from the ego's way and the ego need not wait until it has left the junction
+    (SUMO's drivers do not: on game/bs3d the ego stood 1.5 s longer for each car crossing in
+    front of it). The crossing point is checked against a segment intersection of the two
+    centre lines."""
+    network = wide_crossroads(tmp_path, 25, 1)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "SC", "CW", network=network, depart_pos=20.0)
+        while not ego.departed:
+            sim.simulationStep()
+            ego.step()
+        via = next(link[4] for link in sim.lane.getLinks("SC_0") if link[0] == "CW_0")
+        crossing = next(link[4] for link in sim.lane.getLinks("WC_0") if link[0] == "CE_0")
+        assert crossing in sim.lane.getInternalFoes(via)
+        mine = np.asarray(sim.lane.getShape(via), float)
+        theirs = np.asarray(sim.lane.getShape(crossing), float)
+        hit = None  # how far along the crossing lane the centre lines meet [m]
+        along = 0.0
+        for a, b in zip(theirs[:-1], theirs[1:]):
+            for c, d in zip(mine[:-1], mine[1:]):
+                den = (b - a)[0] * (d - c)[1] - (b - a)[1] * (d - c)[0]
+                if abs(den) > 1e-9:
+                    t = ((c - a)[0] * (d - c)[1] - (c - a)[1] * (d - c)[0]) / den
+                    u = ((c - a)[0] * (b - a)[1] - (c - a)[1] * (b - a)[0]) / den
+                    if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0 and hit is None:
+                        hit = along + t * float(np.hypot(*(b - a)))
+            along += float(np.hypot(*(b - a)))
+        assert hit is not None
+        sim.route.add("through", ["WC", "CE"])
+        sim.vehicle.add("car", "through", depart="now", departSpeed="5")
+        sim.simulationStep()
+        sim.vehicle.setSpeedMode("car", 0)
+        sim.vehicle.setSpeed("car", 5.0)
+        length = sim.vehicle.getLength("car")
+        held = []
+        for back in np.arange(0.0, sim.lane.getLength(crossing) - length, 0.5):
+            sim.vehicle.moveTo("car", crossing, float(back + length))
+            sim.simulationStep()
+            ego.step()
+            held.append((float(sim.vehicle.getLanePosition("car")) - length,
+                         not ego.safety._past_ego_way("car", crossing, via)))
+        cleared = min(b for b, h in held if not h)
+        assert all(h for b, h in held if b < cleared) and not any(h for b, h in held if b >= cleared)
+        assert hit + 0.5 * sim.vehicle.getWidth("ego") <= cleared <= hit + 4.0
+
+
 def test_the_ego_is_never_a_foe_of_its_own(tmp_path):
     """The lanes looked along for a foe lane's vehicles (safety._lanes_before) may hold the ego
     itself (game/A10KW: a route out round a roundabout and back through the same junctions): it had found itself due,
@@ -343,6 +394,56 @@ def test_the_ego_is_never_a_foe_of_its_own(tmp_path):
         sim.simulationStep()
         ego.step()
         assert ego.safety._foe_coming("w_in_0", (via,), 60.0, False) == "car"
+
+
+def test_a_foe_beyond_ring_junctions_is_counted_as_far_as_it_is(tmp_path):
+    """spider6x3: the lanes looked along for a car coming to the centre on B6A1_1
+    (safety._lanes_before) are each as far from that lane's end as the shortest way along
+    SUMO's lanes is long, the ring junctions' internal lanes (22.8 m) included (Dijkstra over
+    sumolib's connections). They had been left out: a car two ring junctions back was taken
+    to be 46 m nearer than it was, and the ego waited at the centre for it. The due test
+    reaches a car there within a horizon that reaches its real distance, not within a shorter one."""
+    import networkx as nx
+
+    path = build_spider(tmp_path, 6, 3)
+    net = sumolib.net.readNet(str(path), withInternal=True)
+    graph = nx.DiGraph()  # lane -> the lane it leads to, weighed by the way from its end to that lane's end
+    for edge in net.getEdges(withInternal=False):
+        for lane in edge.getLanes():
+            for con in lane.getOutgoing():
+                way, via = con.getToLane().getLength(), con.getViaLaneID()
+                while via:  # the internal lane, and its part after an internal junction
+                    way += net.getLane(via).getLength()
+                    via = next((o.getViaLaneID() for o in net.getLane(via).getOutgoing()
+                                if o.getToLane() == con.getToLane()), "")
+                graph.add_edge(lane.getID(), con.getToLane().getID(), weight=way)
+    to_end = nx.single_source_dijkstra_path_length(graph.reverse(), "B6A1_1")
+    network = load_network(path)
+    with sumo_crossroads.simulation(["-n", str(path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "B2A1", "A1B5", network=network, depart_pos=20.0)
+        while not ego.departed:
+            sim.simulationStep()
+            ego.step()
+        offsets = dict(ego.safety._lanes_before("B6A1_1")[0])
+        roads = [lane for lane in offsets if lane[0] != ":"]
+        assert "C6B6_1" in roads and len(roads) >= 4
+        for lane in roads:
+            assert offsets[lane] == pytest.approx(to_end[lane], abs=0.01), lane
+        sim.route.add("in", ["C6B6", "B6A1", "A1B3"])
+        sim.vehicle.add("car", "in", depart="now", departLane="1", departPos="10", departSpeed="10")
+        sim.simulationStep()
+        ego.step()
+        car_m = to_end["C6B6_1"] + net.getEdge("C6B6").getLength() - sim.vehicle.getLanePosition("car")
+        ring = to_end["C6B6_1"] - net.getEdge("B6A1").getLength()  # the ring junction's internal lane
+        assert ring > 20.0
+        speed = sim.vehicle.getSpeed("car")
+        via = next(link[4] for link in sim.lane.getLinks("B2A1_0") if link[0] == "A1B5_0")
+        crossing = tuple(sim.lane.getInternalFoes(via))
+
+        def horizon(d: float) -> float:  # the due test's reach: 1.2 times its speed, plus 3 m
+            return (d - 3.0) / (1.2 * speed)
+        assert ego.safety._foe_coming("B6A1_1", crossing, horizon(car_m - ring + 2.0), False) is None
+        assert ego.safety._foe_coming("B6A1_1", crossing, horizon(car_m + 1.0), False) == "car"
 
 
 @pytest.mark.parametrize("car_from_m", [110.0, 140.0])

@@ -4,6 +4,7 @@ getFollowSpeed), traffic lights (getNextTLS + getStopSpeed) and right of way at 
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 
@@ -881,6 +882,8 @@ class LongitudinalSafety:
                 for other in sim.lane.getLastStepVehicleIDs(crossing):
                     if other == self.veh_id:
                         continue
+                    if turn is None and via and self._past_ego_way(other, crossing, via):
+                        continue  # its back has cleared the ego's way (SUMO's drivers let it go too)
                     if v >= _FOE_STANDING_MPS or not self._waits_for_ego(other, crossing, via, to_lane):
                         return v_stop, other
         t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
@@ -1156,46 +1159,48 @@ class LongitudinalSafety:
         return found
 
     def _lanes_before(self, foe_lane: str) -> tuple[tuple[tuple[str, float], ...], float, dict[str, float]]:
-        """`foe_lane` (offset 0) and the lanes leading to it within _UPSTREAM_M of its end, each
-        with the distance from its end to foe_lane's end along the lanes between (their lengths;
-        the internal lanes' left out: a vehicle there is nearer than that), and the highest
-        speed limit among them [m/s], and {lane: the highest limit from it on to foe_lane's end}. The internal lanes of the junctions between are among
-        them, each with the distance from its end: a vehicle crossing such a junction comes
-        too (one on the internal lane before a spider centre's arm was not seen and drove
+        """`foe_lane` (offset 0) and the lanes leading to it within _UPSTREAM_M of its end, nearest
+        first, each with the distance from its end to foe_lane's end along the shortest way
+        between (the lanes' lengths, the internal lanes' too: on `spider6x3` two 22.8 m ring
+        junctions had been left out and put a car 46 m nearer than it was, and the ego waited
+        at the centre for it); the highest speed limit among them [m/s]; and {lane: the highest
+        limit from it on to foe_lane's end}. The internal lanes of the junctions between are
+        among them, each with the distance from its end: a vehicle crossing such a junction
+        comes too (one on the internal lane before a spider centre's arm was not seen and drove
         into the ego). An internal foe lane: itself only."""
         key = ("before", foe_lane)
         found = self._prio_lanes.get(key)
         if found is None:
             limit_of = self.sim.lane.getMaxSpeed
-            out, seen, frontier = [(foe_lane, 0.0)], {foe_lane}, [(foe_lane, 0.0)]
+            to_end = {foe_lane: 0.0}  # lane -> from its end to foe_lane's end, the shortest way [m]
             on_way = {foe_lane: limit_of(foe_lane)}  # lane -> the highest limit from it to foe_lane's end
             if foe_lane[0] != ":":
                 incoming, links_of = self._incoming(), self.sim.lane.getLinks
-                while frontier:
-                    lane, offset = frontier.pop(0)
+                frontier, done = [(0.0, foe_lane)], set()
+                while frontier:  # Dijkstra from foe_lane back along the links
+                    offset, lane = heapq.heappop(frontier)
+                    if lane in done:
+                        continue
+                    done.add(lane)
                     reach = offset + self._lane_len(lane)
                     if reach >= _UPSTREAM_M:
                         continue
                     for before in incoming.get(lane, ()):
-                        way = on_way[lane]
                         for link in links_of(before):
-                            if link[0] != lane or not link[4]:
+                            if link[0] != lane:
                                 continue
-                            parts = [link[4]]  # the internal lane, and its part after a waiting point
-                            parts += [after[4] for after in links_of(link[4]) if after[0] == lane and after[4]]
-                            end = reach
+                            parts = [link[4]] if link[4] else []  # the internal lane, and its part after a waiting point
+                            parts += [after[4] for after in links_of(link[4]) if after[0] == lane and after[4]] if parts else []
+                            end, way = reach, on_way[lane]
                             for part in reversed(parts):
                                 way = max(way, limit_of(part))
-                                if part not in seen:
-                                    seen.add(part)
-                                    out.append((part, end))
-                                    on_way[part] = way
+                                if end < to_end.get(part, math.inf):
+                                    to_end[part], on_way[part] = end, way
                                 end += self._lane_len(part)
-                        if before not in seen:
-                            seen.add(before)
-                            out.append((before, reach))
-                            on_way[before] = max(way, limit_of(before))
-                            frontier.append((before, reach))
+                            if end < to_end.get(before, math.inf):
+                                to_end[before], on_way[before] = end, max(way, limit_of(before))
+                                heapq.heappush(frontier, (end, before))
+            out = sorted(to_end.items(), key=lambda item: item[1])
             found = self._prio_lanes[key] = (tuple(out), max(on_way.values()), on_way)
         return found
 
@@ -1474,6 +1479,32 @@ class LongitudinalSafety:
                       if link[4] and link[4] != inner and inner in (on[4] for on in lanes.getLinks(link[4]))]
             parts = self._prio_lanes[key] = (inner, *after, *before)
         return parts
+
+    def _past_ego_way(self, other: str, crossing: str, via: str) -> bool:
+        """Whether vehicle `other`, on internal lane `crossing`, has its back past where that lane
+        clears the ego's link (`via` and its other part, `_cleared_at`), moving: it drives on away from
+        the ego's way, and the ego need not wait until it has left the junction (on game/bs3d
+        the ego stood 1.5 s longer each time a car crossed in front of it). Never where the lanes'
+        centre lines do not cross, where `crossing` parts from the ego's lane (a car standing on
+        the straight beside a left turn), or where its part after a waiting point crosses the
+        ego's way again."""
+        key = ("cleared", crossing, via)
+        at = self._prio_lanes.get(key)
+        if at is None:
+            lanes = self.sim.lane
+            ego_inner = list(self._link_parts(via))
+            shape = np.asarray(lanes.getShape(crossing), float)[:, :2]
+            mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
+            at = self._cleared_at(crossing, ego_inner)
+            if not any(_polylines_cross(shape, line) for line in mine) or any(
+                    float(np.hypot(*(shape[0] - line[0]))) < _SHARED_END_M for line in mine):
+                at = math.inf  # no crossing, or it parts from the ego's lane (its body beside the ego's turn)
+            if any(self._cleared_at(link[4], ego_inner) < math.inf for link in lanes.getLinks(crossing) if link[4]):
+                at = math.inf  # its part after a waiting point crosses the ego's way again
+            self._prio_lanes[key] = at
+        vehicle = self.sim.vehicle
+        return vehicle.getSpeed(other) >= _FOE_STANDING_MPS and \
+            vehicle.getLanePosition(other) - vehicle.getLength(other) >= at
 
     def _cleared_at(self, inner: str, ego_inner: list[str]) -> float:
         """The lane position on internal lane `inner` past which a vehicle's back has cleared the
