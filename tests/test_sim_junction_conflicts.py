@@ -28,6 +28,20 @@ def _tee(tmp_path, lanes: int = 1):
     return plain_network(tmp_path, f"tee{lanes}", nodes, edges, "--no-turnarounds")
 
 
+def _departed_ego(sim, network, origin: str, destination: str, depart_pos: float):
+    """The ego attached on `origin` to `destination`, stepped until it has departed."""
+    ego = sumo_crossroads.attach_ego(sim, "ego", origin, destination, network=network, depart_pos=depart_pos)
+    while not ego.departed:
+        sim.simulationStep()
+        ego.step()
+    return ego
+
+
+def _via(sim, lane: str, to_lane: str) -> str:
+    """The internal lane of the link from `lane` to `to_lane`."""
+    return next(link[4] for link in sim.lane.getLinks(lane) if link[0] == to_lane)
+
+
 @pytest.mark.parametrize("stream_to, yields", [("s_out", False), ("e_out", True)])
 def test_a_foe_is_yielded_to_only_when_its_own_link_meets_the_egos(tmp_path, stream_to, yields):
     """The ego turns right from the minor road onto e_out; a stream on the main road from the
@@ -337,12 +351,8 @@ def test_a_car_whose_back_has_cleared_the_egos_way_in_the_junction_no_longer_hol
     centre lines."""
     network = wide_crossroads(tmp_path, 25, 1)
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
-        ego = sumo_crossroads.attach_ego(sim, "ego", "SC", "CW", network=network, depart_pos=20.0)
-        while not ego.departed:
-            sim.simulationStep()
-            ego.step()
-        via = next(link[4] for link in sim.lane.getLinks("SC_0") if link[0] == "CW_0")
-        crossing = next(link[4] for link in sim.lane.getLinks("WC_0") if link[0] == "CE_0")
+        ego = _departed_ego(sim, network, "SC", "CW", 20.0)
+        via, crossing = _via(sim, "SC_0", "CW_0"), _via(sim, "WC_0", "CE_0")
         assert crossing in sim.lane.getInternalFoes(via)
         mine = np.asarray(sim.lane.getShape(via), float)
         theirs = np.asarray(sim.lane.getShape(crossing), float)
@@ -383,11 +393,8 @@ def test_the_ego_is_never_a_foe_of_its_own(tmp_path):
     the same link is found."""
     network = _tee(tmp_path)
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
-        ego = sumo_crossroads.attach_ego(sim, "ego", "w_in", "e_out", network=network, depart_pos=200.0)
-        while not ego.departed:
-            sim.simulationStep()
-            ego.step()
-        via = next(link[4] for link in sim.lane.getLinks("w_in_0") if link[0] == "e_out_0")
+        ego = _departed_ego(sim, network, "w_in", "e_out", 200.0)
+        via = _via(sim, "w_in_0", "e_out_0")
         assert ego.safety._foe_coming("w_in_0", (via,), 60.0, False) is None
         sim.route.add("same", ["w_in", "e_out"])
         sim.vehicle.add("car", "same", depart="now", departPos="100", departSpeed="10")
@@ -420,10 +427,7 @@ def test_a_foe_beyond_ring_junctions_is_counted_as_far_as_it_is(tmp_path):
     to_end = nx.single_source_dijkstra_path_length(graph.reverse(), "B6A1_1")
     network = load_network(path)
     with sumo_crossroads.simulation(["-n", str(path), "--step-length", "0.05", "--no-step-log"]) as sim:
-        ego = sumo_crossroads.attach_ego(sim, "ego", "B2A1", "A1B5", network=network, depart_pos=20.0)
-        while not ego.departed:
-            sim.simulationStep()
-            ego.step()
+        ego = _departed_ego(sim, network, "B2A1", "A1B5", 20.0)
         offsets = dict(ego.safety._lanes_before("B6A1_1")[0])
         roads = [lane for lane in offsets if lane[0] != ":"]
         assert "C6B6_1" in roads and len(roads) >= 4
@@ -437,8 +441,7 @@ def test_a_foe_beyond_ring_junctions_is_counted_as_far_as_it_is(tmp_path):
         ring = to_end["C6B6_1"] - net.getEdge("B6A1").getLength()  # the ring junction's internal lane
         assert ring > 20.0
         speed = sim.vehicle.getSpeed("car")
-        via = next(link[4] for link in sim.lane.getLinks("B2A1_0") if link[0] == "A1B5_0")
-        crossing = tuple(sim.lane.getInternalFoes(via))
+        crossing = tuple(sim.lane.getInternalFoes(_via(sim, "B2A1_0", "A1B5_0")))
 
         def horizon(d: float) -> float:  # the due test's reach: 1.2 times its speed, plus 3 m
             return (d - 3.0) / (1.2 * speed)
