@@ -14,6 +14,7 @@ from netbuild import body_gap_m, drive_with_stream, plain_network, unregulated_c
 
 import sumo_crossroads
 from sumo_crossroads.network import build_spider, load_network
+from sumo_crossroads.sim.safety import _CROSS_MARGIN_M, _OFF_LANE_M
 
 
 def _tee(tmp_path, lanes: int = 1):
@@ -383,7 +384,10 @@ def test_a_car_whose_back_has_cleared_the_egos_way_in_the_junction_no_longer_hol
                          not ego.safety._past_ego_way("car", crossing, via)))
         cleared = min(b for b, h in held if not h)
         assert all(h for b, h in held if b < cleared) and not any(h for b, h in held if b >= cleared)
-        assert hit + 0.5 * sim.vehicle.getWidth("ego") <= cleared <= hit + 4.0
+        # the ego's half width across (at most doubled where they cross at a slant) and the
+        # margins beyond the crossing, within one 0.5 m sample
+        width = sim.vehicle.getWidth("ego")
+        assert hit + 0.5 * width <= cleared <= hit + width + _CROSS_MARGIN_M + _OFF_LANE_M + 0.5
 
 
 def test_the_ego_is_never_a_foe_of_its_own(tmp_path):

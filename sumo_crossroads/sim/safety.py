@@ -886,7 +886,7 @@ class LongitudinalSafety:
                         continue  # its back has cleared the ego's way (SUMO's drivers let it go too)
                     if v >= _FOE_STANDING_MPS or not self._waits_for_ego(other, crossing, via, to_lane):
                         return v_stop, other
-        t_clear = _time_to_cover(dist + length + self.length_m, v, p.accel_mps2, p.set_speed_mps)
+        t_clear = self._back_clear_s(v, dist + length)
         # a multi-point turn through the junction crosses its foes' paths forward and back: each
         # foe is due until the ego has left the junction, by the path's own time (its cusps'
         # stops and reverse pieces), not SUMO's link
@@ -895,8 +895,7 @@ class LongitudinalSafety:
         horizon = t_clear + p.yield_margin_s
 
         def horizon_of(a: float) -> float:  # by when the ego's back has cleared a path `a` m along via
-            return max(_time_to_cover(dist + min(a, length) + self.length_m, v, p.accel_mps2, p.set_speed_mps),
-                       t_turn) + p.yield_margin_s
+            return max(self._back_clear_s(v, dist + min(a, length)), t_turn) + p.yield_margin_s
 
         by_link = turn is None and bool(via)
         crossing_ahead = self._crossing_ahead(internal_lane_junction(via)) if by_link else None
@@ -975,9 +974,14 @@ class LongitudinalSafety:
         """By when [s] the ego's back has cleared a crossing path `along` m along its link's
         internal lane (`length` m, entered `dist` m ahead, at progress `entry`), plus
         yield_margin_s: at its accel up to its set speed, or by its path's own time."""
+        return max(self._back_clear_s(v, dist + min(along, length)),
+                   self._path_time(v, entry + along)) + self.params.yield_margin_s
+
+    def _back_clear_s(self, v: float, d: float) -> float:
+        """The soonest the ego's back, at speed v, can be past a point d m ahead of its front [s]:
+        at its accel up to its set speed."""
         p = self.params
-        return max(_time_to_cover(dist + min(along, length) + self.length_m, v, p.accel_mps2, p.set_speed_mps),
-                   self._path_time(v, entry + along)) + p.yield_margin_s
+        return _time_to_cover(d + self.length_m, v, p.accel_mps2, p.set_speed_mps)
 
     def _time_in(self, v: float, d: float) -> float:
         """The soonest the ego's front, at speed v, can be d m on [s], less yield_margin_s."""
@@ -1189,8 +1193,9 @@ class LongitudinalSafety:
                         for link in links_of(before):
                             if link[0] != lane:
                                 continue
-                            parts = [link[4]] if link[4] else []  # the internal lane, and its part after a waiting point
-                            parts += [after[4] for after in links_of(link[4]) if after[0] == lane and after[4]] if parts else []
+                            parts = []  # the internal lane, and its part after a waiting point
+                            if link[4]:
+                                parts = [link[4]] + [after[4] for after in links_of(link[4]) if after[0] == lane and after[4]]
                             end, way = reach, on_way[lane]
                             for part in reversed(parts):
                                 way = max(way, limit_of(part))
@@ -1493,12 +1498,10 @@ class LongitudinalSafety:
         if at is None:
             lanes = self.sim.lane
             ego_inner = list(self._link_parts(via))
-            shape = np.asarray(lanes.getShape(crossing), float)[:, :2]
-            mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
-            at = self._cleared_at(crossing, ego_inner)
-            if not any(_polylines_cross(shape, line) for line in mine) or any(
-                    float(np.hypot(*(shape[0] - line[0]))) < _SHARED_END_M for line in mine):
-                at = math.inf  # no crossing, or it parts from the ego's lane (its body beside the ego's turn)
+            at = self._cleared_at(crossing, ego_inner)  # (inf where the centre lines do not cross)
+            start = np.asarray(lanes.getShape(crossing)[0][:2], float)
+            if any(float(np.hypot(*(start - lanes.getShape(name)[0][:2]))) < _SHARED_END_M for name in ego_inner):
+                at = math.inf  # it parts from the ego's lane (its body beside the ego's turn)
             if any(self._cleared_at(link[4], ego_inner) < math.inf for link in lanes.getLinks(crossing) if link[4]):
                 at = math.inf  # its part after a waiting point crosses the ego's way again
             self._prio_lanes[key] = at
