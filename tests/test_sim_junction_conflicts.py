@@ -724,3 +724,90 @@ def test_a_foe_link_that_keeps_clear_of_the_egos_body_is_not_waited_for(tmp_path
     assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
     assert "collision" not in text and "emergency braking" not in text, text
     assert gap > 0.5, gap
+
+
+@pytest.mark.parametrize("stream, every_s, crosses_in_stream", [
+    (("w_in", "e_out"), 9.0, True), (("w_in", "e_out"), 7.0, False), (("e_in", "w_out"), 10.0, False)])
+def test_a_car_at_its_top_speed_that_only_crosses_the_egos_way_is_taken_as_far_as_it_can_drive(
+        tmp_path, stream, every_s, crosses_in_stream):
+    """The T junction: the ego turns left from the minor road while a main-road stream at its top
+    speed (13.89 m/s, speed factor 1) passes, one car every `every_s` s. A car from the west only
+    crosses the ego's turn: it is due while it can reach the ego's way before the ego's back has
+    cleared it, no farther than it can drive at its top speed. The ego had taken it at 1.2 times
+    its speed, as if it could speed up by a fifth, and waited for the end of a stream with 9 s
+    gaps (SUMO's driver takes them, on game/bs3d: 1.31 and 1.36 of its time). A 7 s gap is still
+    too short. A car from the east merges onto the ego's road and comes up behind it: there the
+    fifth stays, and the ego lets a stream with 10 s gaps go."""
+    network = _tee(tmp_path)
+    log = tmp_path / "sumo.log"
+    stream_until = 150.0
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)  # every car at the limit, its top speed
+        ego = sumo_crossroads.attach_ego(sim, "ego", "s_in", "w_out", network=network, depart_pos=100.0)
+        sim.route.add("stream", list(stream))
+        on_w_out, gap = [], math.inf
+
+        def watch(t):
+            nonlocal gap
+            if not on_w_out and sim.vehicle.getRoadID("ego") == "w_out":
+                on_w_out.append(t)
+            if sim.vehicle.getRoadID("ego") != "s_in":  # set off across the junction
+                for car in sim.vehicle.getIDList():
+                    if car != "ego":
+                        gap = min(gap, body_gap_m(sim, "ego", car))
+
+        drive_with_stream(sim, ego, "stream", every_s, stream_until, 300.0, watch)
+    text = log.read_text()
+    assert ego.arrived and on_w_out
+    assert "collision" not in text and "emergency braking" not in text, text
+    assert gap > 1.0, gap
+    if crosses_in_stream:
+        assert on_w_out[0] < stream_until - 60.0 and ego.stopped_s.get("yield", 0.0) > 0.0, (on_w_out, ego.stopped_s)
+    else:
+        assert on_w_out[0] > stream_until, on_w_out
+
+
+@pytest.mark.parametrize("lateral_accel, crosses_between", [(2.0, True), (0.3, False)])
+def test_the_egos_time_through_the_junction_is_no_sooner_than_its_speed_profile_allows(
+        tmp_path, lateral_accel, crosses_between):
+    """A priority crossroads (radius 8 m): the ego turns left from the minor road from the south
+    across the minor road from the north, where two cars come straight on at 13.89 m/s, 14 s
+    apart. Held to 2 m/s^2 of lateral acceleration the ego turns at about its set speed and
+    takes the gap; held to 0.3 m/s^2 its speed profile takes it through the turn at 1-1.5 m/s,
+    and the gap is too short for that: it waits for the second car. (It had reckoned its time at
+    its accel up to its set speed, set off, and on game/bs3d, where the profile held it to
+    1.3 m/s, stopped in a crossing car's way, which drove into it.)"""
+    arms = {"W": (-150, 0), "E": (150, 0), "N": (0, 600), "S": (0, -150)}
+    nodes = ('<nodes><node id="C" x="0" y="0" type="priority" radius="8"/>'
+             + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
+    edges = "<edges>" + "".join(
+        f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89" priority="{2 if n in "WE" else 1}"/>'
+        for n in arms for a, b in ((n, "C"), ("C", n))) + "</edges>"
+    network = plain_network(tmp_path, "crossroads", nodes, edges, "--no-turnarounds")
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "SC", "CW", network=network, depart_pos=100.0,
+                                         lateral_accel=lateral_accel)
+        sim.route.add("down", ["NC", "CS"])
+        start = sim.lane.getLength("NC_0") - 222.0  # the first car comes as the ego reaches its line
+        on_cw = second_in = None
+        while sim.simulation.getTime() < 150.0:
+            t = sim.simulation.getTime()
+            for car, t_add in (("c0", 3.0), ("c1", 17.0)):
+                if abs(t - t_add) < 1e-6:
+                    sim.vehicle.add(car, "down", depart="now", departPos=str(start), departSpeed="max")
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if on_cw is None and sim.vehicle.getRoadID("ego") == "CW":
+                on_cw = t
+            if second_in is None and "c1" in sim.vehicle.getIDList() and sim.vehicle.getRoadID("c1").startswith(":"):
+                second_in = t
+    text = log.read_text()
+    assert ego.arrived and on_cw is not None and second_in is not None
+    assert "collision" not in text and "emergency braking" not in text, text
+    assert ego.stopped_s.get("yield", 0.0) > 0.0  # for the first car
+    assert (on_cw < second_in) == crosses_between, (on_cw, second_in, ego.stopped_s)

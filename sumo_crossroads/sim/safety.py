@@ -76,6 +76,8 @@ _SHARED_END_M = 0.5  # lanes whose ends are this near part from or merge into on
 _SIDE_CLEAR_M = 0.5 * _FOE_WIDTH_M + 0.5
 # the lanes before a foe lane are looked along this far for vehicles coming to the junction [m]
 _UPSTREAM_M = 150.0
+_TURN_UPSTREAM_M = 600.0  # a multi-point turn's foes are looked for up to this far back [m]
+_UPSTREAM_STEP_M = 50.0  # (in steps of this much) [m]
 _SPEED_FACTOR_MAX = 1.3  # no vehicle drives faster than this times its lane's limit (SUMO's speedFactor)
 # a vehicle SUMO does not make yield to the ego (LongitudinalSafety._foe_coming's `unaware`): taken
 # at this share of its lanes' limit at least while it moves, and due until it can follow the ego
@@ -99,6 +101,10 @@ _MAJOR_STATES = frozenset("GM")  # link states whose vehicles stop for nobody bu
 _LAG_MIN_MPS = 3.0  # a foe slower than this is not taken to pass before the ego (`_passes_before`)
 _LAG_SPEED_SHARE = 0.8  # it is taken to keep this share of its speed (or of its link's limit) at least
 _LAG_LEADER_M = 10.0  # and to have no leader within this beyond where its back clears the ego's way [m]
+_FOLLOWERS_MAX = 20  # a multi-point turn waits for this many of the vehicles following the ego at most
+_FOLLOWER_LOOK_M = 100.0  # each within this behind the one before it [m]
+_FOLLOWER_REACH_M = 10.0  # one this near the line (and the way it drives while the ego reverses) blocks the reverse [m]
+_FOLLOWER_PASS_M = 15.0  # and it has passed with its back this far past the line [m]
 _OVERHANG_MAX_M = 25.0  # no vehicle is longer: a lane's end farther than this beyond reach has no overhang within it
 
 
@@ -886,16 +892,16 @@ class LongitudinalSafety:
                         continue  # its back has cleared the ego's way (SUMO's drivers let it go too)
                     if v >= _FOE_STANDING_MPS or not self._waits_for_ego(other, crossing, via, to_lane):
                         return v_stop, other
-        t_clear = self._back_clear_s(v, dist + length)
+        t_clear = self._clear_s(v, dist + length)
         # a multi-point turn through the junction crosses its foes' paths forward and back: each
         # foe is due until the ego has left the junction, by the path's own time (its cusps'
         # stops and reverse pieces), not SUMO's link
-        t_turn = self._path_time(v, turn[1]) if turn is not None else 0.0
+        t_turn = self._path_time(v, turn[1]) + self._followers_wait_s(v, dist, lane, turn) if turn is not None else 0.0
         t_clear = max(t_clear, t_turn)
         horizon = t_clear + p.yield_margin_s
 
         def horizon_of(a: float) -> float:  # by when the ego's back has cleared a path `a` m along via
-            return max(self._back_clear_s(v, dist + min(a, length)), t_turn) + p.yield_margin_s
+            return max(self._clear_s(v, dist + min(a, length)), t_turn) + p.yield_margin_s
 
         by_link = turn is None and bool(via)
         crossing_ahead = self._crossing_ahead(internal_lane_junction(via)) if by_link else None
@@ -912,7 +918,8 @@ class LongitudinalSafety:
                 if terms:
                     foe_horizon = max(foe_horizon, horizon_of(max(t[0] for t in terms.values())))
                 per_link = self._link_table(terms, v, dist, horizon_of)
-            foe = self._foe_coming(foe_lane, crossing_lanes, foe_horizon, has_prio, per_link=per_link)
+            foe = self._foe_coming(foe_lane, crossing_lanes, foe_horizon, has_prio, per_link=per_link,
+                                   far=turn is not None)
             if foe is not None:
                 return v_stop, foe
         # where the ego's path leaves SUMO's link (onto another lane after the junction, or
@@ -937,11 +944,12 @@ class LongitudinalSafety:
 
                 per_link = None if turn is not None or not terms else self._link_table(terms, v, dist, horizon_of)
                 if along is None:  # merging onto the ego's lanes: due until it could follow the ego
-                    foe = self._foe_coming(foe_lane, conflict, t_path, False, unaware=True, per_link=per_link)
+                    foe = self._foe_coming(foe_lane, conflict, t_path, False, unaware=True, per_link=per_link,
+                                           far=turn is not None)
                 else:  # crossing only: due until the ego's back has cleared its path
                     horizon = horizon_of(max([along] + [t[0] for t in (terms or {}).values() if t[0] is not None]))
                     foe = self._foe_coming(foe_lane, conflict, horizon, False, unaware=True, follows=False,
-                                           per_link=per_link)
+                                           per_link=per_link, far=turn is not None)
                 if foe is not None:
                     return v_stop, foe
         if direction in _TURNS and lane[0] != ":":  # in a turn the body's front swings out over the lane beside it
@@ -956,6 +964,47 @@ class LongitudinalSafety:
                         return v_stop, other
         return None
 
+    def _followers_wait_s(self, v: float, dist: float, lane: str, turn: tuple) -> float:
+        """How much longer [s] than its path's own time the multi-point turn `turn` takes for the
+        vehicles following the ego on its lane (the ego at speed v, its front `dist` m before
+        where it stops for the turn on `lane`): they drive on through the junction once the ego's
+        back has left their lane, and at its first cusp the ego waits before reversing until they
+        have passed (sim.reversing). Nearest first, _FOLLOWERS_MAX of them, as long as one can
+        come within _FOLLOWER_REACH_M of the line, and the way it drives while the ego reverses,
+        before the ego would have reversed (at its accel up to its top speed once the ego's back
+        is off their lane; until then at the ego's speed at most). Each has passed with its back
+        _FOLLOWER_PASS_M past the line no sooner than at its speed, or the ego's set speed where
+        that is higher, at most its top speed (a platoon the ego led at 3 m/s keeps about that
+        speed through the junction). On game/bs3d the ego had waited 13 s at its cusp for the
+        five cars it had led to the junction, off SUMO's lanes across the road back, and a car on
+        that road, not due for the turn's own time, drove into it."""
+        piece = next(((r0, r1) for r0, r1 in self.reverse_s if r1 > turn[0] and r0 < turn[1]), None)
+        if piece is None:
+            return 0.0
+        vehicle = self.sim.vehicle
+        t_release = self._path_time(v, turn[0])  # the ego's back off the followers' lane
+        t_cusp = self._path_time(v, piece[0] - self.length_m)  # its front at the cusp
+        t_reverse = max(self._path_time(v, piece[1] - self.length_m) - t_cusp, 0.0)
+        v_limit, v_set = self.sim.lane.getMaxSpeed(lane), self.params.set_speed_mps
+        d_line = dist + turn_stop_back_m(self._lane_width(lane))
+        wait, ahead, d_back = t_cusp, self.veh_id, d_line + self.length_m  # d_back: from the line to ahead's back
+        for _k in range(_FOLLOWERS_MAX):
+            follower, gap = vehicle.getFollower(ahead, _FOLLOWER_LOOK_M)
+            if not follower or gap < 0.0:
+                break
+            d_front = d_back + gap + vehicle.getMinGap(follower)
+            accel, factor, v_max = self._terms_of(follower)
+            v_top, v_now = min(factor * v_limit, v_max), vehicle.getSpeed(follower)
+            d_held = d_front - min(v_now, v) * t_release  # where it is when the ego is off its lane
+            t_near = t_release + _time_to_cover(d_held - _FOLLOWER_REACH_M - v_top * t_reverse, v_now, accel, v_top)
+            if t_near >= wait + t_reverse:
+                break  # it comes after the ego has reversed
+            length = vehicle.getLength(follower)
+            v_pass = min(max(v_now, v_set), v_top)
+            wait = max(wait, t_release + _time_to_cover(d_held + length + _FOLLOWER_PASS_M, v_now, accel, v_pass))
+            ahead, d_back = follower, d_front + length
+        return wait - t_cusp
+
     def _link_table(self, terms: dict, v: float, dist: float, horizon_of):
         """`_foe_coming`'s per_link, from `_link_terms` or `_merge_terms` (the ego at speed v,
         `dist` m before its link; horizon_of(along) [s]), as a function that works it out when
@@ -965,8 +1014,9 @@ class LongitudinalSafety:
         def get() -> dict:
             if not table and terms:
                 table.update({k: (None if a is None else horizon_of(a), d_in,
-                                  None if reaches is None else (self._time_in(v, dist + reaches), cleared, v_lim), clear)
-                              for k, (a, d_in, reaches, cleared, v_lim, clear) in terms.items()})
+                                  None if reaches is None else (self._time_in(v, dist + reaches), cleared, v_lim),
+                                  clear, merges)
+                              for k, (a, d_in, reaches, cleared, v_lim, clear, merges) in terms.items()})
             return table
         return get
 
@@ -976,6 +1026,13 @@ class LongitudinalSafety:
         yield_margin_s: at its accel up to its set speed, or by its path's own time."""
         return max(self._back_clear_s(v, dist + min(along, length)),
                    self._path_time(v, entry + along)) + self.params.yield_margin_s
+
+    def _clear_s(self, v: float, d: float) -> float:
+        """The soonest the ego's back, at speed v, can be past a point d m ahead of its front [s]:
+        at its accel up to its set speed, and no sooner than its speed profile takes it there
+        (in a sharp turn the profile holds it to 1.3 m/s: it had set off on the soonest time, was
+        2 s slower, and stopped in a crossing car's way)."""
+        return max(self._back_clear_s(v, d), self._path_time(v, self._s + d))
 
     def _back_clear_s(self, v: float, d: float) -> float:
         """The soonest the ego's back, at speed v, can be past a point d m ahead of its front [s]:
@@ -1030,7 +1087,7 @@ class LongitudinalSafety:
         return all(float(project_to_polyline(body, line)[0].min()) > need for line in way if len(line) >= 2)
 
     def _foe_coming(self, foe_lane: str, conflict: tuple[str, ...], horizon: float, has_prio: bool,
-                    unaware: bool = False, follows: bool = True, per_link=None) -> str | None:
+                    unaware: bool = False, follows: bool = True, per_link=None, far: bool = False) -> str | None:
         """A vehicle on `foe_lane`, or on the lanes before it within reach, that takes a link
         from it meeting the ego's (its internal lane among `conflict`, `_foe_links`) and reaches
         the junction within `horizon` s (at 1.2 times its speed, plus _FOE_MARGIN_M; one that only
@@ -1051,11 +1108,17 @@ class LongitudinalSafety:
         past foe_lane's end a vehicle's front comes into the ego's way [m]; None or (the soonest
         the ego comes into that way, less its margin [s]; how far past foe_lane's end the
         vehicle's front is when its back has cleared it, less its length [m]; the link's lowest
-        limit [m/s]); whether the link keeps clear of the ego's body)}, `_link_table`): a vehicle whose route
+        limit [m/s]); whether the link keeps clear of the ego's body; whether it merges onto the
+        ego's lane after the junction)}, `_link_table`): a vehicle whose route
         takes links all named there is due by them: never where they all keep clear of the
-        body; else while it reaches the ego's way within their horizon, unless, on foe_lane, it
+        body; else while it reaches the ego's way within their horizon (where none merges onto
+        the ego's lane, no farther than it can drive at its top speed, `_foe_reach`), unless, on foe_lane, it
         will have passed before the ego comes into its way (`_passes_before`), as SUMO's
-        drivers take a foe's leave time. (`horizon`, the longest, for the others.)"""
+        drivers take a foe's leave time. (`horizon`, the longest, for the others.)
+
+        `far`: the lanes before foe_lane are looked along as far as the horizon reaches at the
+        fastest speed (_TURN_UPSTREAM_M at most; else _UPSTREAM_M): a multi-point turn, off
+        SUMO's lanes, is seen by no one, and on game/bs3d a car 230 m back drove into one."""
         sim, vehicle = self.sim, self.sim.vehicle
         lanes, v_limit, on_way = self._lanes_before(foe_lane)
         if unaware and follows:
@@ -1063,6 +1126,9 @@ class LongitudinalSafety:
             v_ego = min(self.params.set_speed_mps, v_max)
             horizon += ((v_max * v_max - v_ego * v_ego) / (2.0 * _UNAWARE_DECEL_MPS2) + v_max * _UNAWARE_TAU_S) / max(v_max, 0.1)
         reach = 1.2 * _SPEED_FACTOR_MAX * v_limit * horizon + _FOE_MARGIN_M  # (the due test below at the fastest speed)
+        if far and reach > _UPSTREAM_M:
+            lanes, _v, on_way = self._lanes_before(foe_lane, min(_UPSTREAM_STEP_M * math.ceil(reach / _UPSTREAM_STEP_M),
+                                                                 _TURN_UPSTREAM_M))
         states = None  # foe_lane's links, asked once for all its foes
         for upstream, offset, beside in self._lanes_to_change_from(foe_lane, lanes):
             if offset > reach:
@@ -1097,7 +1163,11 @@ class LongitudinalSafety:
                     continue  # its links keep clear of the ego's body (`_clear_of_body`)
                 if own is not None and all(term[0] is not None for term in own):
                     # by its own links: their horizon, from where it comes into the ego's way
-                    if foe_dist + min(term[1] for term in own) > ahead(max(term[0] for term in own)) + _FOE_MARGIN_M:
+                    h_own = max(term[0] for term in own)
+                    far = ahead(h_own)
+                    if not any(term[4] for term in own):  # it only crosses the ego's way: no farther than it can drive
+                        far = min(far, self._foe_reach(foe, v_now, h_own, on_way.get(upstream, v_limit)))
+                    if foe_dist + min(term[1] for term in own) > far + _FOE_MARGIN_M:
                         continue
                 if links is None:
                     held = self._held(foe_lane, conflict)
@@ -1123,10 +1193,12 @@ class LongitudinalSafety:
         factor, at most its vType's max speed; SUMO's drivers never exceed either), then at that
         speed (at v where it is already faster). A due test at 1.2 times the speed overrates a
         vehicle already at its top speed by a fifth: `_foe_coming` takes the lesser for a
-        vehicle that only crosses the ego's path unaware of it (at a spider's unregulated centre).
-        (Not for a foe whose link merges onto the ego's lanes or that SUMO makes yield: there the
-        fifth is the margin that spares it braking for the ego, one had braked to 3.5 m/s for a
-        three-point turn onto its road.)"""
+        vehicle that only crosses the ego's path (unaware of it at a spider's unregulated centre,
+        or by links of its own that do not merge onto the ego's lane: on game/bs3d the ego had
+        waited for the end of a stream of 7-8 m/s with 9 s gaps, where SUMO's driver took them).
+        (Not for a foe whose link merges onto the ego's lanes, nor in a multi-point turn: there
+        the fifth is the margin that spares it braking for the ego, one had braked to 3.5 m/s for
+        a three-point turn onto its road.)"""
         accel, factor, v_max = self._terms_of(foe)
         return reach_m(v, accel, min(factor * v_limit, v_max), horizon)
 
@@ -1162,8 +1234,9 @@ class LongitudinalSafety:
             found = self._prio_lanes[key] = tuple(found)
         return found
 
-    def _lanes_before(self, foe_lane: str) -> tuple[tuple[tuple[str, float], ...], float, dict[str, float]]:
-        """`foe_lane` (offset 0) and the lanes leading to it within _UPSTREAM_M of its end, nearest
+    def _lanes_before(self, foe_lane: str, upstream_m: float = _UPSTREAM_M
+                      ) -> tuple[tuple[tuple[str, float], ...], float, dict[str, float]]:
+        """`foe_lane` (offset 0) and the lanes leading to it within `upstream_m` of its end, nearest
         first, each with the distance from its end to foe_lane's end along the shortest way
         between (the lanes' lengths, the internal lanes' too: on `spider6x3` two 22.8 m ring
         junctions had been left out and put a car 46 m nearer than it was, and the ego waited
@@ -1172,7 +1245,7 @@ class LongitudinalSafety:
         among them, each with the distance from its end: a vehicle crossing such a junction
         comes too (one on the internal lane before a spider centre's arm was not seen and drove
         into the ego). An internal foe lane: itself only."""
-        key = ("before", foe_lane)
+        key = ("before", foe_lane, upstream_m)
         found = self._prio_lanes.get(key)
         if found is None:
             limit_of = self.sim.lane.getMaxSpeed
@@ -1187,7 +1260,7 @@ class LongitudinalSafety:
                         continue
                     done.add(lane)
                     reach = offset + self._lane_len(lane)
-                    if reach >= _UPSTREAM_M:
+                    if reach >= upstream_m:
                         continue
                     for before in incoming.get(lane, ()):
                         for link in links_of(before):
@@ -1357,7 +1430,7 @@ class LongitudinalSafety:
         return None if first < 0.0 or total <= 0.0 else first * length / total
 
     def _link_terms(self, via: str, then: str, before: str, links: set[str], ego_inner: list[str]
-                    ) -> dict[int, tuple[float, float, float | None, float | None, float, bool]]:
+                    ) -> dict[int, tuple[float, float, float | None, float | None, float, bool, bool]]:
         """For each link from lane `before` (its index into lane.getLinks) whose internal lanes
         (`links` names them) cross the ego's way (`via`, `then`; all its internal lanes
         `ego_inner`), where the two meet: (how far along via the ego's front must come before
@@ -1368,7 +1441,8 @@ class LongitudinalSafety:
         into that vehicle's way, `_ego_reaches`, and how far past before's end the vehicle's front
         is when its back has cleared the ego's way, less its length (both None where the link's
         lanes do not cross the ego's: it only comes near); the lowest limit on its lanes [m/s];
-        whether its lanes keep clear of the ego's body, `_clear_of_body`)."""
+        whether its lanes keep clear of the ego's body, `_clear_of_body`; whether it merges onto
+        the ego's lane after the junction, `_merges`)."""
         lanes = self.sim.lane
         ego, length, total = self._ego_line(via, then)
         mine = [np.asarray(lanes.getShape(name), float)[:, :2] for name in ego_inner]
@@ -1389,7 +1463,24 @@ class LongitudinalSafety:
             if reaches is None or cleared == math.inf or len(path) > 1:  # (or it may stop at a waiting point)
                 reaches = cleared = None
             out[k] = (along, d_in, reaches, cleared, min(lanes.getMaxSpeed(part) for part in path),
-                      self._clear_of_body(via, path))
+                      self._clear_of_body(via, path), self._merges(then or via, path[-1]))
+        return out
+
+    def _merges(self, inner: str, foe_inner: str) -> bool:
+        """Whether the links of internal lanes `inner` (the ego's) and `foe_inner` lead onto one
+        lane after the junction."""
+        return bool(self._lanes_after(inner) & self._lanes_after(foe_inner))
+
+    def _lanes_after(self, inner: str) -> set[str]:
+        """The lanes after the junction that internal lane `inner` leads onto (through its part
+        after a waiting point too)."""
+        lanes, out, todo = self.sim.lane, set(), [inner]
+        while todo:
+            for link in lanes.getLinks(todo.pop()):
+                if link[0][0] == ":":
+                    todo.append(link[0])
+                else:
+                    out.add(link[0])
         return out
 
     def _clear_of_body(self, via: str, path: list[str]) -> bool:
@@ -1422,11 +1513,11 @@ class LongitudinalSafety:
                     yield k, path
 
     def _merge_terms(self, via: str, then: str, before: str, links: set[str]
-                     ) -> dict[int, tuple[None, float, float | None, float, float, bool]]:
+                     ) -> dict[int, tuple[None, float, float | None, float, float, bool, bool]]:
         """For each link from lane `before` (its index into lane.getLinks) whose internal lanes
         (`links` names them) merge onto the ego's lanes after `via` (and `then`), `_link_terms`'
         row without a horizon of its own (None: a merging vehicle is due until it could follow
-        the ego) and with 0 for where it comes into the ego's way: how far along via the ego's
+        the ego), with 0 for where it comes into the ego's way and True for merging: how far along via the ego's
         front first comes within both half widths, _CROSS_MARGIN_M and the ego's allowance off
         its lanes (_OFF_LANE_M) of the link's centre line (None: nowhere), and how far past
         before's end a vehicle's front is at the link's end (its back is then on the ego's
@@ -1437,7 +1528,7 @@ class LongitudinalSafety:
             foe_line = np.vstack([np.asarray(lanes.getShape(part), float)[:, :2] for part in path])
             reaches = self._ego_nears(via, then, foe_line) if len(path) == 1 else None
             out[k] = (None, 0.0, reaches, sum(self._lane_len(part) for part in path),
-                      min(lanes.getMaxSpeed(part) for part in path), False)
+                      min(lanes.getMaxSpeed(part) for part in path), False, True)
         return out
 
     def _ego_nears(self, via: str, then: str, foe_line: np.ndarray) -> float | None:
