@@ -926,6 +926,46 @@ def test_a_turnaround_across_a_stream_yields_at_the_line_for_the_whole_turn(tmp_
     assert stream_min_v[0] > 6.0
 
 
+def _turn_with_followers(tmp_path, network, oncoming: list[str], car_pos_m: float, car_t_s: float, followers: int):
+    """The ego from `out` to `in` on `network` (a three-point turn at J0), `followers` cars added
+    behind it on `out`, one every 2 s from its departure, going straight on through J0 onto
+    `outw`, and a car on route `oncoming` added `car_pos_m` along its first road at `car_t_s`,
+    every car at 13.89 m/s. Returns (the ego, the least gap between its body and the car's,
+    where the car was when the ego first yielded, the roads the ego stood on yielding, SUMO's
+    log)."""
+    import math
+
+    import sumo_crossroads
+
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0)
+        assert ego.driver.path.gears == (1, -1, 1)
+        sim.route.add("follow", ["out", "outw"])
+        sim.route.add("oncoming", oncoming)
+        added, gap, car_at_line, waited_on = 0, math.inf, None, set()
+        while sim.simulation.getTime() < 250.0:
+            t = sim.simulation.getTime()
+            if ego.departed and added < followers and round(t * 20) % 40 == 0:
+                sim.vehicle.add(f"f{added}", "follow", depart="now", departPos="0", departSpeed="max")
+                added += 1
+            if abs(t - car_t_s) < 1e-6:
+                sim.vehicle.add("car", "oncoming", depart="now", departPos=str(car_pos_m), departSpeed="max")
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if ego.safety.reason == "yield" and ego.v < 0.05:
+                waited_on.add(sim.vehicle.getRoadID("ego"))
+                if car_at_line is None:
+                    car_at_line = sim.vehicle.getRoadID("car")
+            if "car" in sim.vehicle.getIDList():
+                gap = min(gap, body_gap_m(sim, "ego", "car"))
+    assert ego.arrived and added == followers
+    return ego, gap, car_at_line, waited_on, log.read_text()
+
+
 @pytest.mark.parametrize("followers", [4, 0])
 def test_a_turnaround_waits_at_the_line_for_the_time_its_followers_take_to_pass(tmp_path, followers):
     """A three-point turn at J0 with `followers` cars following the ego at its 3 m/s, straight
@@ -935,36 +975,8 @@ def test_a_turnaround_waits_at_the_line_for_the_time_its_followers_take_to_pass(
     which cannot see it, drove into it (on game/bs3d too). The ego now counts the followers'
     time in its turn's and waits at the line for the car; without followers it turns at once,
     ahead of the car."""
-    import math
-
-    import sumo_crossroads
-
     network = street_with_turnaround(tmp_path, "street", "priority", east_m=300.0, through=True)
-    log = tmp_path / "sumo.log"
-    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
-                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
-        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
-        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0)
-        assert ego.driver.path.gears == (1, -1, 1)
-        sim.route.add("follow", ["out", "outw"])
-        sim.route.add("oncoming", ["inw", "in"])
-        added, gap, waited_on = 0, math.inf, set()
-        while sim.simulation.getTime() < 250.0:
-            t = sim.simulation.getTime()
-            if ego.departed and added < followers and round(t * 20) % 40 == 0:
-                sim.vehicle.add(f"f{added}", "follow", depart="now", departPos="0", departSpeed="max")
-                added += 1
-            if abs(t - 14.5) < 1e-6:
-                sim.vehicle.add("car", "oncoming", depart="now", departPos="0", departSpeed="max")
-            sim.simulationStep()
-            if not ego.step():
-                break
-            if ego.safety.reason == "yield" and ego.v < 0.05:
-                waited_on.add(sim.vehicle.getRoadID("ego"))
-            if "car" in sim.vehicle.getIDList():
-                gap = min(gap, body_gap_m(sim, "ego", "car"))
-    text = log.read_text()
-    assert ego.arrived and added == followers
+    ego, gap, _car_at, waited_on, text = _turn_with_followers(tmp_path, network, ["inw", "in"], 0.0, 14.5, followers)
     assert gap > 1.0, gap  # (the car had driven 0.97 m into the ego)
     assert "collision" not in text and "emergency braking" not in text, text
     if followers:
@@ -974,15 +986,11 @@ def test_a_turnaround_waits_at_the_line_for_the_time_its_followers_take_to_pass(
 
 
 def test_a_turnaround_looks_for_oncoming_cars_as_far_back_as_its_time_reaches(tmp_path):
-    """The same turn and followers, with the road from the west in three parts (840, 100 and
-    60 m): the oncoming car is on the farthest, 170 m away, when the ego comes to the line. The
-    turn's time with its followers' (about 17 s) reaches that far at 13.89 m/s; the lanes
+    """The same turn and four followers, with the road from the west in three parts (840, 100
+    and 60 m): the oncoming car is on the farthest, 170 m away, when the ego comes to the line.
+    The turn's time with its followers' (about 17 s) reaches that far at 13.89 m/s; the lanes
     before a foe lane had been looked along for 150 m only, and the car drove into the ego at its
     cusp."""
-    import math
-
-    import sumo_crossroads
-
     nodes = ('<nodes><node id="W3" x="-1000" y="0"/><node id="W2" x="-160" y="0"/><node id="W" x="-60" y="0"/>'
              '<node id="J0" x="0" y="0" type="priority"/><node id="E" x="300" y="0"/></nodes>')
     edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
@@ -991,31 +999,8 @@ def test_a_turnaround_looks_for_oncoming_cars_as_far_back_as_its_time_reaches(tm
     network = plain_network(tmp_path, "street3", nodes, f"<edges>{edges}</edges>",
                             connections='<connections><connection from="out" to="in" fromLane="0" toLane="0"/>'
                                         '<connection from="out" to="outw" fromLane="0" toLane="0"/></connections>')
-    log = tmp_path / "sumo.log"
-    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
-                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
-        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
-        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0)
-        assert ego.driver.path.gears == (1, -1, 1)
-        sim.route.add("follow", ["out", "outw"])
-        sim.route.add("oncoming", ["inw3", "inw2", "inw", "in"])
-        added, gap, car_at_line = 0, math.inf, None
-        while sim.simulation.getTime() < 250.0:
-            t = sim.simulation.getTime()
-            if ego.departed and added < 4 and round(t * 20) % 40 == 0:
-                sim.vehicle.add(f"f{added}", "follow", depart="now", departPos="0", departSpeed="max")
-                added += 1
-            if abs(t - 0.5) < 1e-6:
-                sim.vehicle.add("car", "oncoming", depart="now", departPos="390", departSpeed="max")
-            sim.simulationStep()
-            if not ego.step():
-                break
-            if car_at_line is None and ego.safety.reason == "yield":
-                car_at_line = sim.vehicle.getRoadID("car")
-            if "car" in sim.vehicle.getIDList():
-                gap = min(gap, body_gap_m(sim, "ego", "car"))
-    text = log.read_text()
-    assert ego.arrived and added == 4
+    ego, gap, car_at_line, _waited, text = _turn_with_followers(
+        tmp_path, network, ["inw3", "inw2", "inw", "in"], 390.0, 0.5, 4)
     assert car_at_line == "inw3" and ego.stopped_s.get("yield", 0.0) > 5.0, (car_at_line, ego.stopped_s)
     assert gap > 1.0, gap  # (the car had driven 0.2 m into the ego)
     assert "collision" not in text and "emergency braking" not in text, text
