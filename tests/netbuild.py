@@ -25,12 +25,11 @@ def plain_network(tmp_path, name: str, nodes: str, edges: str, *options: str, co
     return load_network(d / f"{name}.net.xml")
 
 
-def street_with_turnaround(tmp_path, name: str, junction_type: str, east_m: float = 150.0, through: bool = False,
-                           west_m: float = 400.0):
-    """A street W - J0 - E of one-lane roads each way (`inw`, `outw`; `in`, `out`; W `west_m`
-    west, E `east_m` east of J0), J0 of `junction_type`, with SUMO's turnaround connection from
-    `out` onto `in` at J0 (and, with `through`, the straight one from `out` onto `outw`)."""
-    nodes = (f'<nodes><node id="W" x="{-west_m}" y="0"/><node id="J0" x="0" y="0" type="{junction_type}"/>'
+def street_with_turnaround(tmp_path, name: str, junction_type: str, east_m: float = 150.0, through: bool = False):
+    """A street W - J0 - E of one-lane roads each way (`inw`, `outw`; `in`, `out`; W 400 m west,
+    E `east_m` east of J0), J0 of `junction_type`, with SUMO's turnaround connection from `out`
+    onto `in` at J0 (and, with `through`, the straight one from `out` onto `outw`)."""
+    nodes = (f'<nodes><node id="W" x="-400" y="0"/><node id="J0" x="0" y="0" type="{junction_type}"/>'
              f'<node id="E" x="{east_m}" y="0"/></nodes>')
     edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
                     for e, a, b in (("inw", "W", "J0"), ("outw", "J0", "W"), ("in", "J0", "E"), ("out", "E", "J0")))

@@ -1164,10 +1164,10 @@ class LongitudinalSafety:
                 if own is not None and all(term[0] is not None for term in own):
                     # by its own links: their horizon, from where it comes into the ego's way
                     h_own = max(term[0] for term in own)
-                    far = ahead(h_own)
+                    reach_own = ahead(h_own)
                     if not any(term[4] for term in own):  # it only crosses the ego's way: no farther than it can drive
-                        far = min(far, self._foe_reach(foe, v_now, h_own, on_way.get(upstream, v_limit)))
-                    if foe_dist + min(term[1] for term in own) > far + _FOE_MARGIN_M:
+                        reach_own = min(reach_own, self._foe_reach(foe, v_now, h_own, on_way.get(upstream, v_limit)))
+                    if foe_dist + min(term[1] for term in own) > reach_own + _FOE_MARGIN_M:
                         continue
                 if links is None:
                     held = self._held(foe_lane, conflict)
