@@ -985,25 +985,52 @@ def test_a_turnaround_waits_at_the_line_for_the_time_its_followers_take_to_pass(
         assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
 
 
+def _street_in_three_parts(tmp_path):
+    """street_with_turnaround's street (a three-point turn from `out` to `in` at J0) with the
+    road from the west in three parts, inw3, inw2 and inw (840, 100 and 60 m), and back."""
+    nodes = ('<nodes><node id="W3" x="-1000" y="0"/><node id="W2" x="-160" y="0"/><node id="W" x="-60" y="0"/>'
+             '<node id="J0" x="0" y="0" type="priority"/><node id="E" x="300" y="0"/></nodes>')
+    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
+                    for e, a, b in (("inw3", "W3", "W2"), ("inw2", "W2", "W"), ("inw", "W", "J0"), ("outw", "J0", "W"),
+                                    ("outw2", "W", "W2"), ("outw3", "W2", "W3"), ("in", "J0", "E"), ("out", "E", "J0")))
+    return plain_network(tmp_path, "street3", nodes, f"<edges>{edges}</edges>",
+                         connections='<connections><connection from="out" to="in" fromLane="0" toLane="0"/>'
+                                     '<connection from="out" to="outw" fromLane="0" toLane="0"/></connections>')
+
+
 def test_a_turnaround_looks_for_oncoming_cars_as_far_back_as_its_time_reaches(tmp_path):
     """The same turn and four followers, with the road from the west in three parts (840, 100
     and 60 m): the oncoming car is on the farthest, 170 m away, when the ego comes to the line.
     The turn's time with its followers' (about 17 s) reaches that far at 13.89 m/s; the lanes
     before a foe lane had been looked along for 150 m only, and the car drove into the ego at its
     cusp."""
-    nodes = ('<nodes><node id="W3" x="-1000" y="0"/><node id="W2" x="-160" y="0"/><node id="W" x="-60" y="0"/>'
-             '<node id="J0" x="0" y="0" type="priority"/><node id="E" x="300" y="0"/></nodes>')
-    edges = "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
-                    for e, a, b in (("inw3", "W3", "W2"), ("inw2", "W2", "W"), ("inw", "W", "J0"), ("outw", "J0", "W"),
-                                    ("outw2", "W", "W2"), ("outw3", "W2", "W3"), ("in", "J0", "E"), ("out", "E", "J0")))
-    network = plain_network(tmp_path, "street3", nodes, f"<edges>{edges}</edges>",
-                            connections='<connections><connection from="out" to="in" fromLane="0" toLane="0"/>'
-                                        '<connection from="out" to="outw" fromLane="0" toLane="0"/></connections>')
     ego, gap, car_at_line, _waited, text = _turn_with_followers(
-        tmp_path, network, ["inw3", "inw2", "inw", "in"], 390.0, 0.5, 4)
+        tmp_path, _street_in_three_parts(tmp_path), ["inw3", "inw2", "inw", "in"], 390.0, 0.5, 4)
     assert car_at_line == "inw3" and ego.stopped_s.get("yield", 0.0) > 5.0, (car_at_line, ego.stopped_s)
     assert gap > 1.0, gap  # (the car had driven 0.2 m into the ego)
     assert "collision" not in text and "emergency braking" not in text, text
+
+
+def test_the_far_look_for_a_foe_lane_is_not_the_near_look_asked_before(tmp_path):
+    """The lanes looked along for a foe lane's vehicles were kept per foe lane: once asked for
+    the usual 150 m, a multi-point turn's look as far back as its time reaches (`far`) got those
+    150 m lanes again, and a car 180 m back was not found. Now it is, and the near look still
+    does not reach it."""
+    import sumo_crossroads
+
+    network = _street_in_three_parts(tmp_path)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0)
+        sim.route.add("oncoming", ["inw3", "inw2", "inw", "in"])
+        sim.vehicle.add("car", "oncoming", depart="now", departPos="820", departSpeed="13.89")
+        while not ego.departed:
+            sim.simulationStep()
+            ego.step()
+        assert sim.vehicle.getRoadID("car") == "inw3"
+        via = next(link[4] for link in sim.lane.getLinks("inw_0") if link[0] == "in_0")
+        for _ in range(2):  # (asked twice: the second answer is the kept one)
+            assert ego.safety._foe_coming("inw_0", (via,), 12.0, False) is None
+            assert ego.safety._foe_coming("inw_0", (via,), 12.0, False, far=True) == "car"
 
 
 def test_a_turnaround_at_a_red_light_waits_before_the_line_until_green(tmp_path):

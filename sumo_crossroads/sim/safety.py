@@ -1120,6 +1120,7 @@ class LongitudinalSafety:
         fastest speed (_TURN_UPSTREAM_M at most; else _UPSTREAM_M): a multi-point turn, off
         SUMO's lanes, is seen by no one, and on game/bs3d a car 230 m back drove into one."""
         sim, vehicle = self.sim, self.sim.vehicle
+        upstream_m = _UPSTREAM_M
         lanes, v_limit, on_way = self._lanes_before(foe_lane)
         if unaware and follows:
             v_max = _SPEED_FACTOR_MAX * v_limit
@@ -1127,10 +1128,10 @@ class LongitudinalSafety:
             horizon += ((v_max * v_max - v_ego * v_ego) / (2.0 * _UNAWARE_DECEL_MPS2) + v_max * _UNAWARE_TAU_S) / max(v_max, 0.1)
         reach = 1.2 * _SPEED_FACTOR_MAX * v_limit * horizon + _FOE_MARGIN_M  # (the due test below at the fastest speed)
         if far and reach > _UPSTREAM_M:
-            lanes, _v, on_way = self._lanes_before(foe_lane, min(_UPSTREAM_STEP_M * math.ceil(reach / _UPSTREAM_STEP_M),
-                                                                 _TURN_UPSTREAM_M))
+            upstream_m = min(_UPSTREAM_STEP_M * math.ceil(reach / _UPSTREAM_STEP_M), _TURN_UPSTREAM_M)
+            lanes, _v, on_way = self._lanes_before(foe_lane, upstream_m)
         states = None  # foe_lane's links, asked once for all its foes
-        for upstream, offset, beside in self._lanes_to_change_from(foe_lane, lanes):
+        for upstream, offset, beside in self._lanes_to_change_from(foe_lane, upstream_m):
             if offset > reach:
                 continue
             ids = sim.lane.getLastStepVehicleIDs(upstream)
@@ -1210,15 +1211,19 @@ class LongitudinalSafety:
             terms = self._foe_terms[foe] = (vehicle.getAccel(foe), vehicle.getSpeedFactor(foe), vehicle.getMaxSpeed(foe))
         return terms
 
-    def _lanes_to_change_from(self, foe_lane: str, lanes) -> tuple[tuple[str, float, str], ...]:
-        """`lanes` (foe_lane's `_lanes_before`) as (lane, offset, "") and then the lanes beside
-        foe_lane on its road with the lanes before them (not among `lanes`) as (lane, offset,
-        the lane beside): a vehicle there whose route does not go on from that lane beside
-        changes lanes, maybe onto foe_lane (on spider6x3 one did, from the road before, after
-        the ego had gone in: that road's lane it was on leads to the lane beside only)."""
-        key = ("change from", foe_lane)
+    def _lanes_to_change_from(self, foe_lane: str, upstream_m: float = _UPSTREAM_M
+                              ) -> tuple[tuple[str, float, str], ...]:
+        """foe_lane's `_lanes_before` within `upstream_m` as (lane, offset, "") and then the
+        lanes beside foe_lane on its road with the lanes before them (not among those) as (lane,
+        offset, the lane beside): a vehicle there whose route does not go on from that lane
+        beside changes lanes, maybe onto foe_lane (on spider6x3 one did, from the road before,
+        after the ego had gone in: that road's lane it was on leads to the lane beside only).
+        Asked once per foe lane and distance (keyed by the lane alone, a multi-point turn's look
+        600 m back had got the 150 m lanes of an earlier ask)."""
+        key = ("change from", foe_lane, upstream_m)
         found = self._prio_lanes.get(key)
         if found is None:
+            lanes = self._lanes_before(foe_lane, upstream_m)[0]
             found = [(lane, offset, "") for lane, offset in lanes]
             if foe_lane[0] != ":":
                 seen = {lane for lane, _ in lanes}
