@@ -610,16 +610,24 @@ def test_a_front_swung_out_beyond_sumos_road_is_kept_on_its_internal_lane(tmp_pa
     assert kept >= 10 and off > 0
 
 
-def _one_car_as_the_ego_comes(sim, ego, ego_roads, car, car_back_m: float) -> tuple[float, bool]:
+def _one_car_as_the_ego_comes(sim, ego, ego_roads, car, car_back_m: float, inside_m: float | None = None
+                              ) -> tuple[float, bool]:
     """Step SUMO and the ego until it arrives (150 s at most), adding one car on route car[0] at
     its maximum speed, `car_back_m` before the end of lane car[1], when the ego is 6 m before the
-    end of its road ego_roads[0]: (the least gap between their bodies, whether the car was on
-    its road after the junction, car[2], before the ego was on ego_roads[1])."""
+    end of its road ego_roads[0] (with `inside_m`: when its front is that far along its internal
+    lane in the junction): (the least gap between their bodies, whether the car was on its road
+    after the junction, car[2], before the ego was on ego_roads[1])."""
     (before, after), (route, lane, exit_road) = ego_roads, car
     ego_length, car_length = sim.lane.getLength(f"{before}_0"), sim.lane.getLength(lane)
     added, gap, car_passed_first = False, math.inf, False
+
+    def due_to_add() -> bool:
+        if inside_m is not None:
+            return sim.vehicle.getLaneID("ego")[:1] == ":" and sim.vehicle.getLanePosition("ego") >= inside_m
+        return sim.vehicle.getRoadID("ego") == before and ego_length - sim.vehicle.getLanePosition("ego") < 6.0
+
     while sim.simulation.getTime() < 150.0:
-        if not added and sim.vehicle.getRoadID("ego") == before and ego_length - sim.vehicle.getLanePosition("ego") < 6.0:
+        if not added and due_to_add():
             sim.vehicle.add("c", route, depart="now", departPos=str(car_length - car_back_m), departSpeed="max")
             added = True
         sim.simulationStep()
@@ -667,6 +675,68 @@ def test_a_foe_that_will_have_passed_before_the_ego_comes_into_its_way_is_not_wa
         sim.route.add("stream", ["n", "s"])
         gap, car_passed_first = _one_car_as_the_ego_comes(sim, ego, ("a", "b"), ("stream", "n_0", "s"), car_back_m)
     _assert_passed_or_yielded(ego, log, gap, car_passed_first, yields)
+
+
+@pytest.mark.parametrize("car_back_m, yields", [(80.0, True), (150.0, False)])
+def test_in_a_junction_where_no_one_yields_the_ego_stops_before_a_way_a_car_comes_into_after_it_set_off(
+        tmp_path, car_back_m, yields):
+    """The wide unregulated crossroads: the ego has set off across it with no car in sight, and
+    is 3 m into the junction when a car is inserted on the road from the north, `car_back_m`
+    before its line at 13.9 m/s (randomTrips on a network without fringe inserts cars at their
+    top speed inside the map: on spider6x3 one was, 50 m before the centre, 1.3 s after the ego
+    had set off, and drove into it). SUMO's drivers there brake for no one. From 80 m back the
+    car reaches the ego's way, 22 m ahead of the ego, before the ego's back could clear it: the
+    ego stops short of it and lets the car pass. From 150 m back the car comes after the ego has
+    cleared its way, and the ego does not stop."""
+    network = unregulated_crossroads(tmp_path, radius_m=25.0)
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "a", "b", network=network, depart_pos=200.0)
+        sim.route.add("stream", ["n", "s"])
+        gap, car_passed_first = _one_car_as_the_ego_comes(sim, ego, ("a", "b"), ("stream", "n_0", "s"), car_back_m,
+                                                          inside_m=3.0)
+    if yields:
+        _assert_passed_or_yielded(ego, log, gap, car_passed_first, yields)
+    else:
+        text = log.read_text()
+        assert ego.arrived and gap > 1.0, gap
+        assert "collision" not in text and ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
+
+
+def test_in_a_junction_where_no_one_yields_the_ego_drives_on_where_stopping_would_leave_it_in_a_cars_way(tmp_path):
+    """An unregulated crossroads of two-way roads (radius 20 m); the ego goes straight across
+    from the west and is 8 m in, within the way of the left turn from the south, when a car
+    comes from the north, due in the southbound way 10 m ahead: the ego would stop short of
+    it (`_inside_speed`). With a car also coming from the south to turn left, which would come
+    into the way the ego stands in while it waited, it drives on instead."""
+    arms = {"W": (-300, 0), "E": (300, 0), "N": (0, 300), "S": (0, -300)}
+    nodes = ('<nodes><node id="J" x="0" y="0" type="unregulated" radius="20"/>'
+             + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
+    edges = "<edges>" + "".join(f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
+                                for n in arms for a, b in ((n, "J"), ("J", n))) + "</edges>"
+    network = plain_network(tmp_path, "ucross", nodes, edges, "--no-turnarounds")
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "WJ", "JE", network=network, depart_pos=240.0)
+        safety = ego.safety
+        while not (sim.vehicle.getLaneID("ego").startswith(":J") and sim.vehicle.getLanePosition("ego") >= 8.0):
+            sim.simulationStep()
+            assert ego.step()
+        lane = sim.vehicle.getLaneID("ego")
+        assert safety._inside_speed(ego.v, math.inf, lane) is None  # nothing is coming
+        sim.route.add("south", ["NJ", "JS"])
+        sim.route.add("left", ["SJ", "JW"])
+        sim.vehicle.add("sb", "south", depart="now", departPos=str(sim.lane.getLength("NJ_0") - 60.0), departSpeed="max")
+        sim.simulationStep()
+        ego.step()
+        lane = sim.vehicle.getLaneID("ego")
+        stop = safety._inside_speed(ego.v, math.inf, lane)
+        assert stop is not None and stop[1] == "sb" and stop[0] < 10.0, stop
+        sim.vehicle.add("nl", "left", depart="now", departPos=str(sim.lane.getLength("SJ_0") - 40.0), departSpeed="max")
+        sim.simulationStep()
+        ego.step()
+        assert safety._inside_speed(ego.v, math.inf, sim.vehicle.getLaneID("ego")) is None
 
 
 @pytest.mark.parametrize("car_back_m, yields", [(40.0, False), (120.0, True)])

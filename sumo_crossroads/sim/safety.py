@@ -105,6 +105,8 @@ _FOLLOWERS_MAX = 20  # a multi-point turn waits for this many of the vehicles fo
 _FOLLOWER_LOOK_M = 100.0  # each within this behind the one before it [m]
 _FOLLOWER_REACH_M = 10.0  # one this near the line (and the way it drives while the ego reverses) blocks the reverse [m]
 _FOLLOWER_PASS_M = 15.0  # and it has passed with its back this far past the line [m]
+_INSIDE_STOP_M = 1.0  # in a junction where no one yields to it, the ego stops this far short of a way it has not entered [m]
+_INSIDE_WAIT_MIN_S = 2.0  # and takes the stop to last this long at least, for the ways it stands in [s]
 _OVERHANG_MAX_M = 25.0  # no vehicle is longer: a lane's end farther than this beyond reach has no overhang within it
 
 
@@ -759,6 +761,9 @@ class LongitudinalSafety:
             if internal_lane_junction(lane) == turn[2]:
                 return None  # inside the turn's junction: committed
         if lane[0] == ":":  # in a junction: an internal lane has one link on (SUMO names none for a moveToXY vehicle)
+            inside = self._inside_speed(v, v_next, lane)
+            if inside is not None:
+                return inside
             after = self._waiting_point(lane)
             if after is None:
                 return None
@@ -786,6 +791,98 @@ class LongitudinalSafety:
             return None
         back = self._point_back(via, after)
         return self._point_speed(v, v_next, max(dist + self._lane_len(via) - back, dist), via, after, back)
+
+    def _inside_speed(self, v: float, v_next: float, lane: str) -> tuple[float, str] | None:
+        """(stop speed, foe) in the junction of internal lane `lane`, where the ego's path crosses
+        links whose drivers do not yield to it (`_path_conflicts`: an unregulated junction, or
+        internal lanes SUMO makes no foes of the ego's), while a vehicle coming on one of them is
+        due in a way the ego has not yet entered and can still stop _INSIDE_STOP_M short of
+        (by its braking distance): due as at the line (`_foe_coming` by the links' own terms; on the link's
+        internal lane, `_inside_due`), by when the ego's back clears that way from where it is
+        now. The ego then stops _INSIDE_STOP_M short of the nearest such way, unless a vehicle
+        would come into a way it stands in, and has not cleared, while it waits (as long as the
+        foe takes to reach the ego, _INSIDE_WAIT_MIN_S at least) and then clears it: there it
+        drives on. At the line nothing had been due; randomTrips on a network without fringe
+        inserts cars at their top speed inside the map, and on spider6x3 one was, 50 m before
+        the centre, 1.3 s after the ego had set off, and drove into it."""
+        crossing = self._crossing_ahead(internal_lane_junction(lane))
+        extra = self._prio_lanes.get(("path", crossing)) if crossing is not None else None
+        if not extra:
+            return None
+        p, sim = self.params, self.sim
+        entry, a_now = extra[3], self._s - extra[3]  # the ego's front, how far into the junction
+        length = crossing[1] - entry
+        # (a way it can still stop short of: it brakes once the stop speed there falls below v,
+        # a step or two after the way came within its braking distance)
+        d_free = v * v / (2.0 * p.decel_mps2) + _INSIDE_STOP_M - 2.0 * v * self._dt
+
+        def horizon_of(a: float, v0: float = v, wait: float = 0.0) -> float:
+            return wait + self._cross_horizon(v0, -a_now, length, entry, a)
+
+        ahead, stood_in = [], []  # (foe lane, {link index: terms}) of the ways ahead, and of those it is in
+        for foe_lane, _conflict, along, terms in extra[1]:
+            if along is None or not terms:
+                continue  # (a link merging onto the ego's lanes: its vehicles come up behind it)
+            way = {k: t for k, t in terms.items() if t[0] is not None and t[2] is not None and t[0] > a_now}
+            front = {k: t for k, t in way.items() if t[2] - a_now > d_free}
+            if front:
+                ahead.append((foe_lane, front))
+            if len(front) < len(way):
+                stood_in.append((foe_lane, {k: t for k, t in way.items() if k not in front}))
+        hits = []
+        for foe_lane, front in ahead:
+            foe = self._inside_due(foe_lane, front, v, a_now, horizon_of)
+            if foe is not None:
+                hits.append((min(t[2] for t in front.values()) - a_now - _INSIDE_STOP_M, foe))
+        if not hits:
+            return None
+        d_stop, foe = min(hits)
+        v_stop = sim.vehicle.getStopSpeed(self.veh_id, v, max(d_stop, 0.0))
+        if v_stop >= v_next:
+            return None
+        x, y = sim.vehicle.getPosition(foe)
+        ego_x, ego_y = sim.vehicle.getPosition(self.veh_id)
+        wait = max(math.hypot(x - ego_x, y - ego_y) / max(sim.vehicle.getSpeed(foe), 1.0), _INSIDE_WAIT_MIN_S)
+        for foe_lane, way in stood_in:
+            if self._inside_due(foe_lane, way, 0.0, a_now, lambda a: horizon_of(a, 0.0, wait)) is not None:
+                return None  # it would stand in a way a vehicle comes into: driving on is the lesser risk
+        return v_stop, foe
+
+    def _inside_due(self, foe_lane: str, terms: dict, v: float, a_now: float, horizon_of) -> str | None:
+        """`_inside_speed`'s due test of the links from `foe_lane` with `terms` (`_link_terms`,
+        keyed by link index), the ego at speed v with its front `a_now` m into the junction:
+        a vehicle on foe_lane or before it (`_foe_coming`), or one on such a link's internal
+        lane whose back has not cleared the ego's way, moving, that reaches it within
+        horizon_of(along) (at _UNAWARE_SPEED_SHARE of the link's limit at least; no farther
+        than it can drive at its top speed), unless it will have passed before the ego comes
+        into it (`_passes_before`)."""
+        sim, vehicle = self.sim, self.sim.vehicle
+        links = sim.lane.getLinks(foe_lane)
+        inner = {links[k][4]: t for k, t in terms.items() if k < len(links) and links[k][4]}
+        if not inner:
+            return None
+        table = self._link_table(terms, v, -a_now, horizon_of)
+        horizon = max(horizon_of(t[0]) for t in terms.values())
+        foe = self._foe_coming(foe_lane, tuple(sorted(inner)), horizon, False, unaware=True, follows=False,
+                               per_link=table)
+        if foe is not None:
+            return foe
+        for name, (a, d_in, reaches, cleared, v_lim, _clear, _merges) in inner.items():
+            for other in sim.lane.getLastStepVehicleIDs(name):
+                if other == self.veh_id:
+                    continue
+                x = vehicle.getLanePosition(other)
+                if x - vehicle.getLength(other) >= cleared:
+                    continue  # its back has cleared the ego's way
+                o_v = vehicle.getSpeed(other)
+                if o_v < _FOE_STANDING_MPS or \
+                        self._passes_before(other, o_v, cleared - x, self._time_in(v, reaches - a_now), v_lim):
+                    continue  # (one standing there is not coming: the ego, in the junction, would wait for it for good)
+                h = horizon_of(a)
+                o_fast = max(o_v, _UNAWARE_SPEED_SHARE * v_lim)
+                if d_in - x <= min(1.2 * o_fast * h, self._foe_reach(other, o_fast, h, v_lim)) + _FOE_MARGIN_M:
+                    return other
+        return None
 
     def _turn_speed(self, v: float, v_next: float, dist: float, lane: str, turn: tuple):
         """_yield_speed's answer before a multi-point turn through the junction at the end of
