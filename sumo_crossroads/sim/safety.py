@@ -1218,7 +1218,7 @@ class LongitudinalSafety:
         SUMO's lanes, is seen by no one, and on game/bs3d a car 230 m back drove into one."""
         sim, vehicle = self.sim, self.sim.vehicle
         upstream_m = _UPSTREAM_M
-        lanes, v_limit, on_way = self._lanes_before(foe_lane)
+        _lanes, v_limit, on_way = self._lanes_before(foe_lane)
         if unaware and follows:
             v_max = _SPEED_FACTOR_MAX * v_limit
             v_ego = min(self.params.set_speed_mps, v_max)
@@ -1226,7 +1226,7 @@ class LongitudinalSafety:
         reach = 1.2 * _SPEED_FACTOR_MAX * v_limit * horizon + _FOE_MARGIN_M  # (the due test below at the fastest speed)
         if far and reach > _UPSTREAM_M:
             upstream_m = min(_UPSTREAM_STEP_M * math.ceil(reach / _UPSTREAM_STEP_M), _TURN_UPSTREAM_M)
-            lanes, _v, on_way = self._lanes_before(foe_lane, upstream_m)
+            on_way = self._lanes_before(foe_lane, upstream_m)[2]
         states = None  # foe_lane's links, asked once for all its foes
         for upstream, offset, beside in self._lanes_to_change_from(foe_lane, upstream_m):
             if offset > reach:
