@@ -110,14 +110,16 @@ def test_ctrl_c_keeps_the_outputs_and_exits_130(tmp_path):
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
+        # (at 0.1 m/s SUMO counts the ego as halting, and the run would end as stuck after its
+        # teleport time, 300 s, about a second on an idle machine: teleporting is off)
         [sys.executable, "-m", "sumo_crossroads.cli", "run", "r11", "r15", "--out", str(out), "--speed", "0.1",
-         "--no-figures", "--quiet"],
+         "--no-figures", "--quiet", "--sumo-args", "--time-to-teleport -1"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     try:
         deadline = time.monotonic() + 60.0
         while not (out / "fcd.xml").exists() and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.05)
-        time.sleep(1.0)  # SUMO is running: let the ego drive a little
+        time.sleep(0.5)  # SUMO is running: let the ego drive a little
         assert proc.poll() is None, "the run ended before it could be interrupted"
         proc.send_signal(signal.SIGINT)
         _stdout, stderr = proc.communicate(timeout=60)
