@@ -81,11 +81,12 @@ def unregulated_crossroads(tmp_path, radius_m: float | None = None):
     return plain_network(tmp_path, "cross", nodes, edges, "--no-turnarounds")
 
 
-def wide_crossroads(tmp_path, radius_m: float, lanes: int, *options: str):
-    """A priority crossroads C of radius `radius_m` with arms W, E (the main road) and N, S,
-    150 m each, `lanes` lanes each way (roads WC, CW, ...), built with netconvert `options`."""
+def wide_crossroads(tmp_path, radius_m: float, lanes: int, *options: str, junction_type: str = "priority"):
+    """A crossroads C (`junction_type`, priority by default) of radius `radius_m` with arms W, E
+    (the main road) and N, S, 150 m each, `lanes` lanes each way (roads WC, CW, ...), built with
+    netconvert `options`."""
     arms = {"W": (-150, 0), "E": (150, 0), "N": (0, 150), "S": (0, -150)}
-    nodes = (f'<nodes><node id="C" x="0" y="0" type="priority" radius="{radius_m}"/>'
+    nodes = (f'<nodes><node id="C" x="0" y="0" type="{junction_type}" radius="{radius_m}"/>'
              + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
     edges = "<edges>" + "".join(
         f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="{lanes}" speed="13.89" priority="{2 if n in "WE" else 1}"/>'

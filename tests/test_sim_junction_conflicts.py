@@ -711,29 +711,24 @@ def test_in_a_junction_where_no_one_yields_the_ego_drives_on_where_stopping_woul
     comes from the north, due in the southbound way 10 m ahead: the ego would stop short of
     it (`_inside_speed`). With a car also coming from the south to turn left, which would come
     into the way the ego stands in while it waited, it drives on instead."""
-    arms = {"W": (-300, 0), "E": (300, 0), "N": (0, 300), "S": (0, -300)}
-    nodes = ('<nodes><node id="J" x="0" y="0" type="unregulated" radius="20"/>'
-             + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in arms.items()) + "</nodes>")
-    edges = "<edges>" + "".join(f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
-                                for n in arms for a, b in ((n, "J"), ("J", n))) + "</edges>"
-    network = plain_network(tmp_path, "ucross", nodes, edges, "--no-turnarounds")
+    network = wide_crossroads(tmp_path, 20.0, 1, junction_type="unregulated")
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
-        ego = sumo_crossroads.attach_ego(sim, "ego", "WJ", "JE", network=network, depart_pos=240.0)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "WC", "CE", network=network, depart_pos=100.0)
         safety = ego.safety
-        while not (sim.vehicle.getLaneID("ego").startswith(":J") and sim.vehicle.getLanePosition("ego") >= 8.0):
+        while not (sim.vehicle.getLaneID("ego").startswith(":C") and sim.vehicle.getLanePosition("ego") >= 8.0):
             sim.simulationStep()
             assert ego.step()
         lane = sim.vehicle.getLaneID("ego")
         assert safety._inside_speed(ego.v, math.inf, lane) is None  # nothing is coming
-        sim.route.add("south", ["NJ", "JS"])
-        sim.route.add("left", ["SJ", "JW"])
-        sim.vehicle.add("sb", "south", depart="now", departPos=str(sim.lane.getLength("NJ_0") - 60.0), departSpeed="max")
+        sim.route.add("south", ["NC", "CS"])
+        sim.route.add("left", ["SC", "CW"])
+        sim.vehicle.add("sb", "south", depart="now", departPos=str(sim.lane.getLength("NC_0") - 60.0), departSpeed="max")
         sim.simulationStep()
         ego.step()
         lane = sim.vehicle.getLaneID("ego")
         stop = safety._inside_speed(ego.v, math.inf, lane)
         assert stop is not None and stop[1] == "sb" and stop[0] < 10.0, stop
-        sim.vehicle.add("nl", "left", depart="now", departPos=str(sim.lane.getLength("SJ_0") - 40.0), departSpeed="max")
+        sim.vehicle.add("nl", "left", depart="now", departPos=str(sim.lane.getLength("SC_0") - 40.0), departSpeed="max")
         sim.simulationStep()
         ego.step()
         assert safety._inside_speed(ego.v, math.inf, sim.vehicle.getLaneID("ego")) is None

@@ -857,8 +857,10 @@ class LongitudinalSafety:
         than it can drive at its top speed), unless it will have passed before the ego comes
         into it (`_passes_before`)."""
         sim, vehicle = self.sim, self.sim.vehicle
-        links = sim.lane.getLinks(foe_lane)
-        inner = {links[k][4]: t for k, t in terms.items() if k < len(links) and links[k][4]}
+        vias = self._prio_lanes.get(("vias", foe_lane))  # its links' internal lanes, asked once
+        if vias is None:
+            vias = self._prio_lanes[("vias", foe_lane)] = tuple(link[4] for link in sim.lane.getLinks(foe_lane))
+        inner = {vias[k]: t for k, t in terms.items() if k < len(vias) and vias[k]}
         if not inner:
             return None
         table = self._link_table(terms, v, -a_now, horizon_of)
