@@ -20,6 +20,7 @@ import statistics
 import sys
 import tempfile
 from pathlib import Path
+from typing import NamedTuple
 
 import sumolib
 
@@ -27,9 +28,10 @@ from sumo_crossroads.cli import _Parser
 from sumo_crossroads.control import VehicleParams
 from sumo_crossroads.control.vehicle import front_offset_m, vehicle_model
 from sumo_crossroads.network import load_network
+from sumo_crossroads.sim.contact import BodyContacts
 from sumo_crossroads.sim.safety import SpeedParams
 from sumo_crossroads.sim.scenario import RunConfig, run_scenario
-from sumo_crossroads.sim.sumo import close_sumo, start_sumo, sumo_command
+from sumo_crossroads.sim.sumo import close_sumo, internal_lane_junction, start_sumo, sumo_command
 
 REF_ID = "sumo_driver"
 
@@ -58,11 +60,22 @@ def cut_phases_file(net_file: str, out_dir: Path, max_phase_s: float = 30.0) -> 
     return out
 
 
+class SumoDrive(NamedTuple):
+    """SUMO's driver's run: its travel time [s] (None when it did not arrive within the time
+    allowed, or SUMO teleported it out of a jam on the way: then its time is not a drive's), and
+    the other vehicles it touched: its collisions in SUMO's own check (junctions included) and
+    its body overlaps in junctions (sim.contact.BodyContacts, as the ego's are counted). SUMO's drivers at an unregulated
+    junction brake for no one on another internal lane: a time bought by driving through a car
+    is no drive a safe driver could match."""
+
+    time_s: float | None
+    touched: int
+
+
 def sumo_driver_time(net_file: str, run_dir: Path, edges: list[str], depart_lane: int, depart_pos: float,
-                     speed_mps: float, extra: tuple[str, ...], max_time_s: float) -> float | None:
-    """Travel time of SUMO's driver (the ego's body, max speed = the cap) on `edges` among the
-    run's background traffic, or None when it did not arrive within max_time_s or SUMO teleported
-    it out of a jam on the way (then its time is not a drive's)."""
+                     speed_mps: float, extra: tuple[str, ...], max_time_s: float) -> SumoDrive:
+    """SUMO's driver (the ego's body, max speed = the cap) on `edges` among the run's background
+    traffic (run_dir/background.rou.xml, if there is one): its time and the vehicles it touched (SumoDrive)."""
     body, limits = VehicleParams(), SpeedParams(set_speed_mps=speed_mps)
     with tempfile.TemporaryDirectory() as tmp:
         routes = [str(run_dir / "background.rou.xml")] if (run_dir / "background.rou.xml").exists() else []
@@ -78,13 +91,25 @@ def sumo_driver_time(net_file: str, run_dir: Path, edges: list[str], depart_lane
             sim.route.add("ref_route", edges)
             sim.vehicle.add(REF_ID, "ref_route", typeID="ref", depart="now", departLane=str(depart_lane),
                             departPos=repr(depart_pos), departSpeed="0")
+            inner: dict[str, list[str]] = {}
+            for lane in sim.lane.getIDList():
+                if lane[:1] == ":":
+                    inner.setdefault(internal_lane_junction(lane), []).append(lane)
+            watch = BodyContacts(sim, REF_ID, body.length_m, body.width_m, lambda j: inner.get(j, ()))
+            touched: set[str] = set()
             while sim.simulation.getTime() < max_time_s:
                 sim.simulationStep()
+                touched.update(c.victim if c.collider == REF_ID else c.collider
+                               for c in sim.simulation.getCollisions() if REF_ID in (c.collider, c.victim))
+                touched.update(c["foe"] for c in watch.contacts)
                 if REF_ID in sim.simulation.getStartingTeleportIDList():
-                    return None
+                    return SumoDrive(None, len(touched))
                 if REF_ID in sim.simulation.getArrivedIDList():
-                    return float(sim.simulation.getTime())
-            return None
+                    return SumoDrive(float(sim.simulation.getTime()), len(touched))
+                if REF_ID in sim.vehicle.getIDList():
+                    watch.check(sim.simulation.getTime(), sim.vehicle.getLaneID(REF_ID),
+                                sim.vehicle.getLanePosition(REF_ID))
+            return SumoDrive(None, len(touched))
         finally:
             close_sumo(sim)
 
@@ -108,14 +133,15 @@ def one_run(job: dict) -> dict:
     ego_time = m["sim_time_s"] if m["reached_destination"] else None
     plan = json.loads((out / "plan.json").read_text())
     lane = plan["lane_plan"][0]["entry_lane"]
-    ref = None if not job.get("reference", True) else sumo_driver_time(str(cfg.net_path), out, plan["route"]["edges"], lane,
+    ref = SumoDrive(None, 0) if not job.get("reference", True) else sumo_driver_time(str(cfg.net_path), out, plan["route"]["edges"], lane,
                            min(plan["depart_pos"] + front_offset_m(vehicle_model(cfg.model, cfg.vehicle), cfg.vehicle), 1e9),
                            job["speed"], extra, 3.0 * (ego_time or m["sim_time_s"]) + 300.0)
     return {**row, "ok": bool(m["reached_destination"] and m["collisions_ego"] == 0
                               and m.get("max_abs_lateral_error_m", 1e9) <= 0.4),
             "arrived": m["reached_destination"], "collisions_ego": m["collisions_ego"],
             "max_abs_lateral_error_m": m.get("max_abs_lateral_error_m"), "ego_time_s": ego_time,
-            "sumo_driver_time_s": ref, "ratio": (ego_time / ref) if ego_time and ref else None,
+            "sumo_driver_time_s": ref.time_s, "sumo_driver_touched": ref.touched,
+            "ratio": (ego_time / ref.time_s) if ego_time and ref.time_s else None,
             "stopped_time_by_reason_s": m.get("stopped_time_by_reason_s"), "stuck": m.get("stuck"),
             "sumo_teleports": m.get("sumo_teleports"),
             "jump_warnings": _jump_warnings(out / "sumo.log")}
@@ -156,6 +182,10 @@ def summarise(rows: list[dict]) -> dict:
             "ok_rate": sum(r["ok"] for r in rows) / max(len(rows), 1),
             "median_ratio": statistics.median(ratios) if ratios else None,
             "max_ratio": max(ratios) if ratios else None,
+            "ratios_above_1.3": sum(1 for x in ratios if x > 1.3),
+            # (of those, the runs where SUMO's driver drove into or through another vehicle)
+            "ratios_above_1.3_sumo_driver_touched": sum(
+                1 for r in rows if (r.get("ratio") or 0.0) > 1.3 and r.get("sumo_driver_touched")),
             "jump_warnings": sum(r.get("jump_warnings", 0) for r in rows),
             "runs_with_jump_warnings": sum(1 for r in rows if r.get("jump_warnings")),
             "failures": _failures(rows)}
