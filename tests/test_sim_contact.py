@@ -135,3 +135,34 @@ def test_a_car_driving_through_the_ego_in_an_unregulated_junction_is_its_collisi
     assert len(unseen) == 1 and unseen[0]["collider"] == "c" and unseen[0]["victim"] == "ego"
     # a contact SUMO reported too is not counted twice
     assert unseen_contacts(contacts, [{"collider": "c", "victim": "ego", "time": str(contacts[0]["time"] + 0.5)}]) == []
+
+
+def test_a_car_driving_into_the_ego_in_its_multi_point_turn_is_its_collision(tmp_path):
+    """In a three-point turn through a junction SUMO is shown the ego waiting at the line (its
+    followers stop behind it) while it sweeps the junction: a car put on the road from the other
+    side once the ego reverses, driving on at 8 m/s whatever is ahead, runs into the ego's real
+    body, and the ego's own check records it there, in the junction, although SUMO's picture of
+    the ego is on its road before it."""
+    from netbuild import street_with_turnaround
+
+    network = street_with_turnaround(tmp_path, "street", "priority", east_m=300.0, through=True)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log",
+                                     "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0)
+        assert ego.driver.path.gears == (1, -1, 1)
+        sim.route.add("oncoming", ["inw", "in"])
+        added, held_then = False, None
+        while sim.simulation.getTime() < 120.0:
+            sim.simulationStep()
+            if not ego.step():
+                break
+            if not added and ego.driver.speed_mps < -0.5:
+                held_then = (sim.vehicle.getLaneID("ego"), ego.safety.held_at)
+                length = sim.lane.getLength("inw_0")
+                sim.vehicle.add("c", "oncoming", depart="now", departPos=repr(length - 8.0), departSpeed="8")
+                sim.vehicle.setSpeedMode("c", 0)  # it keeps its speed
+                sim.vehicle.setSpeed("c", 8.0)
+                added = True
+    assert added and held_then[0] == "out_0" and held_then[1][0].startswith(":J0_"), held_then
+    contacts = ego.body_contacts.contacts
+    assert [c["foe"] for c in contacts] == ["c"] and contacts[0]["lane"].startswith(":J0_"), contacts

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import sumolib
 from netbuild import body_gap_m, drive_with_stream, plain_network, street_with_turnaround
+from sumo_crossroads.sim.contact import body_corners, separation_m
 from test_sim_nets import build_crossroads, lane_path
 
 from sumo_crossroads.network import load_network
@@ -926,13 +927,16 @@ def test_a_turnaround_across_a_stream_yields_at_the_line_for_the_whole_turn(tmp_
     assert stream_min_v[0] > 6.0
 
 
-def _turn_with_followers(tmp_path, network, oncoming: list[str], car_pos_m: float, car_t_s: float, followers: int):
-    """The ego from `out` to `in` on `network` (a three-point turn at J0), `followers` cars added
-    behind it on `out`, one every 2 s from its departure, going straight on through J0 onto
-    `outw`, and a car on route `oncoming` added `car_pos_m` along its first road at `car_t_s`,
-    every car at 13.89 m/s. Returns (the ego, the least gap between its body and the car's,
-    where the car was when the ego first yielded, the roads the ego stood on yielding, SUMO's
-    log)."""
+def _turn_with_followers(tmp_path, network, oncoming: list[str], car_pos_m: float, car_t_s: float, followers: int,
+                        speed: float = 3.0, until_s: float = 250.0):
+    """The ego from `out` to `in` on `network` (a three-point turn at J0; set speed `speed`),
+    `followers` cars added behind it on `out`, one every 2 s from its departure, going straight
+    on through J0 onto `outw`, and a car on route `oncoming` added `car_pos_m` along its first
+    road at `car_t_s`, every car at 13.89 m/s. Returns (the ego, the least gap between its body
+    and the car's, where the car was when the ego first yielded, the roads the ego stood on
+    yielding, SUMO's log, the least gap between its body and a follower's, whether a follower
+    was in J0 while the ego's front was). The ego's body is its own (`front_xy`,
+    `front_angle`): in its turn SUMO is shown it waiting at the line."""
     import math
 
     import sumo_crossroads
@@ -941,12 +945,15 @@ def _turn_with_followers(tmp_path, network, oncoming: list[str], car_pos_m: floa
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
                                      "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
         sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
-        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0, speed=speed)
         assert ego.driver.path.gears == (1, -1, 1)
+        track = ego.lane_track
+        entry, exit_ = next((c[0], c[1]) for c in ego.safety.turn_crossings() if c[2] == "J0")
         sim.route.add("follow", ["out", "outw"])
         sim.route.add("oncoming", oncoming)
         added, gap, car_at_line, waited_on = 0, math.inf, None, set()
-        while sim.simulation.getTime() < 250.0:
+        follower_gap, follower_inside = math.inf, False
+        while sim.simulation.getTime() < until_s:
             t = sim.simulation.getTime()
             if ego.departed and added < followers and round(t * 20) % 40 == 0:
                 sim.vehicle.add(f"f{added}", "follow", depart="now", departPos="0", departSpeed="max")
@@ -957,32 +964,43 @@ def _turn_with_followers(tmp_path, network, oncoming: list[str], car_pos_m: floa
             if not ego.step():
                 break
             if ego.safety.reason == "yield" and ego.v < 0.05:
-                waited_on.add(sim.vehicle.getRoadID("ego"))
+                waited_on.add(track.edge_ids[track.index_at(ego.state.s)])
                 if car_at_line is None:
                     car_at_line = sim.vehicle.getRoadID("car")
-            if "car" in sim.vehicle.getIDList():
-                gap = min(gap, body_gap_m(sim, "ego", "car"))
+            ego_body = body_corners(*ego.front_xy, ego.front_angle, sim.vehicle.getLength("ego"), sim.vehicle.getWidth("ego"))
+            for other in sim.vehicle.getIDList():
+                if other != "ego" and (other == "car" or other.startswith("f")):
+                    x, y = sim.vehicle.getPosition(other)
+                    g = separation_m(ego_body, body_corners(x, y, sim.vehicle.getAngle(other), sim.vehicle.getLength(other),
+                                                            sim.vehicle.getWidth(other)))
+                    if other == "car":
+                        gap = min(gap, g)
+                    else:
+                        follower_gap = min(follower_gap, g)
+                        follower_inside |= entry <= ego.state.s < exit_ and sim.vehicle.getLaneID(other).startswith(":J0_")
     assert ego.arrived and added == followers
-    return ego, gap, car_at_line, waited_on, log.read_text()
+    return ego, gap, car_at_line, waited_on, log.read_text(), follower_gap, follower_inside
 
 
 @pytest.mark.parametrize("followers", [4, 0])
-def test_a_turnaround_waits_at_the_line_for_the_time_its_followers_take_to_pass(tmp_path, followers):
+def test_a_turnarounds_followers_wait_behind_it_at_the_line(tmp_path, followers):
     """A three-point turn at J0 with `followers` cars following the ego at its 3 m/s, straight
     on through J0; a car from the other side, at 13.89 m/s, is not due for the turn's own time
-    (7 s). The followers drive on through the junction once the ego is off their lane, and the ego
-    waits at its cusp, off SUMO's lanes, until they have passed before it reverses: there the car,
-    which cannot see it, drove into it (on game/bs3d too). The ego now counts the followers'
-    time in its turn's and waits at the line for the car; without followers it turns at once,
-    ahead of the car."""
+    (7 s). SUMO's drivers see vehicles on lanes only: with the ego off them, the followers drove
+    on through the junction once its back had left their lane, into the way its reverse piece
+    sweeps, and the ego waited at its cusp until they had passed (there the car, which could not
+    see it either, drove into it; on game/bs3d and game/square too). Now SUMO is shown the ego
+    waiting at the line through its turn: the followers stop behind it, none comes into the
+    junction while the ego is in it, and the ego turns at once, ahead of the car, with or
+    without followers."""
     network = street_with_turnaround(tmp_path, "street", "priority", east_m=300.0, through=True)
-    ego, gap, _car_at, waited_on, text = _turn_with_followers(tmp_path, network, ["inw", "in"], 0.0, 14.5, followers)
+    ego, gap, _car_at, _waited, text, follower_gap, follower_inside = _turn_with_followers(
+        tmp_path, network, ["inw", "in"], 0.0, 14.5, followers)
     assert gap > 1.0, gap  # (the car had driven 0.97 m into the ego)
     assert "collision" not in text and "emergency braking" not in text, text
-    if followers:
-        assert ego.stopped_s.get("yield", 0.0) > 5.0 and waited_on == {"out"}, (ego.stopped_s, waited_on)
-    else:
-        assert ego.stopped_s.get("yield", 0.0) == 0.0, ego.stopped_s
+    assert "'ego' moved by TraCI" not in text, text
+    assert ego.stopped_s.get("yield", 0.0) == 0.0 and ego.stopped_s.get("reverse", 0.0) < 1.0, ego.stopped_s
+    assert not follower_inside and follower_gap > 1.0, (follower_inside, follower_gap)
 
 
 def _street_in_three_parts(tmp_path):
@@ -999,15 +1017,14 @@ def _street_in_three_parts(tmp_path):
 
 
 def test_a_turnaround_looks_for_oncoming_cars_as_far_back_as_its_time_reaches(tmp_path):
-    """The same turn and four followers, with the road from the west in three parts (840, 100
-    and 60 m): the oncoming car is on the farthest, 170 m away, when the ego comes to the line.
-    The turn's time with its followers' (about 17 s) reaches that far at 13.89 m/s; the lanes
-    before a foe lane had been looked along for 150 m only, and the car drove into the ego at its
-    cusp."""
-    ego, gap, car_at_line, _waited, text = _turn_with_followers(
-        tmp_path, _street_in_three_parts(tmp_path), ["inw3", "inw2", "inw", "in"], 390.0, 0.5, 4)
+    """The same turn at 1.5 m/s, with the road from the west in three parts (840, 100 and 60 m):
+    the oncoming car is on the farthest, about 180 m away, when the ego comes to the line. The
+    turn's time (about 14 s) reaches that far at 13.89 m/s; the lanes before a foe lane had been
+    looked along for 150 m only, and the car drove into the ego at its cusp."""
+    ego, gap, car_at_line, _waited, text, _fg, _fi = _turn_with_followers(
+        tmp_path, _street_in_three_parts(tmp_path), ["inw3", "inw2", "inw", "in"], 500.0, 40.0, 0, speed=1.5, until_s=400.0)
     assert car_at_line == "inw3" and ego.stopped_s.get("yield", 0.0) > 5.0, (car_at_line, ego.stopped_s)
-    assert gap > 1.0, gap  # (the car had driven 0.2 m into the ego)
+    assert gap > 1.0, gap
     assert "collision" not in text and "emergency braking" not in text, text
 
 

@@ -66,10 +66,18 @@ class BodyContacts:
         self._touching: dict[str, dict] = {}  # foe -> its open contact record
         self._bodies: dict[str, tuple[float, float]] = {}  # vehicle -> (length, width) of its vType
 
-    def check(self, t: float, lane: str, lane_pos: float, front_xy: tuple[float, float] | None = None) -> None:
-        """Record the contacts of the ego's body, its front bumper at `front_xy` (SUMO's position
-        of it when not given), with the vehicles on the internal lanes of the junction it is in
-        or its back may still be in (`lane`, `lane_pos`: its SUMO lane and position)."""
+    def check(self, t: float, lane: str, lane_pos: float, front_xy: tuple[float, float] | None = None,
+              angle_deg: float | None = None, anywhere: bool = False) -> None:
+        """Record the contacts of the ego's body, its front bumper at `front_xy` heading
+        `angle_deg` (SUMO's position and angle of it when not given), with the vehicles on the
+        internal lanes of the junction it is in or its back may still be in (`lane`, `lane_pos`:
+        the lane it is on and its position there); `anywhere`: with every vehicle near it, on
+        any lane (SUMO's collision check does not see the ego where its picture of it is not the
+        ego's body: sim.ego holds it at the line through a multi-point turn)."""
+        if anywhere:
+            self._junction, self._left_at = "", None
+            self._record(t, lane, ((other, None) for other in self.sim.vehicle.getIDList()), front_xy, angle_deg)
+            return
         if lane.startswith(":"):
             self._junction, self._left_at = internal_lane_junction(lane), None
         elif self._junction:
@@ -81,33 +89,41 @@ class BodyContacts:
             if self._touching:
                 self._touching = {}
             return
-        vehicle, on_lane = self.sim.vehicle, self.sim.lane.getLastStepVehicleIDs
+        on_lane = self.sim.lane.getLastStepVehicleIDs
+        self._record(t, lane, ((other, inner) for inner in self.internal_lanes(self._junction) for other in on_lane(inner)),
+                     front_xy, angle_deg)
+
+    def _record(self, t: float, lane: str, candidates, front_xy, angle_deg) -> None:
+        """`check`'s contacts with the vehicles `candidates` names, (vehicle, its lane or None
+        to ask SUMO)."""
+        vehicle = self.sim.vehicle
         ego = here = None
         touching: dict[str, dict] = {}
-        for inner in self.internal_lanes(self._junction):
-            for other in on_lane(inner):
-                if other == self.veh_id:
-                    continue
-                if here is None:
-                    here = front_xy if front_xy is not None else vehicle.getPosition(self.veh_id)
-                ex, ey = here
-                x, y = vehicle.getPosition(other)
-                if (x - ex) ** 2 + (y - ey) ** 2 > _NEAR_M * _NEAR_M:
-                    continue
-                if ego is None:
-                    ego = body_corners(ex, ey, vehicle.getAngle(self.veh_id), self.length_m, self.width_m)
-                body = self._bodies.get(other)
-                if body is None:
-                    body = self._bodies[other] = (vehicle.getLength(other), vehicle.getWidth(other))
-                gap = separation_m(ego, body_corners(x, y, vehicle.getAngle(other), *body))
-                if gap > 0.0:
-                    continue
-                record = self._touching.get(other)
-                if record is None:
-                    record = {"time": round(t, 3), "foe": other, "lane": lane, "foe_lane": inner, "depth_m": 0.0}
-                    self.contacts.append(record)
-                record["depth_m"] = round(max(record["depth_m"], -gap), 3)
-                touching[other] = record
+        for other, inner in candidates:
+            if other == self.veh_id:
+                continue
+            if here is None:
+                here = front_xy if front_xy is not None else vehicle.getPosition(self.veh_id)
+            ex, ey = here
+            x, y = vehicle.getPosition(other)
+            if (x - ex) ** 2 + (y - ey) ** 2 > _NEAR_M * _NEAR_M:
+                continue
+            if ego is None:
+                angle = vehicle.getAngle(self.veh_id) if angle_deg is None else angle_deg
+                ego = body_corners(ex, ey, angle, self.length_m, self.width_m)
+            body = self._bodies.get(other)
+            if body is None:
+                body = self._bodies[other] = (vehicle.getLength(other), vehicle.getWidth(other))
+            gap = separation_m(ego, body_corners(x, y, vehicle.getAngle(other), *body))
+            if gap > 0.0:
+                continue
+            record = self._touching.get(other)
+            if record is None:
+                record = {"time": round(t, 3), "foe": other, "lane": lane,
+                          "foe_lane": inner if inner is not None else vehicle.getLaneID(other), "depth_m": 0.0}
+                self.contacts.append(record)
+            record["depth_m"] = round(max(record["depth_m"], -gap), 3)
+            touching[other] = record
         self._touching = touching
 
 

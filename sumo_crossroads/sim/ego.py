@@ -17,7 +17,7 @@ from ..control.vehicle import VehicleParams
 from ..geometry.polyline import nearest_point, project_to_polyline
 from .placement import front_bumper_scalar
 from .reversing import ReverseWatch
-from .contact import BodyContacts, body_corners, place_blocker
+from .contact import BodyContacts, body_corners, distance_to_bodies, place_blocker
 from .safety import LongitudinalSafety, SpeedParams
 from .sumo import FCD_DEVICE_PARAM, internal_lane_junction, traci_errors
 
@@ -42,6 +42,9 @@ MATCH_MARGIN_M = 0.05  # SUMO is given a front this much nearer to the ego's int
 MATCH_SHARES = (0.75, 0.5, 0.25, 0.0)  # the shares of the front's offset from that lane tried, in turn, to get there
 MATCH_ROAD_MARGIN_M = 0.2  # and an offset from it this much within SUMO's limit for a vehicle on the road [m]
 MATCH_MAX_M = 1.0  # the point is moved no further than this [m]
+HOLD_BACK_M = 0.3  # through a multi-point turn's junction SUMO's picture of the ego waits this far before its lane's end [m]
+HOLD_CLEAR_M = 1.5  # until its body is this far from the ways of that lane's other links [m]
+_HOLD_STEP_M = 0.25
 
 
 @dataclass(slots=True)
@@ -109,6 +112,12 @@ class EgoVehicle:
     `step()` waits (`departed` False); `insertion_delay_s` is the wait. `lane_track` (a
     sim.lanes_along.LaneTrack of the path) names the SUMO lane of every point of the path: the
     lane-change gap check then also sees the target lane of a change on a road not reached yet.
+
+    Through a junction a multi-point turn sweeps beyond SUMO's lanes, where SUMO's drivers see no
+    one: there SUMO is shown the ego standing at the end of the lane it came on, and the vehicles
+    following it stop behind it, until its body has left their ways (`_turn_holds`). SUMO's
+    outputs of the ego (fcd-output, the SSM device) show it waiting there meanwhile;
+    trajectory.csv and the body checks have it where it is.
 
     `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap,
     reverse: a vehicle within reach behind where a multi-point turn reverses, see sim.reversing),
@@ -184,6 +193,10 @@ class EgoVehicle:
         self.reverse_watch = ReverseWatch(sim, veh_id, path, self.path_front_offset_m,
                                           body.length_m, body.width_m, lane_track)
         self.safety.reverse_s = tuple((span[0], span[1]) for span in self.reverse_watch.spans)
+        self._holds = self._turn_holds()
+        self.safety.held_turns = frozenset(h[0] for h in self._holds)
+        self._held = False  # the last placement was held (`_hold_at`)
+        self._held_v = 0.0  # and the speed SUMO was told then
         # overlaps of its body with others' that SUMO's collision check does not see
         self.body_contacts = BodyContacts(sim, veh_id, body.length_m, body.width_m, self.safety.internal_lanes)
         self.stopped_s: dict[str, float] = {}
@@ -203,6 +216,72 @@ class EgoVehicle:
             raise SimulationError(f"SUMO refused ego {veh_id!r}: {exc}") from None
         self.t_departed = math.nan
         self._t_placed = self.t_requested  # a step() before the first simulation step does nothing
+
+    def _turn_holds(self) -> tuple[tuple[tuple[float, float, str], float, str, float], ...]:
+        """(turn crossing, release progress, lane, lane position) for each multi-point turn
+        through a junction (safety.turn_crossings) that the lane track enters from a road's lane:
+        from where the front enters the junction until its body has left the ways of that lane's
+        other links (`_release_s`), SUMO is shown the ego standing on that lane, its front
+        HOLD_BACK_M before the lane's end (`_place`). SUMO's drivers see a vehicle on lanes only:
+        the ego off them, or on the internal lane of another link, was seen by no one, and the
+        cars following it drove on through the junction into the way its reverse piece sweeps.
+        It waited at its cusp until they had passed (21-31 s at game/square's lit junction A1,
+        where on the next green crossing cars drove into it). Held, the followers stop behind it
+        at the line as they would behind a car turning there."""
+        track = self.lane_track
+        if track is None or not self.safety.reverse_s:
+            return ()
+        holds = []
+        for crossing in self.safety.turn_crossings():
+            i = track.index_at(crossing[0])
+            lane = track.lane_ids[i - 1] if i > 0 else ":"
+            if lane[0] != ":":
+                holds.append((crossing, self._release_s(lane, crossing[1]), lane,
+                              max(self.sim.lane.getLength(lane) - HOLD_BACK_M, 0.0)))
+        return tuple(holds)
+
+    def _release_s(self, lane: str, exit_s: float) -> float:
+        """The progress, exit_s (where the front leaves the junction) at the soonest, from which the
+        ego's body keeps HOLD_CLEAR_M from the centre lines of the internal lanes of `lane`'s
+        links its lane track does not take: its followers' ways (checked every _HOLD_STEP_M up
+        to a body length and HOLD_CLEAR_M beyond exit_s). Released as its front left the
+        junction, its back was still across them and a follower set off into it."""
+        sim, mine = self.sim, set(self.lane_track.lane_ids)
+        todo, seen, points = [link[4] for link in sim.lane.getLinks(lane) if link[4] and link[4] not in mine], set(), []
+        while todo:
+            inner = todo.pop()
+            if inner in seen or inner in mine:
+                continue
+            seen.add(inner)
+            shape = np.asarray(sim.lane.getShape(inner), float)[:, :2]
+            for a, b in zip(shape[:-1], shape[1:]):
+                n = max(int(np.hypot(*(b - a)) / _HOLD_STEP_M), 1)
+                points.append(a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a))
+            todo += [name for link in sim.lane.getLinks(inner) for name in (link[0], link[4]) if name[:1] == ":"]
+        end = float(self.driver.path.length) - self.path_front_offset_m
+        s = np.arange(exit_s, min(exit_s + self.body.length_m + HOLD_CLEAR_M, end), _HOLD_STEP_M)
+        if not points or not len(s):
+            return exit_s
+        centres, headings = self._body_along(s)
+        near = distance_to_bodies(np.concatenate(points), centres, headings, self.body.length_m,
+                                  self.body.width_m) < HOLD_CLEAR_M
+        if not near.any():
+            return exit_s
+        last = int(np.nonzero(near)[0][-1])
+        return float(s[last + 1]) if last + 1 < len(s) else float(s[-1]) + _HOLD_STEP_M
+
+    def _hold_at(self, s: float) -> tuple[str, float] | None:
+        """The lane and position SUMO is shown the ego at, its progress s in a held multi-point
+        turn (`_turn_holds`), else None."""
+        for (entry, _exit, _junction), release, lane, pos in self._holds:
+            if entry <= s < release:
+                return lane, pos
+        return None
+
+    def _track_at(self, s: float) -> tuple[str, float]:
+        """The lane and front lane position the lane track has at progress s."""
+        track = self.lane_track
+        return track.lane_ids[track.index_at(s)], track.lane_pos(s)
 
     def _body_along(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The body's centres (N x 2) and headings [rad] at progress s (array) along the path."""
@@ -322,6 +401,7 @@ class EgoVehicle:
                             + [(s0, s1, lanes, True) for s0, s1, lanes in self._junction_leaps(vclass)])
         self._front_xy: tuple[float, float] | None = None  # where SUMO was told the front bumper is
         self.front_xy: tuple[float, float] | None = None  # and where it is
+        self.front_angle: float | None = None  # and its heading (SUMO's angle) [deg]
         self._match_cache: dict[int, tuple] = {}  # lane track run -> _match_lanes
         self._match_hint = 0
         self._window_end, self._window_until_s = self._route_window(0, self.state.s)
@@ -622,7 +702,24 @@ class EgoVehicle:
     def _place(self, state: EgoState, t: float) -> None:
         xf, yf, angle = front_bumper_scalar(state.x, state.y, state.theta, self.front_offset_m)
         vehicle = self.sim.vehicle
-        self.front_xy = (xf, yf)
+        self.front_xy, self.front_angle = (xf, yf), angle
+        hold = self._hold_at(state.s) if self._holds and self.departed else None
+        if hold is not None:  # in a multi-point turn's junction: SUMO sees it wait at the line (`_turn_holds`)
+            vehicle.moveTo(self.veh_id, *hold)
+            # (coming to a standstill at its decel: SUMO takes a sudden stop for emergency braking)
+            self._held_v = max(self._held_v - self.params.decel_mps2 * self.dt, 0.0) if self._held else abs(self.v)
+            vehicle.setSpeed(self.veh_id, self._held_v)
+            self._held = True
+            self._front_xy = None
+            self._log.append((t, state.x, state.y, state.theta, state.s, getattr(self.driver, "speed_mps", self.v), state.phi))
+            self._t_placed = t
+            return
+        if self._held:  # out of the junction: first onto the lane it is on, then moveToXY moves it centimetres
+            self._held = False
+            try:
+                vehicle.moveTo(self.veh_id, *self._track_at(state.s))
+            except self._errors:
+                pass
         if self.departed:  # before the move: SUMO maps it along the route it holds then
             self._update_route()
             xf, yf = self._matched_front(xf, yf, state.s)
@@ -816,8 +913,10 @@ class EgoVehicle:
             self.sim.vehicle.remove(self.veh_id, tc.REMOVE_ARRIVED)
             self.arrived = True
             return False
+        self.safety.held_at = self._track_at(self.state.s) if self._held else None
         self.v = self.safety.speed(self.v, self.dt, self.state.s, self._lane_changes)
-        self.body_contacts.check(t, *self.safety.at, front_xy=self.front_xy)
+        self.body_contacts.check(t, *self.safety.at, front_xy=self.front_xy, angle_deg=self.front_angle,
+                                 anywhere=self._held)
         if self.reverse_watch.spans:
             self._look_behind()
         if self.v < STANDING_MPS:

@@ -258,7 +258,7 @@ class LongitudinalSafety:
         self._lane_widths: dict[str, float] = {}
         self._edge_lanes: dict[str, int] = {}  # lane -> the number of lanes of its edge
         self._next_lanes: dict[str, tuple[str, ...]] = {}  # lane -> the lanes its links lead to
-        self._turns: tuple[tuple[float, float, str], ...] | None = None  # (_turn_crossings)
+        self._turns: tuple[tuple[float, float, str], ...] | None = None  # (turn_crossings)
         self._all_crossings: tuple[tuple[float, float, str], ...] | None = None  # (_crossings)
         self._incoming_lanes: dict[str, tuple[str, ...]] | None = None  # (_incoming)
         self._junction_lanes: dict[str, tuple[str, ...]] = {}  # junction -> its internal lanes (_incoming)
@@ -271,6 +271,12 @@ class LongitudinalSafety:
         self.body_along = None
         self._s = 0.0  # the ego's progress at the last speed() call
         self.at: tuple[str, float] = ("", 0.0)  # and its SUMO lane and lane position then
+        # while SUMO's picture of the ego is held before a multi-point turn's junction (sim.ego):
+        # the lane and lane position it is really on (its lane track's), else None
+        self.held_at: tuple[str, float] | None = None
+        # the turn crossings (`turn_crossings`) during which that picture is held: the vehicles
+        # following the ego stop behind it there and do not pass the ego in the junction
+        self.held_turns: frozenset = frozenset()
         self._dt = 0.05  # and its step [s]
         self._tls_far: tuple[float, int] | None = None  # (progress, steps) to ask getNextTLS again
         # (light, link index) -> whether the ego stops for its yellow and the red after it: decided
@@ -302,14 +308,19 @@ class LongitudinalSafety:
         reason, foe = "cruise", ""
         # beyond `reach` neither a leader nor a stop line lowers v_next: their checks are skipped there
         reach = self._reach_m(v_next, v, dt)
-        leader = vehicle.getLeader(ego, p.lookahead_m)
+        leader = vehicle.getLeader(ego, p.lookahead_m) if self.held_at is None else self._held_leader(p.lookahead_m)
         if leader and leader[0] and leader[1] < reach:
             lid, gap = leader
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
-        lane = vehicle.getLaneID(ego)  # the ego's lane and position, for the checks below
-        at = self.at = (lane, vehicle.getLanePosition(ego) if lane else 0.0)
+        held = self.held_at  # the ego's lane and position, for the checks below
+        if held is None:
+            lane = vehicle.getLaneID(ego)
+            at = self.at = (lane, vehicle.getLanePosition(ego) if lane else 0.0)
+        else:  # (SUMO's picture of it waits before the junction its multi-point turn is in)
+            lane, at = held[0], held
+            self.at = held
         for lid, gap in self._overhanging_leaders(reach, leader[0] if leader else "", at):
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
@@ -328,7 +339,9 @@ class LongitudinalSafety:
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
-        if self._tls_far is None or s > self._tls_far[0] or self._tls_far[1] <= 0 or reach == math.inf:
+        if held is not None:
+            pass  # in its multi-point turn's junction: committed (the held picture's light is behind it)
+        elif self._tls_far is None or s > self._tls_far[0] or self._tls_far[1] <= 0 or reach == math.inf:
             lights = vehicle.getNextTLS(ego)
             # none on the rest of the route SUMO holds (until route_changed), or the first beyond reach
             self._tls_far = None if lights else (math.inf, _TLS_SKIP_STEPS)
@@ -381,6 +394,34 @@ class LongitudinalSafety:
         self.reason, self.foe = reason, foe
         v_next = max(v_next, v - p.emergency_decel_mps2 * dt)
         return v_next if v_next > _V_STOP else 0.0
+
+    def _held_leader(self, lookahead: float) -> tuple[str, float] | None:
+        """getLeader's answer (the vehicle, the gap to its back less the ego's minGap) from where
+        the ego really is while SUMO's picture of it is held (`held_at`): the nearest vehicle
+        ahead of its front on the lanes of its lane track from there on (each once), within
+        `lookahead` m. SUMO's getLeader reads the picture, waiting at the line behind it."""
+        track, (lane, pos) = self.lane_track, self.held_at
+        vehicle, on_lane = self.sim.vehicle, self.sim.lane.getLastStepVehicleIDs
+        offset, seen, best = -pos, set(), None
+        for name in track.lane_ids[track.index_at(self._s):]:
+            if name in seen:
+                continue
+            seen.add(name)
+            for other in on_lane(name):
+                if other == self.veh_id:
+                    continue
+                x = vehicle.getLanePosition(other)
+                if name == lane and x <= pos:
+                    continue  # behind its front
+                gap = offset + x - vehicle.getLength(other) - self.params.min_gap_m
+                if best is None or gap < best[1]:
+                    best = (other, gap)
+            if best is not None:
+                return best
+            offset += self._lane_len(name)
+            if offset > lookahead:
+                break
+        return None
 
     def _reach_m(self, v_cap: float, v: float, dt: float) -> float:
         """A distance beyond which SUMO's stop speed (getStopSpeed) of the ego at speed v, and so
@@ -974,7 +1015,7 @@ class LongitudinalSafety:
              direction: str, length: float, turn: tuple | None = None) -> tuple[float, str] | None:
         """(v_stop, foe) when a foe of the link from `lane` to `to_lane` (through internal lane
         `via`, `length` m) is due before the ego, `dist` m before its start, has crossed; else None.
-        `turn`: the multi-point turn the link is crossed by (`_turn_crossings`): the foes of the
+        `turn`: the multi-point turn the link is crossed by (`turn_crossings`): the foes of the
         whole link, those after a waiting point too, are due until the ego has left the junction."""
         sim, p = self.sim, self.params
         key = (lane, to_lane, turn is not None)
@@ -995,7 +1036,10 @@ class LongitudinalSafety:
         # a multi-point turn through the junction crosses its foes' paths forward and back: each
         # foe is due until the ego has left the junction, by the path's own time (its cusps'
         # stops and reverse pieces), not SUMO's link
-        t_turn = self._path_time(v, turn[1]) + self._followers_wait_s(v, dist, lane, turn) if turn is not None else 0.0
+        t_turn = 0.0
+        if turn is not None:  # (its followers wait behind SUMO's picture of it where that is held)
+            t_turn = self._path_time(v, turn[1]) + (0.0 if turn in self.held_turns else
+                                                    self._followers_wait_s(v, dist, lane, turn))
         t_clear = max(t_clear, t_turn)
         horizon = t_clear + p.yield_margin_s
 
@@ -1790,7 +1834,7 @@ class LongitudinalSafety:
         self._all_crossings = tuple(crossings)
         return self._all_crossings
 
-    def _turn_crossings(self) -> tuple[tuple[float, float, str], ...]:
+    def turn_crossings(self) -> tuple[tuple[float, float, str], ...]:
         """The junction crossings (`_crossings`) a reverse piece (`reverse_s`) lies in: the
         multi-point turns through a junction."""
         if self._turns is None:
@@ -1814,7 +1858,7 @@ class LongitudinalSafety:
         """The multi-point turn through a junction the ego is in, or whose entry lies within
         `within` metres ahead of its progress, or None."""
         s = self._s
-        for crossing in self._turn_crossings():
+        for crossing in self.turn_crossings():
             if crossing[1] > s:
                 return crossing if crossing[0] <= s + within else None
         return None
