@@ -1242,3 +1242,34 @@ def test_a_car_on_the_lane_beside_clear_of_the_drifting_ego_is_not_its_leader(tm
     assert m["collisions_ego"] == 0
     assert "bg11" not in m["stop_foes"].get("leader", [])
     assert m["ego_progress_m"] > 200.0  # (it stood at 103 m from t = 38 s on)
+
+
+def test_a_dead_end_turnaround_is_seen_by_sumo_where_it_is(sims, tmp_path):
+    """At a dead end the road in has no way on but the turnaround the ego takes: its followers
+    cannot pass it, and SUMO is shown the ego where it is while it reverses, not held at the
+    line (held, SUMO saw nothing on the road back and inserted a car at its start into the
+    turning ego, on game/square's dead end bottom0). A car added at the start of the road back
+    then comes into no contact with it."""
+    from sumo_crossroads.network import build_dead_end
+    from sumo_crossroads.sim.driver import MpcDriver
+
+    network = load_network(build_dead_end(tmp_path, lanes=1, length_m=60.0))
+    p = plan(network, "in", "out")
+    assert p.path.gears == (1, -1, 1)
+    driver = MpcDriver(p.path)
+    sims.append(sim := start_sumo(sumo_command(network.path, tmp_path, fcd="none")))
+    sim.route.add("back", ["out"])
+    ego = EgoVehicle(sim, "ego", p.edges, driver, lane_track=plan_lane_track(p, network, driver.path_front_offset_m))
+    steps, added, lanes_then = 0, False, None
+    while ego.step() and steps < 3000:
+        sim.simulationStep()
+        steps += 1
+        if not added and driver.speed_mps < -0.5:
+            lanes_then = sim.vehicle.getLaneID("ego")
+            sim.vehicle.add("car", "back", depart="now", departLane="0", departPos="0", departSpeed="0")
+            added = True
+    close_sumo(sim)
+    sims.remove(sim)
+    assert ego.arrived and added
+    assert ego.body_contacts.contacts == [] and collisions(tmp_path) == [], ego.body_contacts.contacts
+    assert lanes_then != "in_0", lanes_then

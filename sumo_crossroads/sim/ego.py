@@ -236,16 +236,20 @@ class EgoVehicle:
             i = track.index_at(crossing[0])
             lane = track.lane_ids[i - 1] if i > 0 else ":"
             if lane[0] != ":":
-                holds.append((crossing, self._release_s(lane, crossing[1]), lane,
-                              max(self.sim.lane.getLength(lane) - HOLD_BACK_M, 0.0)))
+                release = self._release_s(lane, *crossing[:2])
+                if release is not None:
+                    holds.append((crossing, release, lane, max(self.sim.lane.getLength(lane) - HOLD_BACK_M, 0.0)))
         return tuple(holds)
 
-    def _release_s(self, lane: str, exit_s: float) -> float:
+    def _release_s(self, lane: str, entry_s: float, exit_s: float) -> float | None:
         """The progress, exit_s (where the front leaves the junction) at the soonest, from which the
         ego's body keeps HOLD_CLEAR_M from the centre lines of the internal lanes of `lane`'s
         links its lane track does not take: its followers' ways (checked every _HOLD_STEP_M up
         to a body length and HOLD_CLEAR_M beyond exit_s). Released as its front left the
-        junction, its back was still across them and a follower set off into it."""
+        junction, its back was still across them and a follower set off into it. None where the
+        body keeps clear of them from entry_s on (at a dead end `lane` has no other link): its
+        followers cannot pass it there, and SUMO had the ego on lanes it does not see it on
+        while held (it inserted a car at the start of the road back, into the turning ego)."""
         sim, mine = self.sim, set(self.lane_track.lane_ids)
         todo, seen, points = [link[4] for link in sim.lane.getLinks(lane) if link[4] and link[4] not in mine], set(), []
         while todo:
@@ -259,16 +263,17 @@ class EgoVehicle:
                 points.append(a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a))
             todo += [name for link in sim.lane.getLinks(inner) for name in (link[0], link[4]) if name[:1] == ":"]
         end = float(self.driver.path.length) - self.path_front_offset_m
-        s = np.arange(exit_s, min(exit_s + self.body.length_m + HOLD_CLEAR_M, end), _HOLD_STEP_M)
+        s = np.arange(entry_s, min(exit_s + self.body.length_m + HOLD_CLEAR_M, end), _HOLD_STEP_M)
         if not points or not len(s):
-            return exit_s
+            return None
         centres, headings = self._body_along(s)
         near = distance_to_bodies(np.concatenate(points), centres, headings, self.body.length_m,
                                   self.body.width_m) < HOLD_CLEAR_M
         if not near.any():
-            return exit_s
+            return None
         last = int(np.nonzero(near)[0][-1])
-        return float(s[last + 1]) if last + 1 < len(s) else float(s[-1]) + _HOLD_STEP_M
+        release = float(s[last + 1]) if last + 1 < len(s) else float(s[-1]) + _HOLD_STEP_M
+        return max(release, exit_s)
 
     def _hold_at(self, s: float) -> tuple[str, float] | None:
         """The lane and position SUMO is shown the ego at, its progress s in a held multi-point
