@@ -399,10 +399,12 @@ class LongitudinalSafety:
         """getLeader's answer (the vehicle, the gap to its back less the ego's minGap) from where
         the ego really is while SUMO's picture of it is held (`held_at`): the nearest vehicle
         ahead of its front on the lanes of its lane track from there on (each once), within
-        `lookahead` m. SUMO's getLeader reads the picture, waiting at the line behind it."""
+        `lookahead` m; not on the lane the picture is on (a reverse piece may come back onto it,
+        where the vehicles that followed the ego wait behind the picture). SUMO's getLeader reads
+        the picture, waiting at the line behind it."""
         track, (lane, pos) = self.lane_track, self.held_at
         vehicle, on_lane = self.sim.vehicle, self.sim.lane.getLastStepVehicleIDs
-        offset, seen, best = -pos, set(), None
+        offset, seen, best = -pos, {vehicle.getLaneID(self.veh_id)} - {lane}, None
         for name in track.lane_ids[track.index_at(self._s):]:
             if name in seen:
                 continue
