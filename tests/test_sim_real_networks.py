@@ -1273,3 +1273,21 @@ def test_a_dead_end_turnaround_is_seen_by_sumo_where_it_is(sims, tmp_path):
     assert ego.arrived and added
     assert ego.body_contacts.contacts == [] and collisions(tmp_path) == [], ego.body_contacts.contacts
     assert lanes_then != "in_0", lanes_then
+
+
+def test_a_held_turnaround_shows_sumo_the_ego_to_a_car_coming_for_the_road_it_turns_onto(tmp_path):
+    """game/bs3d, 5088373#1 -> -25363135#1 among 80 cars (seed 3): the route starts with a
+    three-point turn at junction 277697633, through which SUMO is shown the ego waiting at the
+    line. 4 s after the ego had set off, randomTrips inserted a car 36 m before the junction on
+    the road from the other side, bound straight on onto the road the ego turns onto; it saw
+    nothing there and drove 1.3 m into the ego. Once such a car is as near as it brakes, plus a
+    second of its speed and 10 m, SUMO is shown the ego where it is, and the car brakes behind
+    it."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+
+    cfg = RunConfig(origin="5088373#1", destination="-25363135#1", net=str(sumo_example_networks() / "bs3d" / "bs.net.xml"),
+                    out_dir=str(tmp_path / "run"), traffic=80, seed=3, figures=False, fcd="none", max_time_s=60.0)
+    m = run_scenario(cfg, progress=False).metrics
+    assert m["collisions_ego"] == 0, m["ego_collisions"]
+    assert m["ego_progress_m"] > 100.0, m["ego_progress_m"]  # (well past the turn)

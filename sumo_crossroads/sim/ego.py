@@ -44,6 +44,9 @@ MATCH_ROAD_MARGIN_M = 0.2  # and an offset from it this much within SUMO's limit
 MATCH_MAX_M = 1.0  # the point is moved no further than this [m]
 HOLD_BACK_M = 0.3  # through a multi-point turn's junction SUMO's picture of the ego waits this far before its lane's end [m]
 HOLD_CLEAR_M = 1.5  # until its body is this far from the ways of that lane's other links [m]
+HOLD_LOOK_M = 150.0  # a vehicle coming for the road after the turn is looked for this far back [m]
+HOLD_REACT_S = 1.0  # it ends the hold once it is as near as it brakes, plus this much of its speed [s]
+HOLD_MARGIN_M = 10.0  # and this [m]
 _HOLD_STEP_M = 0.25
 
 
@@ -196,6 +199,7 @@ class EgoVehicle:
         self._holds = self._turn_holds()
         self.safety.held_turns = frozenset(h[0] for h in self._holds)
         self._held = False  # the last placement was held (`_hold_at`)
+        self._released: set[int] = set()  # the holds ended early (`_coming_after`)
         self._held_v = 0.0  # and the speed SUMO was told then
         # overlaps of its body with others' that SUMO's collision check does not see
         self.body_contacts = BodyContacts(sim, veh_id, body.length_m, body.width_m, self.safety.internal_lanes)
@@ -277,11 +281,43 @@ class EgoVehicle:
 
     def _hold_at(self, s: float) -> tuple[str, float] | None:
         """The lane and position SUMO is shown the ego at, its progress s in a held multi-point
-        turn (`_turn_holds`), else None."""
-        for (entry, _exit, _junction), release, lane, pos in self._holds:
+        turn (`_turn_holds`), else None; None for good once a vehicle comes for the road after
+        the turn (`_coming_after`)."""
+        for k, ((entry, exit_, _junction), release, lane, pos) in enumerate(self._holds):
             if entry <= s < release:
+                if k in self._released:
+                    return None
+                after = self.lane_track.lane_ids[self.lane_track.index_at(exit_)]
+                if self._coming_after(after, lane):
+                    self._released.add(k)
+                    return None
                 return lane, pos
         return None
+
+    def _coming_after(self, after: str, held_on: str) -> bool:
+        """Whether a vehicle on the lanes before lane `after` (the road the held turn ends on;
+        within HOLD_LOOK_M, not on `held_on`, where the followers wait behind SUMO's picture),
+        whose route goes on along that road, is as near the start of `after` as it brakes from
+        its speed at its decel, plus
+        HOLD_REACT_S of that speed and HOLD_MARGIN_M. It comes into the ego's body: SUMO shown
+        the ego held at the line, it saw nothing there (a car inserted on game/bs3d's road back
+        4 s after the ego had set off drove into it); shown where it is, it is its leader."""
+        sim, vehicle = self.sim, self.sim.vehicle
+        lanes = self.safety.lanes_before(after, HOLD_LOOK_M)
+        to_start, edge = self.safety.lane_length(after), after.rsplit("_", 1)[0]
+        for lane, offset in lanes:
+            if lane == after or lane == held_on:
+                continue  # (vehicles on `after` are ahead of the ego or in its body already)
+            length = self.safety.lane_length(lane)
+            for other in sim.lane.getLastStepVehicleIDs(lane):
+                if other == self.veh_id:
+                    continue
+                v = vehicle.getSpeed(other)
+                d = offset - to_start + length - vehicle.getLanePosition(other)
+                if d <= v * v / (2.0 * vehicle.getDecel(other)) + v * HOLD_REACT_S + HOLD_MARGIN_M \
+                        and edge in vehicle.getRoute(other)[vehicle.getRouteIndex(other):]:
+                    return True
+        return False
 
     def _track_at(self, s: float) -> tuple[str, float]:
         """The lane and front lane position the lane track has at progress s."""

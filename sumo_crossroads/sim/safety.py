@@ -1356,6 +1356,15 @@ class LongitudinalSafety:
             terms = self._foe_terms[foe] = (vehicle.getAccel(foe), vehicle.getSpeedFactor(foe), vehicle.getMaxSpeed(foe))
         return terms
 
+    def lanes_before(self, lane: str, upstream_m: float = _UPSTREAM_M) -> tuple[tuple[str, float], ...]:
+        """`lane` and the lanes leading to it within `upstream_m` of its end, each with the
+        distance from its end to lane's end, nearest first (`_lanes_before`)."""
+        return self._lanes_before(lane, upstream_m)[0]
+
+    def lane_length(self, lane: str) -> float:
+        """The length of `lane` [m] (asked once)."""
+        return self._lane_len(lane)
+
     def _lanes_to_change_from(self, foe_lane: str, upstream_m: float = _UPSTREAM_M
                               ) -> tuple[tuple[str, float, str], ...]:
         """foe_lane's `_lanes_before` within `upstream_m` as (lane, offset, "") and then the
