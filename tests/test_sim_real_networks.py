@@ -1291,3 +1291,20 @@ def test_a_held_turnaround_shows_sumo_the_ego_to_a_car_coming_for_the_road_it_tu
     m = run_scenario(cfg, progress=False).metrics
     assert m["collisions_ego"] == 0, m["ego_collisions"]
     assert m["ego_progress_m"] > 100.0, m["ego_progress_m"]  # (well past the turn)
+
+
+def test_a_held_three_point_turn_on_drt_is_not_left_waiting_to_reverse(tmp_path):
+    """game/DRT, 334308447#1 -> 142575685#1 among 80 cars (seed 47): the route turns round with a
+    three-point turn in junction 664166186. Seen by SUMO on the junction's internal lane at its
+    first cusp, the ego stood there 120 s waiting to reverse while bg39 was within reach of the
+    way it reverses into, and the run ended stuck (a deadlock with bg39). Held at the line, the
+    cars behind it wait there, and it arrives."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+
+    cfg = RunConfig(origin="334308447#1", destination="142575685#1", net=str(sumo_example_networks() / "DRT" / "osm.net.xml"),
+                    out_dir=str(tmp_path / "run"), traffic=80, seed=47, figures=False, fcd="none", max_time_s=480.0)
+    m = run_scenario(cfg, progress=False).metrics
+    assert m["reached_destination"] and m.get("stuck") is None, (m.get("stuck"), m["stopped_time_by_reason_s"])
+    assert m["collisions_ego"] == 0, m["ego_collisions"]
+    assert m["stopped_time_by_reason_s"].get("reverse", 0.0) < 30.0, m["stopped_time_by_reason_s"]
