@@ -1308,3 +1308,20 @@ def test_a_held_three_point_turn_on_drt_is_not_left_waiting_to_reverse(tmp_path)
     assert m["reached_destination"] and m.get("stuck") is None, (m.get("stuck"), m["stopped_time_by_reason_s"])
     assert m["collisions_ego"] == 0, m["ego_collisions"]
     assert m["stopped_time_by_reason_s"].get("reverse", 0.0) < 30.0, m["stopped_time_by_reason_s"]
+
+
+def test_a_route_that_passes_under_itself_is_not_matched_onto_its_later_pass(tmp_path):
+    """game/highway, 153189987 -> 153180756 among 80 cars (seed 61): the loop ramp 201285011
+    passes 3 m from the road the route ends on, 440 m further along it. Holding the whole route,
+    SUMO matched the ego onto that road (a 442 m leap, "implied speed" in its log), and the car
+    behind it drove into it. SUMO's route now ends before such an edge until the ego has passed
+    the edges near it."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+
+    cfg = RunConfig(origin="153189987", destination="153180756", net=str(sumo_example_networks() / "highway" / "highway.net.xml"),
+                    out_dir=str(tmp_path / "run"), traffic=80, seed=61, figures=False, fcd="none")
+    m = run_scenario(cfg, progress=False).metrics
+    log = (tmp_path / "run" / "sumo.log").read_text(errors="replace")
+    assert "'ego' moved by TraCI" not in log
+    assert m["reached_destination"] and m["collisions_ego"] == 0, m["ego_collisions"]

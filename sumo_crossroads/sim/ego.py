@@ -14,7 +14,7 @@ from traci import constants as tc
 
 from ..errors import SimulationError
 from ..control.vehicle import VehicleParams
-from ..geometry.polyline import nearest_point, project_to_polyline
+from ..geometry.polyline import densified, nearest_point, project_to_polyline
 from .placement import front_bumper_scalar
 from .reversing import ReverseWatch
 from .contact import BodyContacts, body_corners, distance_to_bodies, place_blocker
@@ -34,6 +34,7 @@ TURNAROUND_REVEAL_M = 20.0  # SUMO is given the road after a turnaround this far
 ROUTE_BEHIND_M = 20.0  # SUMO's route holds at least this much of the road passed (the body's lanes, a reverse) [m]
 ROUTE_RETRY_M = 1.0  # a route SUMO refused is set again after this much progress (or on the next edge) [m]
 ROUTE_CHECK_M = 5.0  # SUMO's route index of the ego is asked only this near a change of edge along its lane track [m]
+ROUTE_NEAR_MARGIN_M = 1.0  # a later edge whose lanes come within both half widths and this of the ego's edge's is held back [m]
 TURNAROUND_AFTER_M = 10.0  # a turnaround's lane positions are watched this far past the front's last entry to the road after it [m]
 LEAP_SLACK_M = 1.0  # SUMO's lane position of the front this much further along the route than the front moved is a leap [m]
 JUNCTION_LEAP_WATCH_M = 10.0  # a junction where SUMO's lane position leaps is watched this far around the leap [m]
@@ -437,6 +438,7 @@ class EgoVehicle:
         self._junctions = tuple(sim.edge.getToJunction(e) for e in self.route_edges)
         self._edge_lengths = tuple(sim.lane.getLength(f"{e}_0") for e in self.route_edges)
         self._reveal_s = self._turnaround_reveal_s(tuple(sim.edge.getFromJunction(e) for e in self.route_edges))
+        self._near_from = self._near_edges()
         vclass = self._vclass = sim.vehicletype.getVehicleClass(type_id)
         self._leap_watch = ([(s0, s1, lanes, False) for s0, s1, lanes in self._turnaround_lanes(vclass)]
                             + [(s0, s1, lanes, True) for s0, s1, lanes in self._junction_leaps(vclass)])
@@ -673,9 +675,16 @@ class EgoVehicle:
         edge followed by its own reverse until the ego is near the turnaround
         (`_turnaround_reveal_s`). SUMO's map matching scans the whole route ahead for the nearest
         lane, and on a route through a junction twice it matched the ego onto the second pass (a
-        302 m jump on game/grid6)."""
+        302 m jump on game/grid6). Nor does it hold an edge whose lanes come as near the lanes of
+        an edge from i on, but the one just before it, as their half widths and
+        ROUTE_NEAR_MARGIN_M (`_near_edges`; the window only grows, so until the ego has passed
+        them all): where the route passes under itself (game/highway's loop ramp under the road
+        it joins 440 m on) SUMO matched the ego onto the later edge, a 442 m leap, and the car
+        behind it drove into it."""
         seen: set[str] = set()
         for m in range(i, len(self._junctions)):
+            if any(k >= i for k in self._near_from[m]):
+                return m, math.inf
             if self._junctions[m] in seen:
                 return m + 1, math.inf
             seen.add(self._junctions[m])
@@ -683,6 +692,36 @@ class EgoVehicle:
             if reveal is not None and s < reveal:
                 return m + 1, reveal
         return len(self.route_edges), math.inf
+
+    def _near_edges(self) -> tuple[frozenset[int], ...]:
+        """For each route index m, the indices k <= m - 2 of the other edges whose lanes come
+        within both half widths and ROUTE_NEAR_MARGIN_M of edge m's (the edge just before m
+        meets it at their junction and does not count): until the ego is past edge k, SUMO does
+        not hold edge m (`_route_window`). One look at every lane shape of the
+        route, bounding boxes first."""
+        lanes, edge = self.sim.lane, self.sim.edge
+        shapes, widths = [], []
+        for e in self.route_edges:
+            names = [f"{e}_{k}" for k in range(edge.getLaneNumber(e))]
+            shapes.append([densified(np.asarray(lanes.getShape(n), float)[:, :2], 1.0) for n in names])
+            widths.append(max((lanes.getWidth(n) for n in names), default=0.0))
+        boxes = np.array([[min(p[:, 0].min() for p in sh), min(p[:, 1].min() for p in sh),
+                           max(p[:, 0].max() for p in sh), max(p[:, 1].max() for p in sh)]
+                          if sh else [np.inf, np.inf, -np.inf, -np.inf] for sh in shapes])
+        out = []
+        for m, sh in enumerate(shapes):
+            near = set()
+            for k in range(m - 1):
+                if self.route_edges[k] == self.route_edges[m]:
+                    continue  # (the same edge again: its junction is passed twice, `_route_window`)
+                reach = 0.5 * (widths[k] + widths[m]) + ROUTE_NEAR_MARGIN_M
+                if boxes[k, 0] - reach > boxes[m, 2] or boxes[m, 0] - reach > boxes[k, 2] \
+                        or boxes[k, 1] - reach > boxes[m, 3] or boxes[m, 1] - reach > boxes[k, 3]:
+                    continue
+                if any(float(project_to_polyline(a, b)[0].min()) < reach for a in sh for b in shapes[k] if len(b) >= 2):
+                    near.add(k)
+            out.append(frozenset(near))
+        return tuple(out)
 
     def _behind_from(self, i: int) -> int:
         """The first route index SUMO's route keeps while the ego is on route edge i: the edges
