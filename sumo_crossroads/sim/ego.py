@@ -262,10 +262,7 @@ class EgoVehicle:
             if inner in seen or inner in mine:
                 continue
             seen.add(inner)
-            shape = np.asarray(sim.lane.getShape(inner), float)[:, :2]
-            for a, b in zip(shape[:-1], shape[1:]):
-                n = max(int(np.hypot(*(b - a)) / _HOLD_STEP_M), 1)
-                points.append(a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a))
+            points.append(densified(np.asarray(sim.lane.getShape(inner), float)[:, :2], _HOLD_STEP_M))
             todo += [name for link in sim.lane.getLinks(inner) for name in (link[0], link[4]) if name[:1] == ":"]
         end = float(self.driver.path.length) - self.path_front_offset_m
         s = np.arange(entry_s, min(exit_s + self.body.length_m + HOLD_CLEAR_M, end), _HOLD_STEP_M)
@@ -705,8 +702,7 @@ class EgoVehicle:
             names = [f"{e}_{k}" for k in range(edge.getLaneNumber(e))]
             shapes.append([densified(np.asarray(lanes.getShape(n), float)[:, :2], 1.0) for n in names])
             widths.append(max((lanes.getWidth(n) for n in names), default=0.0))
-        boxes = np.array([[min(p[:, 0].min() for p in sh), min(p[:, 1].min() for p in sh),
-                           max(p[:, 0].max() for p in sh), max(p[:, 1].max() for p in sh)]
+        boxes = np.array([np.concatenate([np.vstack(sh).min(axis=0), np.vstack(sh).max(axis=0)])
                           if sh else [np.inf, np.inf, -np.inf, -np.inf] for sh in shapes])
         out = []
         for m, sh in enumerate(shapes):
@@ -791,26 +787,25 @@ class EgoVehicle:
             vehicle.setSpeed(self.veh_id, self._held_v)
             self._held = True
             self._front_xy = None
-            self._log.append((t, state.x, state.y, state.theta, state.s, getattr(self.driver, "speed_mps", self.v), state.phi))
-            self._t_placed = t
-            return
-        if self._held:  # out of the junction: first onto the lane it is on, then moveToXY moves it centimetres
-            self._held = False
-            try:
-                vehicle.moveTo(self.veh_id, *self._track_at(state.s))
-            except self._errors:
-                pass
-        if self.departed:  # before the move: SUMO maps it along the route it holds then
-            self._update_route()
-            xf, yf = self._matched_front(xf, yf, state.s)
-            if self._leap_watch:
-                self._relocate_leap(xf, yf, state.s)
-        vehicle.moveToXY(self.veh_id, "", -1, xf, yf, angle, KEEP_ROUTE)
-        self._front_xy = (xf, yf)
-        # the driver's own speed where it has one: signed on reverse pieces, 0 at a cusp (SUMO is
-        # told its magnitude: it has no reverse gear)
-        v = getattr(self.driver, "speed_mps", self.v) if self.departed and state.s > 0.0 else self.v
-        vehicle.setSpeed(self.veh_id, abs(v))
+            v = getattr(self.driver, "speed_mps", self.v)
+        else:
+            if self._held:  # out of the junction: first onto the lane it is on, then moveToXY moves it centimetres
+                self._held = False
+                try:
+                    vehicle.moveTo(self.veh_id, *self._track_at(state.s))
+                except self._errors:
+                    pass
+            if self.departed:  # before the move: SUMO maps it along the route it holds then
+                self._update_route()
+                xf, yf = self._matched_front(xf, yf, state.s)
+                if self._leap_watch:
+                    self._relocate_leap(xf, yf, state.s)
+            vehicle.moveToXY(self.veh_id, "", -1, xf, yf, angle, KEEP_ROUTE)
+            self._front_xy = (xf, yf)
+            # the driver's own speed where it has one: signed on reverse pieces, 0 at a cusp (SUMO is
+            # told its magnitude: it has no reverse gear)
+            v = getattr(self.driver, "speed_mps", self.v) if self.departed and state.s > 0.0 else self.v
+            vehicle.setSpeed(self.veh_id, abs(v))
         s = state
         self._log.append((t, s.x, s.y, s.theta, s.s, v, s.phi))
         self._t_placed = t

@@ -314,13 +314,12 @@ class LongitudinalSafety:
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
-        held = self.held_at  # the ego's lane and position, for the checks below
-        if held is None:
+        if self.held_at is None:  # the ego's lane and position, for the checks below
             lane = vehicle.getLaneID(ego)
             at = self.at = (lane, vehicle.getLanePosition(ego) if lane else 0.0)
         else:  # (SUMO's picture of it waits before the junction its multi-point turn is in)
-            lane, at = held[0], held
-            self.at = held
+            at = self.at = self.held_at
+            lane = at[0]
         for lid, gap in self._overhanging_leaders(reach, leader[0] if leader else "", at):
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
@@ -339,9 +338,9 @@ class LongitudinalSafety:
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
-        if held is not None:
-            pass  # in its multi-point turn's junction: committed (the held picture's light is behind it)
-        elif self._tls_far is None or s > self._tls_far[0] or self._tls_far[1] <= 0 or reach == math.inf:
+        # (held in its multi-point turn's junction it is committed: the picture's light is behind it)
+        if self.held_at is None and (self._tls_far is None or s > self._tls_far[0] or self._tls_far[1] <= 0
+                                     or reach == math.inf):
             lights = vehicle.getNextTLS(ego)
             # none on the rest of the route SUMO holds (until route_changed), or the first beyond reach
             self._tls_far = None if lights else (math.inf, _TLS_SKIP_STEPS)
