@@ -32,6 +32,23 @@ def test_sumo_drivers_time_comes_with_the_cars_it_drove_through(tmp_path, juncti
     network = wide_crossroads(tmp_path, 10.0, 1, junction_type=junction_type)
     run_dir = tmp_path / "run"
     _stream_across(run_dir)
-    drive = vs_sumo_driver.sumo_driver_time(str(network.path), run_dir, ["WC", "CE"], 0, 0.0, 3.0, (), 400.0)
+    drive = vs_sumo_driver.sumo_driver_time(str(network.path), run_dir, ["WC", "CE"], 0, 0.0, 3.0, (), 400.0, 42)
     assert drive.time_s is not None and drive.time_s > 250.0 / 3.0
     assert (drive.touched > 0) == touches, drive
+
+
+def test_sumo_drivers_run_draws_the_background_with_the_ego_runs_seed(tmp_path):
+    """The background's speed factors are SUMO's draws (its --seed). A slow leader drawn from a
+    wide speed-factor distribution holds SUMO's driver behind it for 250 m: the same seed gives
+    the same time, and another seed another one, so the reference is run with the ego run's seed
+    (one_run passes it), not SUMO's default."""
+    network = wide_crossroads(tmp_path, 10.0, 1)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "background.rou.xml").write_text(
+        '<routes><vType id="slow" speedFactor="norm(0.15,0.05)"/>'
+        '<vehicle id="lead" type="slow" depart="0" departPos="15" departSpeed="max"><route edges="WC CE"/></vehicle></routes>')
+    times = [vs_sumo_driver.sumo_driver_time(str(network.path), run_dir, ["WC", "CE"], 0, 0.0, 3.0, (), 900.0, seed).time_s
+             for seed in (1, 1, 2)]
+    assert None not in times and times[0] > 250.0 / 3.0 + 5.0, times
+    assert times[0] == times[1] != times[2], times

@@ -73,13 +73,15 @@ class SumoDrive(NamedTuple):
 
 
 def sumo_driver_time(net_file: str, run_dir: Path, edges: list[str], depart_lane: int, depart_pos: float,
-                     speed_mps: float, extra: tuple[str, ...], max_time_s: float) -> SumoDrive:
+                     speed_mps: float, extra: tuple[str, ...], max_time_s: float, seed: int) -> SumoDrive:
     """SUMO's driver (the ego's body, max speed = the cap) on `edges` among the run's background
-    traffic (run_dir/background.rou.xml, if there is one): its time and the vehicles it touched (SumoDrive)."""
+    traffic (run_dir/background.rou.xml, if there is one), with the ego run's SUMO `seed` (the
+    background's speed factors and dawdling are SUMO's draws): its time and the vehicles it
+    touched (SumoDrive)."""
     body, limits = VehicleParams(), SpeedParams(set_speed_mps=speed_mps)
     with tempfile.TemporaryDirectory() as tmp:
         routes = [str(run_dir / "background.rou.xml")] if (run_dir / "background.rou.xml").exists() else []
-        sim = start_sumo(sumo_command(net_file, tmp, routes=routes, fcd="none", extra=extra))
+        sim = start_sumo(sumo_command(net_file, tmp, seed=seed, routes=routes, fcd="none", extra=extra))
         try:
             sim.vehicletype.copy("DEFAULT_VEHTYPE", "ref")
             sim.vehicletype.setLength("ref", body.length_m)
@@ -135,7 +137,7 @@ def one_run(job: dict) -> dict:
     lane = plan["lane_plan"][0]["entry_lane"]
     ref = SumoDrive(None, 0) if not job.get("reference", True) else sumo_driver_time(str(cfg.net_path), out, plan["route"]["edges"], lane,
                            min(plan["depart_pos"] + front_offset_m(vehicle_model(cfg.model, cfg.vehicle), cfg.vehicle), 1e9),
-                           job["speed"], extra, 3.0 * (ego_time or m["sim_time_s"]) + 300.0)
+                           job["speed"], extra, 3.0 * (ego_time or m["sim_time_s"]) + 300.0, job["seed"])
     return {**row, "ok": bool(m["reached_destination"] and m["collisions_ego"] == 0
                               and m.get("max_abs_lateral_error_m", 1e9) <= 0.4),
             "arrived": m["reached_destination"], "collisions_ego": m["collisions_ego"],
