@@ -1325,3 +1325,25 @@ def test_a_route_that_passes_under_itself_is_not_matched_onto_its_later_pass(tmp
     log = (tmp_path / "run" / "sumo.log").read_text(errors="replace")
     assert "'ego' moved by TraCI" not in log
     assert m["reached_destination"] and m["collisions_ego"] == 0, m["ego_collisions"]
+
+
+
+def test_a_turn_held_while_a_light_ahead_is_looked_at_is_given_its_speed(tmp_path):
+    """SUMO's picture of a multi-point-turning ego can be held at the line while the light there
+    is still the next one SUMO names (game/square A0A1 -> A1A0, the light 0.2 m ahead of the
+    picture). The light's look-ahead bookkeeping, unset while a light is in reach, was then
+    counted down as if set, and the run ended in a TypeError at the first held step. Held there,
+    the ego's speed is worked out, and its light is not (it is committed)."""
+    import sumo_crossroads
+
+    network = street_with_turnaround(tmp_path, "street_tls", "traffic_light", east_m=300.0, through=True)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0)
+        sim.trafficlight.setRedYellowGreenState("J0", "r" * len(sim.trafficlight.getRedYellowGreenState("J0")))
+        while not (ego.departed and ego.safety.reason == "light" and ego.v < 0.01):
+            sim.simulationStep()
+            assert ego.step() and sim.simulation.getTime() < 100.0
+        assert sim.vehicle.getNextTLS("ego") and ego.safety._tls_far is None  # the light is in reach
+        ego.safety.held_at = (sim.vehicle.getLaneID("ego"), sim.vehicle.getLanePosition("ego"))
+        v = ego.safety.speed(ego.v, ego.dt, ego.state.s, ego._lane_changes)
+        assert v >= 0.0 and ego.safety.reason != "light", ego.safety.reason

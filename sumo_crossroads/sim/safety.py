@@ -338,9 +338,9 @@ class LongitudinalSafety:
             v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
             if v_follow < v_next:
                 v_next, reason, foe = v_follow, "leader", lid
-        # (held in its multi-point turn's junction it is committed: the picture's light is behind it)
-        if self.held_at is None and (self._tls_far is None or s > self._tls_far[0] or self._tls_far[1] <= 0
-                                     or reach == math.inf):
+        if self.held_at is not None:
+            pass  # held in its multi-point turn's junction it is committed: the picture's light is behind it
+        elif self._tls_far is None or s > self._tls_far[0] or self._tls_far[1] <= 0 or reach == math.inf:
             lights = vehicle.getNextTLS(ego)
             # none on the rest of the route SUMO holds (until route_changed), or the first beyond reach
             self._tls_far = None if lights else (math.inf, _TLS_SKIP_STEPS)
