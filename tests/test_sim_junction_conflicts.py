@@ -876,3 +876,41 @@ def test_the_egos_time_through_the_junction_is_no_sooner_than_its_speed_profile_
     assert "collision" not in text and "emergency braking" not in text, text
     assert ego.stopped_s.get("yield", 0.0) > 0.0  # for the first car
     assert (on_cw < second_in) == crosses_between, (on_cw, second_in, ego.stopped_s)
+
+
+@pytest.mark.parametrize("truck_front_m", [1.0, 5.0])
+def test_a_car_whose_front_has_left_a_crossing_lane_while_its_back_is_in_the_egos_way_holds_it(
+        tmp_path, truck_front_m):
+    """A 25 m truck stands with its front on CE, `truck_front_m` into it, its back over the
+    main road's eastbound internal lane (WC -> CE, 18.4 m) that the ego's straight link from
+    the minor road (SC -> CN) crosses. SUMO counts the truck on CE only; the ego had looked at the
+    vehicles on the crossing internal lanes alone and drove into a car leaving a junction with its
+    back still in the ego's way (Ingolstadt, a multi-point turn's second piece). It waits before
+    the line until the truck drives on, then crosses without touching it."""
+    network = wide_crossroads(tmp_path, 6.0, 1)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = _departed_ego(sim, network, "SC", "CN", 100.0)
+        crossing = _via(sim, "WC_0", "CE_0")
+        assert crossing in sim.lane.getInternalFoes(_via(sim, "SC_0", "CN_0"))
+        sim.vehicletype.copy("DEFAULT_VEHTYPE", "truck")
+        sim.vehicletype.setLength("truck", 25.0)
+        sim.route.add("through", ["WC", "CE"])
+        sim.vehicle.add("truck", "through", typeID="truck", depart="now", departPos="100", departSpeed="0")
+        sim.simulationStep()
+        sim.vehicle.moveTo("truck", "CE_0", truck_front_m)
+        sim.vehicle.setSpeed("truck", 0.0)
+        assert sim.lane.getLength(crossing) + truck_front_m < 25.0  # its back is over the whole crossing lane
+        gaps, entered_before_release = [], False
+        while sim.simulation.getTime() < 120.0 and not ego.arrived:
+            t = sim.simulation.getTime()
+            if t >= 60.0:
+                if "truck" in sim.vehicle.getIDList():
+                    sim.vehicle.setSpeed("truck", 10.0)
+            elif sim.vehicle.getLaneID("ego")[:1] == ":":
+                entered_before_release = True
+            sim.simulationStep()
+            ego.step()
+            if "truck" in sim.vehicle.getIDList() and "ego" in sim.vehicle.getIDList():
+                gaps.append(body_gap_m(sim, "ego", "truck"))
+    assert not entered_before_release
+    assert ego.arrived and min(gaps) > 0.0, min(gaps)

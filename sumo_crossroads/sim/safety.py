@@ -912,10 +912,9 @@ class LongitudinalSafety:
         if foe is not None:
             return foe
         for name, (a, d_in, reaches, cleared, v_lim, _clear, _merges) in inner.items():
-            for other in sim.lane.getLastStepVehicleIDs(name):
+            for other, x in self._on_or_leaving(name):
                 if other == self.veh_id:
                     continue
-                x = vehicle.getLanePosition(other)
                 if x - vehicle.getLength(other) >= cleared:
                     continue  # its back has cleared the ego's way
                 o_v = vehicle.getSpeed(other)
@@ -1025,14 +1024,13 @@ class LongitudinalSafety:
             foes = self._prio_lanes[key] = self._junction_foes(lane, to_lane, via, split=turn is None)
         foe_lanes, crossing_lanes, clear_along = foes
         for crossing in crossing_lanes:
-            if sim.lane.getLastStepVehicleNumber(crossing):
-                for other in sim.lane.getLastStepVehicleIDs(crossing):
-                    if other == self.veh_id:
-                        continue
-                    if turn is None and via and self._past_ego_way(other, crossing, via):
-                        continue  # its back has cleared the ego's way (SUMO's drivers let it go too)
-                    if v >= _FOE_STANDING_MPS or not self._waits_for_ego(other, crossing, via, to_lane):
-                        return v_stop, other
+            for other, front in self._on_or_leaving(crossing):
+                if other == self.veh_id:
+                    continue
+                if turn is None and via and self._past_ego_way(other, crossing, via, front):
+                    continue  # its back has cleared the ego's way (SUMO's drivers let it go too)
+                if v >= _FOE_STANDING_MPS or not self._waits_for_ego(other, crossing, via, to_lane, front):
+                    return v_stop, other
         t_clear = self._clear_s(v, dist + length)
         # a multi-point turn through the junction crosses its foes' paths forward and back: each
         # foe is due until the ego has left the junction, by the path's own time (its cusps'
@@ -1073,10 +1071,10 @@ class LongitudinalSafety:
             t_path = max(t_clear, self._path_time(v, extra[0])) + p.yield_margin_s
             vehicle = sim.vehicle
             for inner, cleared, reaches in extra[2]:
-                for other in sim.lane.getLastStepVehicleIDs(inner):
-                    if other != self.veh_id and vehicle.getLanePosition(other) - vehicle.getLength(other) < cleared:
+                for other, front in self._on_or_leaving(inner):
+                    if other != self.veh_id and front - vehicle.getLength(other) < cleared:
                         if reaches is not None and turn is None and self._passes_before(
-                                other, vehicle.getSpeed(other), cleared - vehicle.getLanePosition(other),
+                                other, vehicle.getSpeed(other), cleared - front,
                                 self._time_in(v, dist + reaches), sim.lane.getMaxSpeed(inner)):
                             continue  # it will have passed before the ego comes into its way
                         return v_stop, other
@@ -1202,14 +1200,50 @@ class LongitudinalSafety:
             return False
         return self._clear_of_body(via, [inner] + [on[4] for on in self.sim.lane.getLinks(inner) if on[4]])
 
-    def _waits_for_ego(self, other: str, crossing: str, via: str, to_lane: str) -> bool:
+    def _on_or_leaving(self, inner: str) -> list[tuple[str, float]]:
+        """The vehicles on internal lane `inner` and those whose front has left it for a lane it
+        leads to while their back is still on it, each with its front's position along `inner`
+        (beyond its length for those). SUMO counts a vehicle on its front's lane only: a car
+        leaving a junction with its back still in the ego's way had been let go, and on
+        Ingolstadt the ego, in its multi-point turn, drove into its side."""
+        lanes, vehicle = self.sim.lane, self.sim.vehicle
+        out = [(other, vehicle.getLanePosition(other)) for other in lanes.getLastStepVehicleIDs(inner)] \
+            if lanes.getLastStepVehicleNumber(inner) else []
+        length = self._lane_len(inner)
+        for successor in self._successors(inner):
+            if lanes.getLastStepVehicleNumber(successor):
+                for other in lanes.getLastStepVehicleIDs(successor):
+                    pos, car_length = vehicle.getLanePosition(other), vehicle.getLength(other)
+                    if pos >= car_length:
+                        continue
+                    # its body over `inner` (not over another internal lane onto the same lane):
+                    # the middle of what of it lies behind the successor's start, up to inner's length
+                    x, y = vehicle.getPosition(other)
+                    angle = math.radians(vehicle.getAngle(other))
+                    behind = pos + 0.5 * min(car_length - pos, length)
+                    mid = (x - behind * math.sin(angle), y - behind * math.cos(angle))
+                    if float(project_to_polyline(mid, self._shape(inner))[0][0]) <= 0.5 * self._lane_width(inner):
+                        out.append((other, length + pos))
+        return out
+
+    def _shape(self, lane: str) -> np.ndarray:
+        """The centre line of `lane` (N, 2), asked once."""
+        key = ("shape", lane)
+        shape = self._prio_lanes.get(key)
+        if shape is None:
+            shape = self._prio_lanes[key] = np.asarray(self.sim.lane.getShape(lane), float)[:, :2]
+        return shape
+
+    def _waits_for_ego(self, other: str, crossing: str, via: str, to_lane: str, front: float | None = None) -> bool:
         """Whether vehicle `other`, on internal lane `crossing` of the junction the ego (standing)
         waits at, waits for the ego: it has stood for MUTUAL_WAIT_S and its body (along its lane)
         keeps clear of the centre lines of the ego's way on (`via`, its part after a waiting
         point, and `to_lane`'s first _CLEAR_AHEAD_M) by both half widths, _CROSS_MARGIN_M and the
         ego's allowance off its internal lanes (_OFF_LANE_M). Two vehicles from one lane whose
         internal lanes part (a straight one and a left turn's waiting point) each waited for the
-        other there until the run ended stuck (game/DRT)."""
+        other there until the run ended stuck (game/DRT). `front`: its front's position along
+        `crossing` (beyond its end for one leaving it, `_on_or_leaving`; its lane position
+        without)."""
         vehicle, lanes = self.sim.vehicle, self.sim.lane
         if vehicle.getSpeed(other) >= _FOE_STANDING_MPS or vehicle.getWaitingTime(other) < MUTUAL_WAIT_S:
             return False
@@ -1223,7 +1257,7 @@ class LongitudinalSafety:
             way.append(exit_shape[: max(int(np.searchsorted(cum, _CLEAR_AHEAD_M)) + 1, 2)])
             self._prio_lanes[key] = way
         shape = np.asarray(lanes.getShape(crossing), float)[:, :2]
-        front = vehicle.getLanePosition(other)
+        front = vehicle.getLanePosition(other) if front is None else front
         along = np.linspace(max(front - vehicle.getLength(other), 0.0), front, 10)
         cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(shape, axis=0).T))])
         body = np.column_stack([np.interp(along, cum, shape[:, 0]), np.interp(along, cum, shape[:, 1])])
@@ -1734,14 +1768,14 @@ class LongitudinalSafety:
             parts = self._prio_lanes[key] = (inner, *after, *before)
         return parts
 
-    def _past_ego_way(self, other: str, crossing: str, via: str) -> bool:
+    def _past_ego_way(self, other: str, crossing: str, via: str, front: float | None = None) -> bool:
         """Whether vehicle `other`, on internal lane `crossing`, has its back past where that lane
         clears the ego's link (`via` and its other part, `_cleared_at`), moving: it drives on away from
         the ego's way, and the ego need not wait until it has left the junction (on game/bs3d
         the ego stood 1.5 s longer each time a car crossed in front of it). Never where the lanes'
         centre lines do not cross, where `crossing` parts from the ego's lane (a car standing on
         the straight beside a left turn), or where its part after a waiting point crosses the
-        ego's way again."""
+        ego's way again. `front`: its front's position along `crossing` (as `_waits_for_ego`'s)."""
         key = ("cleared", crossing, via)
         at = self._prio_lanes.get(key)
         if at is None:
@@ -1755,8 +1789,8 @@ class LongitudinalSafety:
                 at = math.inf  # its part after a waiting point crosses the ego's way again
             self._prio_lanes[key] = at
         vehicle = self.sim.vehicle
-        return vehicle.getSpeed(other) >= _FOE_STANDING_MPS and \
-            vehicle.getLanePosition(other) - vehicle.getLength(other) >= at
+        front = vehicle.getLanePosition(other) if front is None else front
+        return vehicle.getSpeed(other) >= _FOE_STANDING_MPS and front - vehicle.getLength(other) >= at
 
     def _cleared_at(self, inner: str, ego_inner: list[str]) -> float:
         """The lane position on internal lane `inner` past which a vehicle's back has cleared the
