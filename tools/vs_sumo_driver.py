@@ -1,5 +1,6 @@
 """The ego against SUMO's own driver: the same route, the same body and speed cap, among the same
-background traffic (the run's background.rou.xml), each run in SUMO from t = 0; reports the
+background traffic (the run's background.rou.xml, with the run's SUMO --seed: the background's
+speed factors and dawdling are SUMO's draws), each run in SUMO from t = 0; reports the
 travel-time ratio ego / SUMO driver.
 
     python tools/vs_sumo_driver.py --net NET FROM TO [--traffic 80] [--seed 1] [--speed 3]
@@ -236,7 +237,7 @@ def main(argv=None) -> int:
     ap.add_argument("--route-seed", type=int, default=7, help="seed of the random pairs (default 7)")
     ap.add_argument("--traffic", type=int, default=80, metavar="N",
                     help="background vehicles of each run, from SUMO's randomTrips (default 80)")
-    ap.add_argument("--seed", type=int, default=1, help="seed of the background traffic (default 1)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the background traffic and of SUMO in both runs (default 1)")
     ap.add_argument("--speed", type=float, default=3.0, metavar="V",
                     help="the speed cap [m/s] of both the ego and SUMO's driver (default 3)")
     ap.add_argument("--max-phase-s", type=float, default=30.0, metavar="S",
