@@ -1213,26 +1213,26 @@ class LongitudinalSafety:
         for successor in self._successors(inner):
             if lanes.getLastStepVehicleNumber(successor):
                 for other in lanes.getLastStepVehicleIDs(successor):
-                    pos, car_length = vehicle.getLanePosition(other), vehicle.getLength(other)
-                    if pos >= car_length:
+                    pos = vehicle.getLanePosition(other)
+                    if pos >= vehicle.getLength(other) or not self._came_through(other, inner, successor):
                         continue
-                    # its body over `inner` (not over another internal lane onto the same lane):
-                    # the middle of what of it lies behind the successor's start, up to inner's length
-                    x, y = vehicle.getPosition(other)
-                    angle = math.radians(vehicle.getAngle(other))
-                    behind = pos + 0.5 * min(car_length - pos, length)
-                    mid = (x - behind * math.sin(angle), y - behind * math.cos(angle))
-                    if float(project_to_polyline(mid, self._shape(inner))[0][0]) <= 0.5 * self._lane_width(inner):
-                        out.append((other, length + pos))
+                    out.append((other, length + pos))
         return out
 
-    def _shape(self, lane: str) -> np.ndarray:
-        """The centre line of `lane` (N, 2), asked once."""
-        key = ("shape", lane)
-        shape = self._prio_lanes.get(key)
-        if shape is None:
-            shape = self._prio_lanes[key] = np.asarray(self.sim.lane.getShape(lane), float)[:, :2]
-        return shape
+    def _came_through(self, other: str, inner: str, successor: str) -> bool:
+        """Whether vehicle `other`, on `successor` (a lane internal lane `inner` leads to), came
+        onto it through `inner`: its route's road before (the one it is on for an internal
+        successor) is that of a lane whose link leads through `inner`. Not another internal
+        lane onto the same lane: where they merge, a car from a lane that does not cross the
+        ego's way lies as near the crossing one (game/square: the ego braked for it at once,
+        and the car behind drove into it)."""
+        key = ("through", inner)
+        roads = self._prio_lanes.get(key)
+        if roads is None:
+            roads = self._prio_lanes[key] = frozenset(self._edge_of(lane) for lane in self._incoming().get(inner, ()))
+        index = self.sim.vehicle.getRouteIndex(other) - (0 if successor[0] == ":" else 1)
+        route = self.sim.vehicle.getRoute(other)
+        return 0 <= index < len(route) and route[index] in roads
 
     def _waits_for_ego(self, other: str, crossing: str, via: str, to_lane: str, front: float | None = None) -> bool:
         """Whether vehicle `other`, on internal lane `crossing` of the junction the ego (standing)
