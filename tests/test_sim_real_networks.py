@@ -1347,3 +1347,36 @@ def test_a_turn_held_while_a_light_ahead_is_looked_at_is_given_its_speed(tmp_pat
         ego.safety.held_at = (sim.vehicle.getLaneID("ego"), sim.vehicle.getLanePosition("ego"))
         v = ego.safety.speed(ego.v, ego.dt, ego.state.s, ego._lane_changes)
         assert v >= 0.0 and ego.safety.reason != "light", ego.safety.reason
+
+
+def test_a_multi_point_turn_at_a_light_sets_off_only_with_green_enough_to_leave_the_junction(tmp_path):
+    """The three-point turn at J0, a traffic light, whose green is cut to 3 s as the ego comes
+    within 5 m of the junction. A turn that went on then would still be in the junction through yellow and red
+    (game/square B1B0 -> A1A0: it set off 0.9 s before yellow, stopped for the yellow as hard
+    as it could, and the car behind drove into it). It waits before the line, without
+    emergency braking, for a green long enough for its turn, and is never in the junction
+    while its link is yellow or red."""
+    import sumo_crossroads
+
+    network = street_with_turnaround(tmp_path, "street_tls", "traffic_light", east_m=300.0, through=True)
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log",
+                                     "--log", str(log)]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0)
+        entry, exit_ = next((c[0], c[1]) for c in ego.safety.turn_crossings() if c[2] == "J0")
+        index = next(link.getTLLinkIndex() for link in network.net.getEdge("out").getConnections(network.net.getEdge("in")))
+        cut, inside_on_red, light_stop = False, False, 0.0
+        while sim.simulation.getTime() < 300.0 and ego.step():
+            sim.simulationStep()
+            state = sim.trafficlight.getRedYellowGreenState("J0")[index]
+            if not cut and ego.departed and entry - ego.state.s < 5.0:
+                assert state in "Gg", state  # (green as it comes up)
+                sim.trafficlight.setPhaseDuration("J0", 3.0)
+                cut = True
+            if entry <= ego.state.s < exit_ and state not in "Gg":
+                inside_on_red = True
+            if ego.safety.reason == "light" and ego.v < 0.05:
+                light_stop += 0.05
+        assert ego.arrived and cut
+        assert not inside_on_red and light_stop > 5.0, (inside_on_red, light_stop)
+    assert "emergency braking" not in log.read_text(), log.read_text()

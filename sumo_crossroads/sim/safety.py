@@ -366,6 +366,11 @@ class LongitudinalSafety:
                     if v_stop < v_next:
                         v_next, reason = v_stop, "light"
                     break
+                back = self._turn_stop_back(dist, lane)
+                if back > 0.0:  # green for a multi-point turn through this light's junction
+                    v_turn = self._turn_light_speed(v, dist, back, _tls, _index)
+                    if v_turn < v_next:
+                        v_next, reason = v_turn, "light"
         else:
             self._tls_far = (self._tls_far[0], self._tls_far[1] - 1)
         for s_start, s_end, side in lane_changes:
@@ -1885,6 +1890,45 @@ class LongitudinalSafety:
             self._turns = tuple(c for c in self._crossings() if any(r0 < c[1] and r1 > c[0] for r0, r1 in self.reverse_s)) \
                 if self.reverse_s else ()
         return self._turns
+
+    def _turn_light_speed(self, v: float, dist: float, back: float, tls: str, index: int) -> float:
+        """The speed for a multi-point turn through a light's junction on green, `dist` m before
+        its line, stopping `back` m before it: the stop speed there while the green left (its
+        programme's phases on from now, `_green_left_s`) is shorter than the turn takes to leave
+        the junction plus yield_margin_s; inf once it cannot stop before the line at its decel
+        (committed).
+        A three-point turn on game/square set off from its stop 0.9 s before the light turned
+        yellow; it stopped for the yellow as hard as it could, and the car behind drove into it."""
+        p = self.params
+        brake = v * v / (2.0 * p.decel_mps2)
+        turn = self._turn_ahead(dist + back + _TURN_AHEAD_SLACK_M)
+        if turn is None or dist - LINE_STOP_BACK_M < brake:
+            return math.inf
+        if self._green_left_s(tls, index) >= self._path_time(v, turn[1]) + p.yield_margin_s:
+            return math.inf
+        # (a little past that stop, at its decel, where it has set off from it: before the line still)
+        return self.sim.vehicle.getStopSpeed(self.veh_id, v, max(dist - back, brake))
+
+    def _green_left_s(self, tls: str, index: int) -> float:
+        """How long light `tls` keeps its link `index` open (neither red nor yellow) from now
+        [s]: to the end of the current phase, and on through the programme's next phases (at
+        their least duration) while they keep it open; inf where every phase does."""
+        light, sim = self.sim.trafficlight, self.sim
+        program = light.getProgram(tls)
+        key = ("program", tls, program)
+        phases = self._prio_lanes.get(key)
+        if phases is None:
+            logic = next((lg for lg in light.getAllProgramLogics(tls) if lg.programID == program), None)
+            phases = self._prio_lanes[key] = tuple(
+                (ph.state, min(ph.minDur, ph.duration) if ph.minDur > 0 else ph.duration) for ph in (logic.phases if logic else ()))
+        left = light.getNextSwitch(tls) - sim.simulation.getTime()
+        k = light.getPhase(tls)
+        for step in range(1, len(phases) + 1):
+            state, duration = phases[(k + step) % len(phases)]
+            if index >= len(state) or state[index] in _HOLD_STATES:
+                return left
+            left += duration
+        return math.inf
 
     def _turn_stop_back(self, dist: float, lane: str) -> float:
         """How far before a stop line `dist` m ahead of the ego on `lane` it stops:
