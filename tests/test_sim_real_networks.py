@@ -1380,3 +1380,25 @@ def test_a_multi_point_turn_at_a_light_sets_off_only_with_green_enough_to_leave_
         assert ego.arrived and cut
         assert not inside_on_red and light_stop > 5.0, (inside_on_red, light_stop)
     assert "emergency braking" not in log.read_text(), log.read_text()
+
+
+def test_a_multi_point_turn_longer_than_any_green_sets_off_as_one_begins(tmp_path):
+    """The same turn where every green of its link is cut to 4 s, shorter than the turn's time
+    out of the junction: waiting for a green long enough would wait for good. It sets off as a
+    green begins and arrives."""
+    import sumo_crossroads
+
+    network = street_with_turnaround(tmp_path, "street_tls", "traffic_light", east_m=300.0, through=True)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "out", "in", network=network, depart_pos=200.0)
+        index = next(link.getTLLinkIndex() for link in network.net.getEdge("out").getConnections(network.net.getEdge("in")))
+        phase, cut = None, 0
+        while sim.simulation.getTime() < 400.0 and ego.step():
+            sim.simulationStep()
+            if sim.trafficlight.getPhase("J0") != phase:
+                phase = sim.trafficlight.getPhase("J0")
+                if sim.trafficlight.getRedYellowGreenState("J0")[index] in "Gg":
+                    sim.trafficlight.setPhaseDuration("J0", 4.0)
+                    cut += 1
+        turn_s = ego.safety._path_time(0.0, next(c[1] for c in ego.safety.turn_crossings() if c[2] == "J0")) if not ego.arrived else None
+        assert ego.arrived and cut >= 1, (turn_s, ego.stopped_s)

@@ -17,6 +17,7 @@ from .sumo import internal_lane_junction
 _STOP_STATES = frozenset("rRu")  # red, red-yellow
 _YELLOW_STATES = frozenset("yY")
 _HOLD_STATES = _STOP_STATES | _YELLOW_STATES  # a stop-or-go decision at a light holds through these
+_GREEN_START_S = 1.0  # a multi-point turn longer than the green sets off within this of its start, seen red before [s]
 # the ego stops this far before a light's or a yield's line: stopping exactly at it, SUMO mapped its
 # front a few millimetres over onto the junction's internal lane, where it names no light (the ego
 # crossed on red) and the ego is committed (it went on into the foe it had been yielding to)
@@ -285,6 +286,7 @@ class LongitudinalSafety:
         # the ego too close to stop by rounding; it went on and met the red, braked hard, crept over
         # the line and, inside the junction (where SUMO names no light), crossed on red.
         self._light_stop: dict[tuple[str, int], bool] = {}
+        self._light_closed_at: dict[tuple[str, int], float] = {}  # when each light's link was last seen red or yellow [s]
         self._stop_terms: tuple | None = None  # the ego's decel, tau, accel and max speed (SUMO's)
 
     def _lane_len(self, lane: str) -> float:
@@ -355,6 +357,7 @@ class LongitudinalSafety:
                         self._tls_far = (s + (far - _TLS_SKIP_MARGIN_M) / _TLS_SKIP_RATE, _TLS_SKIP_STEPS)
                     break
                 if state in _HOLD_STATES:
+                    self._light_closed_at[(_tls, _index)] = self.sim.simulation.getTime()
                     can_stop = state in _STOP_STATES or dist >= v * v / (2.0 * p.decel_mps2)
                     if not self._light_stop.setdefault((_tls, _index), can_stop):
                         continue  # too close to stop when it turned yellow: on through it
@@ -1895,8 +1898,9 @@ class LongitudinalSafety:
         """The speed for a multi-point turn through a light's junction on green, `dist` m before
         its line, stopping `back` m before it: the stop speed there while the green left (its
         programme's phases on from now, `_green_left_s`) is shorter than the turn takes to leave
-        the junction plus yield_margin_s; inf once it cannot stop before the line at its decel
-        (committed).
+        the junction plus yield_margin_s, unless it saw the green begin within _GREEN_START_S
+        (no later green is longer: a turn longer than the green would wait for good); inf once
+        it cannot stop before the line at its decel (committed).
         A three-point turn on game/square set off from its stop 0.9 s before the light turned
         yellow; it stopped for the yellow as hard as it could, and the car behind drove into it."""
         p = self.params
@@ -1904,8 +1908,9 @@ class LongitudinalSafety:
         turn = self._turn_ahead(dist + back + _TURN_AHEAD_SLACK_M)
         if turn is None or dist - LINE_STOP_BACK_M < brake:
             return math.inf
-        if self._green_left_s(tls, index) >= self._path_time(v, turn[1]) + p.yield_margin_s:
-            return math.inf
+        since = self.sim.simulation.getTime() - self._light_closed_at.get((tls, index), -math.inf)
+        if since <= _GREEN_START_S or self._green_left_s(tls, index) >= self._path_time(v, turn[1]) + p.yield_margin_s:
+            return math.inf  # (a turn longer than any green sets off as one begins)
         # (a little past that stop, at its decel, where it has set off from it: before the line still)
         return self.sim.vehicle.getStopSpeed(self.veh_id, v, max(dist - back, brake))
 
