@@ -1400,5 +1400,4 @@ def test_a_multi_point_turn_longer_than_any_green_sets_off_as_one_begins(tmp_pat
                 if sim.trafficlight.getRedYellowGreenState("J0")[index] in "Gg":
                     sim.trafficlight.setPhaseDuration("J0", 4.0)
                     cut += 1
-        turn_s = ego.safety._path_time(0.0, next(c[1] for c in ego.safety.turn_crossings() if c[2] == "J0")) if not ego.arrived else None
-        assert ego.arrived and cut >= 1, (turn_s, ego.stopped_s)
+        assert ego.arrived and cut >= 1, ego.stopped_s

@@ -369,9 +369,9 @@ class LongitudinalSafety:
                     if v_stop < v_next:
                         v_next, reason = v_stop, "light"
                     break
-                back = self._turn_stop_back(dist, lane)
-                if back > 0.0:  # green for a multi-point turn through this light's junction
-                    v_turn = self._turn_light_speed(v, dist, back, _tls, _index)
+                entering = self._turn_entering(dist, lane)
+                if entering is not None:  # green for a multi-point turn through this light's junction
+                    v_turn = self._turn_light_speed(v, dist, *entering, _tls, _index)
                     if v_turn < v_next:
                         v_next, reason = v_turn, "light"
         else:
@@ -1242,7 +1242,7 @@ class LongitudinalSafety:
         route = self.sim.vehicle.getRoute(other)
         return 0 <= index < len(route) and route[index] in roads
 
-    def _waits_for_ego(self, other: str, crossing: str, via: str, to_lane: str, front: float | None = None) -> bool:
+    def _waits_for_ego(self, other: str, crossing: str, via: str, to_lane: str, front: float) -> bool:
         """Whether vehicle `other`, on internal lane `crossing` of the junction the ego (standing)
         waits at, waits for the ego: it has stood for MUTUAL_WAIT_S and its body (along its lane)
         keeps clear of the centre lines of the ego's way on (`via`, its part after a waiting
@@ -1250,8 +1250,7 @@ class LongitudinalSafety:
         ego's allowance off its internal lanes (_OFF_LANE_M). Two vehicles from one lane whose
         internal lanes part (a straight one and a left turn's waiting point) each waited for the
         other there until the run ended stuck (game/DRT). `front`: its front's position along
-        `crossing` (beyond its end for one leaving it, `_on_or_leaving`; its lane position
-        without)."""
+        `crossing` (beyond its end for one leaving it, `_on_or_leaving`)."""
         vehicle, lanes = self.sim.vehicle, self.sim.lane
         if vehicle.getSpeed(other) >= _FOE_STANDING_MPS or vehicle.getWaitingTime(other) < MUTUAL_WAIT_S:
             return False
@@ -1265,7 +1264,6 @@ class LongitudinalSafety:
             way.append(exit_shape[: max(int(np.searchsorted(cum, _CLEAR_AHEAD_M)) + 1, 2)])
             self._prio_lanes[key] = way
         shape = np.asarray(lanes.getShape(crossing), float)[:, :2]
-        front = vehicle.getLanePosition(other) if front is None else front
         along = np.linspace(max(front - vehicle.getLength(other), 0.0), front, 10)
         cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(shape, axis=0).T))])
         body = np.column_stack([np.interp(along, cum, shape[:, 0]), np.interp(along, cum, shape[:, 1])])
@@ -1783,7 +1781,8 @@ class LongitudinalSafety:
         the ego stood 1.5 s longer each time a car crossed in front of it). Never where the lanes'
         centre lines do not cross, where `crossing` parts from the ego's lane (a car standing on
         the straight beside a left turn), or where its part after a waiting point crosses the
-        ego's way again. `front`: its front's position along `crossing` (as `_waits_for_ego`'s)."""
+        ego's way again. `front`: its front's position along `crossing` (as `_waits_for_ego`'s; its
+        lane position without)."""
         key = ("cleared", crossing, via)
         at = self._prio_lanes.get(key)
         if at is None:
@@ -1894,9 +1893,10 @@ class LongitudinalSafety:
                 if self.reverse_s else ()
         return self._turns
 
-    def _turn_light_speed(self, v: float, dist: float, back: float, tls: str, index: int) -> float:
-        """The speed for a multi-point turn through a light's junction on green, `dist` m before
-        its line, stopping `back` m before it: the stop speed there while the green left (its
+    def _turn_light_speed(self, v: float, dist: float, back: float, turn: tuple[float, float, str],
+                          tls: str, index: int) -> float:
+        """The speed for multi-point turn `turn` through a light's junction on green, `dist` m
+        before its line, stopping `back` m before it (`_turn_entering`): the stop speed there while the green left (its
         programme's phases on from now, `_green_left_s`) is shorter than the turn takes to leave
         the junction plus yield_margin_s, unless it saw the green begin within _GREEN_START_S
         (no later green is longer: a turn longer than the green would wait for good); inf once
@@ -1905,8 +1905,7 @@ class LongitudinalSafety:
         yellow; it stopped for the yellow as hard as it could, and the car behind drove into it."""
         p = self.params
         brake = v * v / (2.0 * p.decel_mps2)
-        turn = self._turn_ahead(dist + back + _TURN_AHEAD_SLACK_M)
-        if turn is None or dist - LINE_STOP_BACK_M < brake:
+        if dist - LINE_STOP_BACK_M < brake:
             return math.inf
         since = self.sim.simulation.getTime() - self._light_closed_at.get((tls, index), -math.inf)
         if since <= _GREEN_START_S or self._green_left_s(tls, index) >= self._path_time(v, turn[1]) + p.yield_margin_s:
@@ -1937,15 +1936,21 @@ class LongitudinalSafety:
 
     def _turn_stop_back(self, dist: float, lane: str) -> float:
         """How far before a stop line `dist` m ahead of the ego on `lane` it stops:
-        `turn_stop_back_m` where a multi-point turn enters that line's junction (its entry by the
-        lane track within _TURN_AHEAD_SLACK_M of the line), else 0."""
+        `turn_stop_back_m` where a multi-point turn enters that line's junction, else 0."""
+        entering = self._turn_entering(dist, lane)
+        return entering[0] if entering is not None else 0.0
+
+    def _turn_entering(self, dist: float, lane: str) -> tuple[float, tuple[float, float, str]] | None:
+        """(how far before the line it stops, the turn) where a multi-point turn enters the
+        junction of the stop line `dist` m ahead of the ego on `lane` (its entry by the lane
+        track within _TURN_AHEAD_SLACK_M of the line), else None."""
         if not self.reverse_s or not lane:
-            return 0.0
+            return None
         back = turn_stop_back_m(self._lane_width(lane))
         turn = self._turn_ahead(dist + back + _TURN_AHEAD_SLACK_M)
         if turn is None or turn[0] - self._s < dist - _TURN_AHEAD_SLACK_M:
-            return 0.0
-        return back
+            return None
+        return back, turn
 
     def _turn_ahead(self, within: float) -> tuple[float, float, str] | None:
         """The multi-point turn through a junction the ego is in, or whose entry lies within
