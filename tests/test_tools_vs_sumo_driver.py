@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from netbuild import wide_crossroads
+from netbuild import plain_network, wide_crossroads
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 import vs_sumo_driver  # noqa: E402
@@ -52,3 +52,29 @@ def test_sumo_drivers_run_draws_the_background_with_the_ego_runs_seed(tmp_path):
              for seed in (1, 1, 2)]
     assert None not in times and times[0] > 250.0 / 3.0 + 5.0, times
     assert times[0] == times[1] != times[2], times
+
+
+_NODES = ('<nodes><node id="A" x="0" y="0"/><node id="B" x="100" y="0"/>'
+          '<node id="C" x="0" y="50"/><node id="D" x="100" y="50"/></nodes>')
+
+
+@pytest.mark.parametrize("allow, message", [
+    ("bicycle", "random pairs need two roads that passenger cars may drive, it has 0"),
+    ("passenger", "no passenger route between any of"),
+])
+def test_random_pairs_on_a_network_without_them_is_one_error_line(tmp_path, capsys, allow, message):
+    """Two roads that do not meet: where passenger cars may not drive them there are no roads to
+    pair, where they may there is no route between them. Each tool that draws random pairs says so
+    in one line and exits 2 (a traceback before), and so for a missing network file."""
+    import body_overlaps
+    import soak
+
+    network = plain_network(tmp_path, "apart", _NODES,
+                            f'<edges><edge id="AB" from="A" to="B" allow="{allow}"/>'
+                            f'<edge id="CD" from="C" to="D" allow="{allow}"/></edges>')
+    for net, expected in ((str(network.path), message), (str(tmp_path / "missing.net.xml"), "network file not found")):
+        for main in (vs_sumo_driver.main, soak.main, body_overlaps.main):
+            assert main(["--net", net, "--random", "2", "--out", str(tmp_path / "out")]) == 2
+            err = capsys.readouterr().err
+            assert err.startswith("error: ") and expected in err and err.count("\n") == 1, err
+    assert not (tmp_path / "out").exists()

@@ -23,6 +23,7 @@ from vs_sumo_driver import cut_phases_file, random_pairs, report  # noqa: E402
 
 from sumo_crossroads.cli import _Parser  # noqa: E402
 from sumo_crossroads.control import VehicleParams  # noqa: E402
+from sumo_crossroads.errors import CrossroadsError  # noqa: E402
 from sumo_crossroads.sim.contact import body_corners, separation_m  # noqa: E402
 from sumo_crossroads.sim.scenario import EGO_ID, RunConfig, run_scenario  # noqa: E402
 
@@ -89,7 +90,11 @@ def main(argv=None) -> int:
     if args.pair and len(args.pair) % 2:
         print("error: give FROM TO pairs", file=sys.stderr)
         return 2
-    pairs = list(zip(args.pair[::2], args.pair[1::2])) if args.pair else random_pairs(args.net, args.random, args.route_seed)
+    try:
+        pairs = list(zip(args.pair[::2], args.pair[1::2])) if args.pair else random_pairs(args.net, args.random, args.route_seed)
+    except CrossroadsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if not pairs:
         print("error: give FROM TO or --random N", file=sys.stderr)
         return 2

@@ -16,6 +16,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from vs_sumo_driver import random_pairs, run_jobs, summarise  # noqa: E402
 
+from sumo_crossroads.errors import CrossroadsError  # noqa: E402
+
 PAPER_ROUTES = (("r1", "r6"), ("r17", "r13"), ("r16", "r14"), ("r10", "r20"), ("r11", "r15"))
 
 
@@ -54,11 +56,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="soak", metavar="DIR",
                     help="run directories, the table and the figure go under DIR (default soak)")
     args = ap.parse_args(argv)
-    pairs = random_pairs(args.net, args.random, 7) if args.net else PAPER_ROUTES
-    lo, hi = args.traffic
-    jobs = []
     if not 1 <= args.first_seed <= args.seeds:
         ap.error(f"--first-seed must be from 1 to --seeds ({args.seeds}), got {args.first_seed}")
+    try:
+        pairs = random_pairs(args.net, args.random, 7) if args.net else PAPER_ROUTES
+    except CrossroadsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    lo, hi = args.traffic
+    jobs = []
     for seed in range(args.first_seed, args.seeds + 1):
         traffic = lo + (hi - lo) * (seed - 1) // max(args.seeds - 1, 1)
         for a, b in pairs:

@@ -28,6 +28,7 @@ import sumolib
 from sumo_crossroads.cli import _Parser
 from sumo_crossroads.control import VehicleParams
 from sumo_crossroads.control.vehicle import front_offset_m, vehicle_model
+from sumo_crossroads.errors import CrossroadsError, NetworkError, NoRouteError
 from sumo_crossroads.network import load_network
 from sumo_crossroads.sim.contact import BodyContacts
 from sumo_crossroads.sim.safety import SpeedParams
@@ -158,10 +159,14 @@ def _jump_warnings(log: Path) -> int:
 
 def random_pairs(net_file: str, count: int, seed: int) -> list[tuple[str, str]]:
     """Seeded random pairs of passenger roads with a passenger route between them (sumolib's
-    router with vClass passenger: what SUMO's own vehicle could drive)."""
+    router with vClass passenger: what SUMO's own vehicle could drive); fewer than `count` where
+    100 * count draws do not find them. Raises NetworkError (a missing or malformed file, fewer
+    than two roads passenger cars may drive) or NoRouteError (no draw has a route)."""
     network = load_network(net_file)
     net = network.net
     roads = sorted(r for r, road in network.roads.items() if net.getEdge(road.edge_id).allows("passenger"))
+    if count > 0 and len(roads) < 2:
+        raise NetworkError(f"{net_file}: random pairs need two roads that passenger cars may drive, it has {len(roads)}")
     rng, pairs, tries = random.Random(seed), [], 0
     while len(pairs) < count and tries < 100 * count:
         tries += 1
@@ -171,6 +176,8 @@ def random_pairs(net_file: str, count: int, seed: int) -> list[tuple[str, str]]:
         if cost is None or not math.isfinite(cost):
             continue
         pairs.append((a, b))
+    if count > 0 and not pairs:
+        raise NoRouteError(f"{net_file}: no passenger route between any of {tries} random pairs of its roads")
     return pairs
 
 
@@ -254,8 +261,12 @@ def main(argv=None) -> int:
     nets = evaluation_networks(Path(args.out) / "networks") if args.networks else [args.net]
     jobs = []
     for k, net in enumerate(nets):
-        pairs = (list(zip(args.pair[::2], args.pair[1::2])) if len(args.pair) % 2 == 0 else [tuple(args.pair)]
-                 ) if args.pair else random_pairs(net, args.random, args.route_seed)
+        try:
+            pairs = (list(zip(args.pair[::2], args.pair[1::2])) if len(args.pair) % 2 == 0 else [tuple(args.pair)]
+                     ) if args.pair else random_pairs(net, args.random, args.route_seed)
+        except CrossroadsError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
         if not pairs or any(len(p) != 2 for p in pairs):
             print("error: give FROM TO or --random N", file=sys.stderr)
             return 2
