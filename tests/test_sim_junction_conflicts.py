@@ -613,7 +613,7 @@ def test_a_front_swung_out_beyond_sumos_road_is_kept_on_its_internal_lane(tmp_pa
 def _one_car_as_the_ego_comes(sim, ego, ego_roads, car, car_back_m: float, inside_m: float | None = None
                               ) -> tuple[float, bool]:
     """Step SUMO and the ego until it arrives (150 s at most), adding one car on route car[0] at
-    its maximum speed, `car_back_m` before the end of lane car[1], when the ego is 6 m before the
+    its maximum speed, on lane car[1] `car_back_m` before its end, when the ego is 6 m before the
     end of its road ego_roads[0] (with `inside_m`: when its front is that far along its internal
     lane in the junction): (the least gap between their bodies, whether the car was on its road
     after the junction, car[2], before the ego was on ego_roads[1])."""
@@ -628,7 +628,8 @@ def _one_car_as_the_ego_comes(sim, ego, ego_roads, car, car_back_m: float, insid
 
     while sim.simulation.getTime() < 150.0:
         if not added and due_to_add():
-            sim.vehicle.add("c", route, depart="now", departPos=str(car_length - car_back_m), departSpeed="max")
+            sim.vehicle.add("c", route, depart="now", departLane=lane.rsplit("_", 1)[1],
+                            departPos=str(car_length - car_back_m), departSpeed="max")
             added = True
         sim.simulationStep()
         if not ego.step():
@@ -914,3 +915,29 @@ def test_a_car_whose_front_has_left_a_crossing_lane_while_its_back_is_in_the_ego
                 gaps.append(body_gap_m(sim, "ego", "truck"))
     assert not entered_before_release
     assert ego.arrived and min(gaps) > 0.0, min(gaps)
+
+
+
+@pytest.mark.parametrize("car_back_m", [20.0, 40.0])
+def test_a_foe_by_sumos_table_whose_lane_never_meets_the_egos_is_yielded_to_where_the_body_comes_near(
+        tmp_path, car_back_m):
+    """netgenerate's spider (4 arms, 3 circles), ring junction B1 (priority): the ego turns
+    right from A1B1 onto B1B4 with priority, on a tight internal lane it turns wider than; a car
+    from B2B1's left lane turns onto B1B4's left lane, `car_back_m` before its line as the ego is
+    6 m before its own. SUMO's table makes the two links foes, but their lanes never meet (they
+    end side by side), so SUMO makes neither yield; the ego's body swings out over the other's
+    end. The ego waits for the car and keeps more than 1 m from it (it had driven on: bodies
+    0.54 m into each other, or 0.4 m apart)."""
+    net = build_spider(tmp_path, arms=4, circles=3)
+    network = load_network(net)
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(net), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        via, foe_via = _via(sim, "A1B1_0", "B1B4_0"), _via(sim, "B2B1_1", "B1B4_1")
+        assert foe_via in sim.lane.getInternalFoes(via) and sim.lane.getFoes("A1B1_0", "B1B4_0") == ()
+        sim.vehicletype.setSpeedDeviation("DEFAULT_VEHTYPE", 0.0)
+        ego = sumo_crossroads.attach_ego(sim, "ego", "A1B1", "B1B4", network=network, depart_pos=20.0)
+        sim.route.add("onto_left_lane", ["B2B1", "B1B4"])
+        gap, car_passed_first = _one_car_as_the_ego_comes(sim, ego, ("A1B1", "B1B4"),
+                                                          ("onto_left_lane", "B2B1_1", "B1B4"), car_back_m)
+    _assert_passed_or_yielded(ego, log, gap, car_passed_first, True)

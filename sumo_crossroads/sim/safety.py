@@ -1566,7 +1566,10 @@ class LongitudinalSafety:
             # game/bs3d draws two crossing, and two 0.75 m apart)
             # (a link SUMO arbitrates against the ego's by another of its parts is known: the
             # part before a waiting point crosses the ego's way, the one after it is the foe)
-            known = {foe for name in ego_inner if name[0] == ":" for foe in self.sim.lane.getInternalFoes(name)}
+            # (SUMO arbitrates an internal foe only where the two links' lanes meet: two links that
+            # end side by side on the road after are foes by SUMO's table, and neither yields)
+            known = {foe for name in ego_inner if name[0] == ":" for foe in self.sim.lane.getInternalFoes(name)
+                     if self._lanes_meet(name, foe)}
             crossing_only = [name for name in self._crossing_lanes(junction, ego_inner, _NON_FOE_NEAR_M,
                                                                    self._body_through(crossing))
                              if name not in own and name != lane and not known.intersection(self._link_parts(name))]
@@ -1759,6 +1762,27 @@ class LongitudinalSafety:
             return False
         leader = vehicle.getLeader(foe, need + _LAG_LEADER_M)
         return not (leader and leader[0])
+
+    def _lanes_meet(self, inner: str, foe: str) -> bool:
+        """Whether the centre lines of internal lane `inner` and of one of the parts of internal
+        lane `foe`'s link (`_link_parts`) cross, or start or end within _SHARED_END_M of one
+        another (they part from one lane or merge into one): where they do not, SUMO finds no
+        place where the links meet, and its drivers on them yield to neither (on a spider ring's
+        junction a right turn onto the road's right lane and a turn onto its left one, foes by
+        SUMO's table: the ego's body, turning wider than the tight internal lane, met a car on
+        the other)."""
+        key = ("meet", inner, foe)
+        meets = self._prio_lanes.get(key)
+        if meets is None:
+            shape = lambda name: np.asarray(self.sim.lane.getShape(name), float)[:, :2]  # noqa: E731
+            mine = shape(inner)
+
+            def meet(other: np.ndarray) -> bool:
+                ends_apart = min(float(np.hypot(*(mine[0] - other[0]))), float(np.hypot(*(mine[-1] - other[-1]))))
+                return ends_apart <= _SHARED_END_M or _polylines_cross(mine, other)
+
+            meets = self._prio_lanes[key] = any(meet(shape(part)) for part in self._link_parts(foe))
+        return meets
 
     def _link_parts(self, inner: str) -> tuple[str, ...]:
         """The internal lanes of the link internal lane `inner` is on: itself, and the part
