@@ -148,7 +148,7 @@ def _segment_hits(a: np.ndarray, b: np.ndarray, min_den: float) -> tuple[np.ndar
     q, s = b[:-1], np.diff(b, axis=0)
     den = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
     rel = q[None, :, :] - p[:, None, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # (masked below: |den| <= min_den)
         t = (rel[..., 0] * s[None, :, 1] - rel[..., 1] * s[None, :, 0]) / den
         u = (rel[..., 0] * r[:, None, 1] - rel[..., 1] * r[:, None, 0]) / den
     hit = (np.abs(den) > min_den) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
