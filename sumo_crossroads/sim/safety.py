@@ -1770,19 +1770,15 @@ class LongitudinalSafety:
         place where the links meet, and its drivers on them yield to neither (on a spider ring's
         junction a right turn onto the road's right lane and a turn onto its left one, foes by
         SUMO's table: the ego's body, turning wider than the tight internal lane, met a car on
-        the other)."""
-        key = ("meet", inner, foe)
-        meets = self._prio_lanes.get(key)
-        if meets is None:
-            shape = lambda name: np.asarray(self.sim.lane.getShape(name), float)[:, :2]  # noqa: E731
-            mine = shape(inner)
-
-            def meet(other: np.ndarray) -> bool:
-                ends_apart = min(float(np.hypot(*(mine[0] - other[0]))), float(np.hypot(*(mine[-1] - other[-1]))))
-                return ends_apart <= _SHARED_END_M or _polylines_cross(mine, other)
-
-            meets = self._prio_lanes[key] = any(meet(shape(part)) for part in self._link_parts(foe))
-        return meets
+        the other). Asked once per crossing: `_path_conflicts` keeps its answer."""
+        lanes = self.sim.lane
+        mine = np.asarray(lanes.getShape(inner), float)[:, :2]
+        for part in self._link_parts(foe):
+            other = np.asarray(lanes.getShape(part), float)[:, :2]
+            apart = min(float(np.hypot(*(mine[0] - other[0]))), float(np.hypot(*(mine[-1] - other[-1]))))
+            if apart <= _SHARED_END_M or _polylines_cross(mine, other):
+                return True
+        return False
 
     def _link_parts(self, inner: str) -> tuple[str, ...]:
         """The internal lanes of the link internal lane `inner` is on: itself, and the part
