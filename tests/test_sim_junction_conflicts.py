@@ -941,3 +941,56 @@ def test_a_foe_by_sumos_table_whose_lane_never_meets_the_egos_is_yielded_to_wher
         gap, car_passed_first = _one_car_as_the_ego_comes(sim, ego, ("A1B1", "B1B4"),
                                                           ("onto_left_lane", "B2B1_1", "B1B4"), car_back_m)
     _assert_passed_or_yielded(ego, log, gap, car_passed_first, True)
+
+
+def _hold_car(sim, car: str, lane: str, along_m: float, off_m: float, turned_deg: float) -> None:
+    """Hold vehicle `car` still (moveToXY every step) with its front bumper `along_m` along
+    `lane`, `off_m` to the left of its centre line, its heading `turned_deg` clockwise from the
+    lane's: as SUMO's sublane model shows a car that stopped part way through a lane change."""
+    shape = np.asarray(sim.lane.getShape(lane), float)
+    d = (shape[-1] - shape[0]) / np.linalg.norm(shape[-1] - shape[0])  # a straight lane
+    x, y = shape[0] + along_m * d + off_m * np.array([-d[1], d[0]])
+    angle = sim.lane.getAngle(lane, along_m) + turned_deg
+    sim.vehicle.moveToXY(car, lane.rsplit("_", 1)[0], int(lane.rsplit("_", 1)[1]), float(x), float(y), angle, 2)
+    sim.vehicle.setSpeed(car, 0.0)
+
+
+@pytest.mark.parametrize("where", ["beside", "next road"])
+def test_a_car_beside_turned_across_its_lane_with_its_back_over_the_egos_is_followed(tmp_path, where):
+    """A car on the lane beside the ego's stands turned 25 degrees across it, its front on its
+    own lane's centre and its back 1.2 m into the ego's lane (SUMO's sublane model shows a car
+    that stopped part way through a lane change at a lane's end so; its lateral offset, read at
+    its front, keeps clear of the ego's lane). `beside`: on the ego's road, 60 m ahead; `next
+    road`: 3 m into the road after the junction the ego drives straight through (getNeighbors
+    looks beside the ego's own road only). On Fig. 1 the ego drove past such a car into its back,
+    and out of a left turn up within SUMO's minGap of one. The ego stops behind it, keeps more
+    than 0.5 m from its body until it is released, then arrives."""
+    network = wide_crossroads(tmp_path, 6.0, 2)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = _departed_ego(sim, network, "WC", "CE", 20.0 if where == "beside" else 100.0)
+        road = "WC" if where == "beside" else "CE"
+        ego_lane = next(lane for lane in ego.safety.lane_track.lane_ids if lane.startswith(road + "_"))
+        index = int(ego_lane[-1])
+        car_lane, side = f"{road}_{1 - index}", 1 if index == 1 else -1  # the ego's lane is to `side`
+        sim.route.add("ahead", [road])
+        sim.vehicle.add("car", "ahead", depart="now", departLane=car_lane[-1], departPos="30", departSpeed="0")
+        sim.simulationStep()
+        along = 80.0 if where == "beside" else 3.0
+        turned = side * 25.0  # clockwise turns its back to the left: towards the ego's lane
+        _hold_car(sim, "car", car_lane, along, 0.0, turned)
+        sim.simulationStep()
+        lateral_back = 5.0 * math.sin(math.radians(25.0)) + 0.9 * math.cos(math.radians(25.0))
+        assert 0.5 * (sim.lane.getWidth(ego_lane) + sim.lane.getWidth(car_lane)) - lateral_back + 0.9 > 1.0  # by its front: clear
+        gaps, held_until = [], 40.0
+        while sim.simulation.getTime() < 150.0 and not ego.arrived:
+            t = sim.simulation.getTime()
+            if t < held_until:
+                _hold_car(sim, "car", car_lane, along, 0.0, turned)
+            elif t < held_until + 0.01:
+                sim.vehicle.setSpeed("car", -1.0)  # released: SUMO drives it on
+            sim.simulationStep()
+            ego.step()
+            if sim.simulation.getTime() < held_until and "ego" in sim.vehicle.getIDList():
+                gaps.append(body_gap_m(sim, "ego", "car"))
+    assert min(gaps) > 0.5, min(gaps)
+    assert ego.stopped_s.get("leader", 0.0) > 5.0 and ego.arrived, (ego.stopped_s, ego.arrived)

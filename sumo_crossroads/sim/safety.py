@@ -495,13 +495,14 @@ class LongitudinalSafety:
                             ) -> list[tuple[str, float]]:
         """Leaders on the lanes beside the ego's (getNeighbors) whose body reaches into the ego's
         width (plus _STRADDLE_MARGIN_M): a vehicle of SUMO's sublane model part way through a lane
-        change, which getLeader, looking along the ego's own lane only, does not name. `lateral`
-        is the ego's offset from its lane's centre, `ego_lane` its lane (asked when not given);
+        change, which getLeader, looking along the ego's own lane only, does not name; and those
+        on the lanes beside the next road of its lane track (`_straddling_ahead`). `lateral` is
+        the ego's offset from its lane's centre, `ego_lane` its lane (asked when not given);
         leaders `reach` or more ahead are left out."""
         vehicle, ego = self.sim.vehicle, self.veh_id
-        out = []
         if ego_lane is None:
             ego_lane = vehicle.getLaneID(ego)
+        out = self._straddling_ahead(reach, ego_lane)
         if self._lanes_of_edge(ego_lane) < 2:
             return out  # no lane beside on the ego's road
         for mode in (2, 3):  # leaders on the left, on the right (the side is read from the lanes)
@@ -510,26 +511,78 @@ class LongitudinalSafety:
                     out.append((lid, gap))
         return out
 
+    def _straddling_ahead(self, reach: float, ego_lane: str) -> list[tuple[str, float]]:
+        """The vehicles on the lanes beside the lane the ego's track takes on the next road after
+        `ego_lane` (the lanes of a junction between), where that road begins less than `reach`
+        (and the lookahead) ahead of its front, whose body reaches into that lane (the ego at its
+        centre), with the gap to their back less the ego's minGap. getNeighbors looks beside the
+        ego's own road only: on Fig. 1 the ego, coming out of a left turn, drove up within SUMO's
+        minGap of a car changing lanes at the start of the road it turned onto, its back still
+        over the ego's lane."""
+        track = self.lane_track
+        if track is None or not ego_lane or reach <= 0.0:
+            return []
+        lanes, vehicle = self.sim.lane, self.sim.vehicle
+        i = track.index_at(self._s)
+        ids = track.lane_ids
+        if ids[i] != ego_lane:
+            return []  # off its track (SUMO has it on another lane)
+        ahead = self._lane_len(ego_lane) - vehicle.getLanePosition(self.veh_id)
+        edge = track.edge_ids[i]
+        j = i + 1
+        while j < len(ids) and (ids[j].startswith(":") or track.edge_ids[j] == edge):
+            if track.edge_ids[j] == edge:
+                return []  # a lane change on this road comes first
+            ahead += self._lane_len(ids[j])
+            j += 1
+        limit = min(reach, self.params.lookahead_m)
+        if j >= len(ids) or ahead >= limit or self._lanes_of_edge(ids[j]) < 2:
+            return []
+        out, target, min_gap = [], ids[j], None
+        next_edge, index = track.edge_ids[j], track.lane_indices[j]
+        for k in range(self._lanes_of_edge(target)):
+            beside = f"{next_edge}_{k}"
+            if k == index or not lanes.getLastStepVehicleNumber(beside):
+                continue
+            for other in lanes.getLastStepVehicleIDs(beside):
+                back = vehicle.getLanePosition(other) - vehicle.getLength(other)
+                if other == self.veh_id or ahead + back >= limit or self._clear_beside(other, 0.0, target) is not False:
+                    continue
+                if min_gap is None:
+                    min_gap = vehicle.getMinGap(self.veh_id)
+                out.append((other, ahead + max(back, 0.0) - min_gap))
+        return out
+
     def _clear_beside(self, other: str, lateral: float, ego_lane: str) -> bool | None:
-        """Whether vehicle `other`, on another lane of the ego's road, keeps its body (by its own
-        lateral offset) clear of the ego's width, at `lateral` from the centre of its lane
-        `ego_lane`, by _STRADDLE_MARGIN_M; None when it is on another road or on the ego's lane.
-        A leader on the lane beside is not the ego's leader while it is clear: on game/A10KW the
-        ego, 0.76 m off its lane's centre coming off a turn onto a 7.8 m roundabout road, took a
-        car standing on the lane beside (0.64 m between their bodies) for its leader and stopped
-        2.43 m behind it, within SUMO's minGap, and the car, waiting to change into the ego's lane,
-        took the ego for a blocking follower: both waited until the run ended stuck. (In a lane
-        change every leader on the target lane counts: the ego's body is on its way over.)"""
+        """Whether vehicle `other`, on another lane of the ego's road, keeps its body clear of the
+        ego's width, at `lateral` from the centre of its lane `ego_lane`, by _STRADDLE_MARGIN_M;
+        None when it is on another road or on the ego's lane. Its body across the ego's lane is
+        read from its own lateral offset and its heading against its lane's: SUMO's sublane model
+        turns a car changing lanes, and one that stopped part way at a lane's end stood 29
+        degrees across it, its back 2 m over the ego's lane, on Fig. 1 (the ego drove past it
+        into its back). A leader on the lane beside is not the ego's leader while it is clear:
+        on game/A10KW the ego, 0.76 m off its lane's centre coming off a turn onto a 7.8 m
+        roundabout road, took a car standing on the lane beside (0.64 m between their bodies)
+        for its leader and stopped 2.43 m behind it, within SUMO's minGap, and the car, waiting
+        to change into the ego's lane, took the ego for a blocking follower: both waited until
+        the run ended stuck. (In a lane change every leader on the target lane counts: the ego's
+        body is on its way over.)"""
         edge, index = ego_lane.rsplit("_", 1) if "_" in ego_lane else (ego_lane, "0")
-        other_lane = self.sim.vehicle.getLaneID(other)
+        vehicle = self.sim.vehicle
+        other_lane = vehicle.getLaneID(other)
         other_edge, other_index = other_lane.rsplit("_", 1) if "_" in other_lane else (other_lane, "0")
         if other_edge != edge or other_index == index:
             return None
         side = 1 if int(other_index) > int(index) else -1  # lane indices grow to the left
-        # the centre of the other's body across the ego's lane, from the lane's centre
-        centre = side * 0.5 * (self._lane_width(ego_lane) + self._lane_width(other_lane)) \
-            + self.sim.vehicle.getLateralLanePosition(other)
-        return abs(centre - lateral) >= 0.5 * (self._width(self.veh_id) + self._width(other)) + _STRADDLE_MARGIN_M
+        # its front's centre across the ego's lane, from the lane's centre (to the left), and its back's
+        front = side * 0.5 * (self._lane_width(ego_lane) + self._lane_width(other_lane)) \
+            + vehicle.getLateralLanePosition(other)
+        turned = math.radians((vehicle.getAngle(other) - self.sim.lane.getAngle(other_lane, vehicle.getLanePosition(other))
+                               + 180.0) % 360.0 - 180.0)  # clockwise: its back is to the left
+        back = front + vehicle.getLength(other) * math.sin(turned)
+        half = 0.5 * self._width(other) * abs(math.cos(turned))
+        reach_in = 0.5 * self._width(self.veh_id) + _STRADDLE_MARGIN_M
+        return min(front, back) - half >= lateral + reach_in or max(front, back) + half <= lateral - reach_in
 
     def _lanes_of_edge(self, lane: str) -> int:
         """The number of lanes of `lane`'s edge (0 off the road)."""
