@@ -994,3 +994,35 @@ def test_a_car_beside_turned_across_its_lane_with_its_back_over_the_egos_is_foll
                 gaps.append(body_gap_m(sim, "ego", "car"))
     assert min(gaps) > 0.5, min(gaps)
     assert ego.stopped_s.get("leader", 0.0) > 5.0 and ego.arrived, (ego.stopped_s, ego.arrived)
+
+
+def test_at_a_junction_no_one_arbitrates_a_follower_leaving_the_egos_lane_by_another_link_waits_behind_it(tmp_path):
+    """netgenerate's spider (6 arms, 3 circles), its unregulated centre A1: the ego goes straight
+    on from B1A1 onto A1B4; a car comes up behind it on its lane, at its top speed, and turns
+    off onto A1B3. SUMO's driver sees the ego only while its back is on their lane: then it went
+    on at 7-8 m/s along its internal lane, beside the ego's way, into the ego's body (0.43 m).
+    SUMO is shown the ego standing at the line until its body has left that car's way, the car
+    waits there, and the bodies keep more than 1 m apart."""
+    net = build_spider(tmp_path, arms=6, circles=3)
+    network = load_network(net)
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(net), "--step-length", "0.05", "--log", str(log), "--no-step-log",
+                                     "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        ego = _departed_ego(sim, network, "B1A1", "A1B4", 20.0)
+        lane = sim.vehicle.getLaneID("ego")
+        to_lane, via = next(link[0::4] for link in sim.lane.getLinks(lane) if link[0].startswith("A1B4_"))
+        assert not sim.lane.getFoes(lane, to_lane) and not sim.lane.getInternalFoes(via)  # SUMO arbitrates nothing
+        sim.route.add("turning_off", ["B1A1", "A1B3"])
+        added, gaps, waited = False, [], False
+        while sim.simulation.getTime() < 120.0 and not ego.arrived:
+            if not added and sim.vehicle.getLanePosition("ego") > sim.lane.getLength(lane) - 25.0:
+                sim.vehicle.add("car", "turning_off", depart="now", departLane=lane[-1], departPos="0", departSpeed="max")
+                added = True
+            sim.simulationStep()
+            ego.step()
+            ids = sim.vehicle.getIDList()
+            if "car" in ids and "ego" in ids:
+                gaps.append(body_gap_m(sim, "ego", "car"))
+                waited |= sim.vehicle.getLaneID("car") == lane and sim.vehicle.getSpeed("car") < 0.1
+    assert ego.arrived and not ego.body_contacts.contacts and "collision" not in log.read_text()
+    assert waited and min(gaps) > 1.0, min(gaps)

@@ -44,6 +44,8 @@ MATCH_SHARES = (0.75, 0.5, 0.25, 0.0)  # the shares of the front's offset from t
 MATCH_ROAD_MARGIN_M = 0.2  # and an offset from it this much within SUMO's limit for a vehicle on the road [m]
 MATCH_MAX_M = 1.0  # the point is moved no further than this [m]
 HOLD_BACK_M = 0.3  # through a multi-point turn's junction SUMO's picture of the ego waits this far before its lane's end [m]
+HOLD_LOOK_IN_M = 5.0  # a junction no one arbitrates may be held from the front this far before it [m]
+HOLD_END_M = 0.05  # its picture comes to a stop this far before its lane's end at the latest [m]
 HOLD_CLEAR_M = 1.5  # until its body is this far from the ways of that lane's other links [m]
 HOLD_LOOK_M = 150.0  # a vehicle coming for the road after the turn is looked for this far back [m]
 HOLD_REACT_S = 1.0  # it ends the hold once it is as near as it brakes, plus this much of its speed [s]
@@ -119,9 +121,11 @@ class EgoVehicle:
 
     Through a junction a multi-point turn sweeps beyond SUMO's lanes, where SUMO's drivers see no
     one: there SUMO is shown the ego standing at the end of the lane it came on, and the vehicles
-    following it stop behind it, until its body has left their ways (`_turn_holds`). SUMO's
-    outputs of the ego (fcd-output, the SSM device) show it waiting there meanwhile;
-    trajectory.csv and the body checks have it where it is.
+    following it stop behind it, until its body has left their ways (`_turn_holds`). So too at a
+    junction where SUMO makes no one yield to the ego's link (unregulated), when a vehicle
+    behind it will leave its lane by another link: SUMO's drivers see a leader on their own
+    lanes only. SUMO's outputs of the ego (fcd-output, the SSM device) show it waiting there
+    meanwhile; trajectory.csv and the body checks have it where it is.
 
     `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap,
     reverse: a vehicle within reach behind where a multi-point turn reverses, see sim.reversing),
@@ -198,10 +202,12 @@ class EgoVehicle:
                                           body.length_m, body.width_m, lane_track)
         self.safety.reverse_s = tuple((span[0], span[1]) for span in self.reverse_watch.spans)
         self._holds = self._turn_holds()
-        self.safety.held_turns = frozenset(h[0] for h in self._holds)
+        self.safety.held_turns = frozenset(h[0] for h in self._holds if h[4])
         self._held = False  # the last placement was held (`_hold_at`)
-        self._released: set[int] = set()  # the holds ended early (`_coming_after`)
+        self._released: set[int] = set()  # the holds ended early (`_coming_after`) or not begun
+        self._engaged: set[int] = set()  # the holds of unarbitrated junctions decided (`_hold_at`)
         self._held_v = 0.0  # and the speed SUMO was told then
+        self._held_pos = 0.0  # and the lane position
         # overlaps of its body with others' that SUMO's collision check does not see
         self.body_contacts = BodyContacts(sim, veh_id, body.length_m, body.width_m, self.safety.internal_lanes)
         self.stopped_s: dict[str, float] = {}
@@ -222,36 +228,75 @@ class EgoVehicle:
         self.t_departed = math.nan
         self._t_placed = self.t_requested  # a step() before the first simulation step does nothing
 
-    def _turn_holds(self) -> tuple[tuple[tuple[float, float, str], float, str, float], ...]:
-        """(turn crossing, release progress, lane, lane position) for each multi-point turn
-        through a junction (safety.turn_crossings) that the lane track enters from a road's lane:
-        from where the front enters the junction until its body has left the ways of that lane's
-        other links (`_release_s`), SUMO is shown the ego standing on that lane, its front
-        HOLD_BACK_M before the lane's end (`_place`). SUMO's drivers see a vehicle on lanes only:
-        the ego off them, or on the internal lane of another link, was seen by no one, and the
-        cars following it drove on through the junction into the way its reverse piece sweeps.
-        It waited at its cusp until they had passed (21-31 s at game/square's lit junction A1,
-        where on the next green crossing cars drove into it). Held, the followers stop behind it
-        at the line as they would behind a car turning there."""
+    def _turn_holds(self) -> tuple[tuple[tuple[float, float, str], float, str, float, bool], ...]:
+        """(junction crossing, release progress, lane, lane position, a multi-point turn) for
+        each junction the lane track enters from a road's lane where SUMO is to be shown the ego
+        standing on that lane, its front HOLD_BACK_M before the lane's end (`_place`), from where
+        its front enters the junction until its body has left the ways of that lane's other
+        links (`_release_s`):
+        - each multi-point turn through a junction (safety.turn_crossings). SUMO's drivers see a
+          vehicle on lanes only: the ego off them, or on the internal lane of another link, was
+          seen by no one, and the cars following it drove on through the junction into the way
+          its reverse piece sweeps. It waited at its cusp until they had passed (21-31 s at
+          game/square's lit junction A1, where on the next green crossing cars drove into it).
+          Held, the followers stop behind it at the line as they would behind a car turning there.
+        - each junction where SUMO makes no one yield to the ego's link (it has no foes: an
+          unregulated junction), held only where a vehicle comes behind it that leaves its lane
+          by another link (`_diverging_behind`). Such a follower sees the ego only while its back
+          is on their lane: on netgenerate's spider centres cars went on straight from behind a
+          turning ego (or turned off behind a straight one) at 7-8 m/s into its body, their
+          internal lanes beside its way for 10 m and more. Where SUMO arbitrates the ego's link,
+          its foes read its approach at the line: there it is not held."""
         track = self.lane_track
-        if track is None or not self.safety.reverse_s:
+        if track is None:
             return ()
+        turns = set(self.safety.turn_crossings()) if self.safety.reverse_s else set()
         holds = []
-        for crossing in self.safety.turn_crossings():
+        for crossing in self.safety.junction_crossings():
             i = track.index_at(crossing[0])
             lane = track.lane_ids[i - 1] if i > 0 else ":"
-            if lane[0] != ":":
-                release = self._release_s(lane, *crossing[:2])
-                if release is not None:
-                    holds.append((crossing, release, lane, max(self.sim.lane.getLength(lane) - HOLD_BACK_M, 0.0)))
+            if lane[0] == ":":
+                continue
+            turn = crossing in turns
+            if not turn and not self._unarbitrated(lane, track.lane_ids[i]):
+                continue
+            release = self._release_s(lane, *crossing[:2], soonest=crossing[1] if turn else crossing[0])
+            if release is not None:
+                back = HOLD_BACK_M if turn else HOLD_END_M
+                holds.append((crossing, release, lane, max(self.sim.lane.getLength(lane) - back, 0.0), turn))
         return tuple(holds)
 
-    def _release_s(self, lane: str, entry_s: float, exit_s: float) -> float | None:
-        """The progress, exit_s (where the front leaves the junction) at the soonest, from which the
-        ego's body keeps HOLD_CLEAR_M from the centre lines of the internal lanes of `lane`'s
-        links its lane track does not take: its followers' ways (checked every _HOLD_STEP_M up
-        to a body length and HOLD_CLEAR_M beyond exit_s). Released as its front left the
-        junction, its back was still across them and a follower set off into it. None where the
+    def _unarbitrated(self, lane: str, via: str) -> bool:
+        """Whether SUMO makes no one yield to the link from `lane` through internal lane `via`:
+        it has no foe lanes and no internal foes (every link of an unregulated junction)."""
+        lanes = self.sim.lane
+        link = next((link for link in lanes.getLinks(lane) if link[4] == via), None)
+        return link is not None and not lanes.getFoes(lane, link[0]) and not lanes.getInternalFoes(via)
+
+    def _diverging_behind(self, lane: str, next_edge: str) -> bool:
+        """Whether a vehicle behind the ego on `lane`, or on the lanes before it within
+        HOLD_LOOK_M, has a route that goes on from `lane`'s road onto another road than
+        `next_edge` (the road the ego's track takes after the junction)."""
+        sim, vehicle = self.sim, self.sim.vehicle
+        edge = lane.rsplit("_", 1)[0]
+        for before, _offset in self.safety.lanes_before(lane, HOLD_LOOK_M):
+            for other in sim.lane.getLastStepVehicleIDs(before):
+                if other == self.veh_id:
+                    continue
+                route = vehicle.getRoute(other)[vehicle.getRouteIndex(other):]
+                if edge in route:
+                    k = route.index(edge)
+                    if k + 1 < len(route) and route[k + 1] != next_edge:
+                        return True
+        return False
+
+    def _release_s(self, lane: str, entry_s: float, exit_s: float, soonest: float) -> float | None:
+        """The progress, `soonest` at the soonest (a multi-point turn's exit_s, where the front
+        leaves the junction), from which the ego's body keeps HOLD_CLEAR_M from the centre lines
+        of the internal lanes of `lane`'s links its lane track does not take: its followers'
+        ways (checked every _HOLD_STEP_M from entry_s up to a body length and HOLD_CLEAR_M
+        beyond exit_s). Released as its front left the junction, its back was still across them
+        and a follower set off into it. None where the
         body keeps clear of them from entry_s on (at a dead end `lane` has no other link): its
         followers cannot pass it there, and SUMO had the ego on lanes it does not see it on
         while held (it inserted a car at the start of the road back, into the turning ego)."""
@@ -275,22 +320,44 @@ class EgoVehicle:
             return None
         last = int(np.nonzero(near)[0][-1])
         release = float(s[last + 1]) if last + 1 < len(s) else float(s[-1]) + _HOLD_STEP_M
-        return max(release, exit_s)
+        return max(release, soonest)
 
-    def _hold_at(self, s: float) -> tuple[str, float] | None:
-        """The lane and position SUMO is shown the ego at, its progress s in a held multi-point
-        turn (`_turn_holds`), else None; None for good once a vehicle comes for the road after
-        the turn (`_coming_after`)."""
-        for k, ((entry, exit_, _junction), release, lane, pos) in enumerate(self._holds):
-            if entry <= s < release:
+    def _hold_at(self, s: float) -> tuple[str, float, bool] | None:
+        """Where SUMO is shown the ego, its progress s in a held junction (`_turn_holds`): the
+        lane, the position and whether the picture rolls to it (braking at the ego's decel from
+        where SUMO has it, see `_place`) rather than stands there; else None. None for good once
+        a vehicle comes for the road after the junction (`_coming_after`). A junction no one
+        arbitrates is held from where SUMO's picture of the ego, on the lane before it, could no
+        longer stop before its end (`_held_lane_pos`; no leap back onto a follower that came up
+        behind the ego as it set off), and only where a vehicle behind leaves that lane by
+        another link then (`_diverging_behind`)."""
+        for k, ((entry, exit_, _junction), release, lane, pos, turn) in enumerate(self._holds):
+            if (entry if turn else entry - HOLD_LOOK_IN_M) <= s < release:
                 if k in self._released:
                     return None
-                after = self.lane_track.lane_ids[self.lane_track.index_at(exit_)]
+                track = self.lane_track
+                after = track.lane_ids[track.index_at(exit_)]
+                if not turn and k not in self._engaged:
+                    if not self._held_lane_pos(lane, pos):
+                        return None  # not yet, or SUMO has it in the junction already
+                    self._engaged.add(k)
+                    if not self._diverging_behind(lane, after.rsplit("_", 1)[0]):
+                        self._released.add(k)
+                        return None
                 if self._coming_after(after, lane):
                     self._released.add(k)
                     return None
-                return lane, pos
+                return lane, pos, not turn
         return None
+
+    def _held_lane_pos(self, lane: str, end: float) -> bool:
+        """Whether SUMO has the ego on `lane` where, at its speed, braking at its decel it could
+        no longer stop before lane position `end`."""
+        vehicle = self.sim.vehicle
+        if vehicle.getLaneID(self.veh_id) != lane:
+            return False
+        v = abs(self.v)
+        return vehicle.getLanePosition(self.veh_id) + v * self.dt + 0.5 * v * v / self.params.decel_mps2 >= end
 
     def _coming_after(self, after: str, held_on: str) -> bool:
         """Whether a vehicle on the lanes before lane `after` (the road the held turn ends on;
@@ -780,10 +847,15 @@ class EgoVehicle:
         vehicle = self.sim.vehicle
         self.front_xy, self.front_angle = (xf, yf), angle
         hold = self._hold_at(state.s) if self._holds and self.departed else None
-        if hold is not None:  # in a multi-point turn's junction: SUMO sees it wait at the line (`_turn_holds`)
-            vehicle.moveTo(self.veh_id, *hold)
+        if hold is not None:  # in a held junction: SUMO sees it wait at the line (`_turn_holds`)
+            lane, pos, rolling = hold
             # (coming to a standstill at its decel: SUMO takes a sudden stop for emergency braking)
             self._held_v = max(self._held_v - self.params.decel_mps2 * self.dt, 0.0) if self._held else abs(self.v)
+            if rolling:  # on from where SUMO has it, as far as that speed takes it
+                pos = min((self._held_pos if self._held else vehicle.getLanePosition(self.veh_id))
+                          + self._held_v * self.dt, pos)
+            self._held_pos = pos
+            vehicle.moveTo(self.veh_id, lane, pos)
             vehicle.setSpeed(self.veh_id, self._held_v)
             self._held = True
             self._front_xy = None

@@ -1958,6 +1958,10 @@ class LongitudinalSafety:
         self._all_crossings = tuple(crossings)
         return self._all_crossings
 
+    def junction_crossings(self) -> tuple[tuple[float, float, str], ...]:
+        """(entry, exit, junction) of each junction crossing of the path (`_crossings`)."""
+        return self._crossings()
+
     def turn_crossings(self) -> tuple[tuple[float, float, str], ...]:
         """The junction crossings (`_crossings`) a reverse piece (`reverse_s`) lies in: the
         multi-point turns through a junction."""
