@@ -955,22 +955,24 @@ def _hold_car(sim, car: str, lane: str, along_m: float, off_m: float, turned_deg
     sim.vehicle.setSpeed(car, 0.0)
 
 
-@pytest.mark.parametrize("where", ["beside", "next road"])
-def test_a_car_beside_turned_across_its_lane_with_its_back_over_the_egos_is_followed(tmp_path, where):
+@pytest.mark.parametrize(("where", "destination"), [("beside", "CE"), ("beside", "CN"), ("next road", "CE")])
+def test_a_car_beside_turned_across_its_lane_with_its_back_over_the_egos_is_followed(tmp_path, where, destination):
     """A car on the lane beside the ego's stands turned 25 degrees across it, its front on its
     own lane's centre and its back 1.2 m into the ego's lane (SUMO's sublane model shows a car
     that stopped part way through a lane change at a lane's end so; its lateral offset, read at
     its front, keeps clear of the ego's lane). `beside`: on the ego's road, 60 m ahead; `next
     road`: 3 m into the road after the junction the ego drives straight through (getNeighbors
-    looks beside the ego's own road only). On Fig. 1 the ego drove past such a car into its back,
+    looks beside the ego's own road only). Going on to CE the ego keeps to the right lane, to CN
+    (a left turn) to the left one. On Fig. 1 the ego drove past such a car into its back,
     and out of a left turn up within SUMO's minGap of one. The ego stops behind it, keeps more
     than 0.5 m from its body until it is released, then arrives."""
     network = wide_crossroads(tmp_path, 6.0, 2)
     with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
-        ego = _departed_ego(sim, network, "WC", "CE", 20.0 if where == "beside" else 100.0)
+        ego = _departed_ego(sim, network, "WC", destination, 20.0 if where == "beside" else 100.0)
         road = "WC" if where == "beside" else "CE"
         ego_lane = next(lane for lane in ego.safety.lane_track.lane_ids if lane.startswith(road + "_"))
         index = int(ego_lane[-1])
+        assert index == (1 if destination == "CN" else 0)
         car_lane, side = f"{road}_{1 - index}", 1 if index == 1 else -1  # the ego's lane is to `side`
         sim.route.add("ahead", [road])
         sim.vehicle.add("car", "ahead", depart="now", departLane=car_lane[-1], departPos="30", departSpeed="0")
