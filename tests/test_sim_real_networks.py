@@ -1401,3 +1401,33 @@ def test_a_multi_point_turn_longer_than_any_green_sets_off_as_one_begins(tmp_pat
                     sim.trafficlight.setPhaseDuration("J0", 4.0)
                     cut += 1
         assert ego.arrived and cut >= 1, ego.stopped_s
+
+
+def test_a_dead_end_whose_roads_end_at_different_nodes_turns_round_without_a_jump(tmp_path):
+    """A dead end E whose road in (two lanes, from node Min) and road back (one lane, to node
+    Mout, where Min is) are not each other's reverse by their junctions, as where geometry nodes
+    split a two-way road (sumolib's scenarios/net.net.xml); SUMO's connection between them is a
+    turnaround all the same. The three-point turn's front crosses between the arms of SUMO's
+    turnaround lane, and unwatched its lane position leapt 6.3 m in a step ("implied speed" in
+    sumo.log). The ego turns round with no jump."""
+    import sumo_crossroads
+
+    nodes = ('<nodes><node id="W" x="-300" y="0"/><node id="Min" x="-100" y="0"/><node id="Mout" x="-100" y="0"/>'
+             '<node id="E" x="0" y="0"/></nodes>')
+    edges = ('<edges><edge id="a" from="W" to="Min" numLanes="2" speed="13.89"/>'
+             '<edge id="in" from="Min" to="E" numLanes="2" speed="13.89"/>'
+             '<edge id="out" from="E" to="Mout" numLanes="1" speed="13.89"/>'
+             '<edge id="b" from="Mout" to="W" numLanes="1" speed="13.89"/></edges>')
+    network = plain_network(tmp_path, "split", nodes, edges)
+    net = network.net
+    assert net.getEdge("in").getFromNode().getID() != net.getEdge("out").getToNode().getID()
+    assert any(c.getDirection() == "t" for c in net.getEdge("in").getOutgoing()[net.getEdge("out")])
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log",
+                                     "--log", str(log)]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "a", "b", network=network, depart_pos=100.0)
+        while sim.simulation.getTime() < 400.0 and not ego.arrived:
+            sim.simulationStep()
+            ego.step()
+    assert ego.arrived
+    assert "'ego' moved by TraCI" not in log.read_text(), [ln for ln in log.read_text().splitlines() if "implied" in ln]

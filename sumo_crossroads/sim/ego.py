@@ -560,7 +560,8 @@ class EgoVehicle:
         return True
 
     def _turnaround_reveal_s(self, from_junctions: tuple[str, ...]) -> dict[int, float]:
-        """{m: s} for each route edge m followed by its own reverse (a turnaround): SUMO is given
+        """{m: s} for each route edge m followed by its own reverse (a turnaround: by their
+        junctions, or by SUMO's connection, `_turns_round`): SUMO is given
         the reverse edge from progress s on, TURNAROUND_REVEAL_M before the front bumper leaves
         edge m (by the lane track; nothing without one; an edge the track never has the front on is
         passed over, not the end of the search). Its lanes lie beside edge m's all along,
@@ -581,9 +582,20 @@ class EgoVehicle:
                 k += 1
             if k + 1 >= len(runs):
                 break
-            if from_junctions[m + 1] == self._junctions[m] and self._junctions[m + 1] == from_junctions[m]:
+            if (from_junctions[m + 1] == self._junctions[m] and self._junctions[m + 1] == from_junctions[m]) \
+                    or self._turns_round(edges[m], edges[m + 1]):
                 out[m] = float(track.s_start[k + 1]) - TURNAROUND_REVEAL_M
         return out
+
+    def _turns_round(self, edge_in: str, edge_out: str) -> bool:
+        """Whether SUMO's connection from edge_in to edge_out is a turnaround (direction "t"):
+        also where the two are not each other's reverse by their junctions (sumolib's
+        scenarios/net.net.xml splits its roads with geometry nodes, so the road back from a dead
+        end ends at another node than the road in starts at; there the three-point turn's front
+        crossed between the U's arms unwatched, an "implied speed" leap of 6.3 m)."""
+        lanes = self.sim.lane
+        return any(link[0].rsplit("_", 1)[0] == edge_out and link[6] == "t"
+                   for i in range(self.sim.edge.getLaneNumber(edge_in)) for link in lanes.getLinks(f"{edge_in}_{i}"))
 
     def _turnaround_lanes(self, vclass: str) -> list[tuple[float, float, dict]]:
         """(s0, s1, lanes) for each turnaround of `_turnaround_reveal_s`: from progress s0 (where
