@@ -1028,3 +1028,32 @@ def test_at_a_junction_no_one_arbitrates_a_follower_leaving_the_egos_lane_by_ano
                 waited |= sim.vehicle.getLaneID("car") == lane and sim.vehicle.getSpeed("car") < 0.1
     assert ego.arrived and not ego.body_contacts.contacts and "collision" not in log.read_text()
     assert waited and min(gaps) > 1.0, min(gaps)
+
+
+def test_a_car_crossing_the_junction_ahead_is_no_leader_of_the_lane_beside(tmp_path):
+    """SUMO's neighbour query names a car crossing the junction ahead (on an internal lane of
+    another link) as a leader of the lane beside; in a lane change the ego took every leader
+    there for its own, and on Fig. 1 it braked from 3 m/s to a stop within 0.35 s in the middle
+    of its change for such a car, and the car following it on the target lane drove up within
+    its minGap. A car on an internal lane the ego's track does not take is the junction checks'
+    (`_crossing_ahead_of`); one on the ego's own internal lane or on a road is not."""
+    network = wide_crossroads(tmp_path, 6.0, 1)
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = _departed_ego(sim, network, "WC", "CE", 20.0)
+        mine, crossing = _via(sim, "WC_0", "CE_0"), _via(sim, "SC_0", "CN_0")
+        assert mine in ego.safety.lane_track.lane_ids and crossing not in ego.safety.lane_track.lane_ids
+        sim.route.add("north", ["SC", "CN"])
+        sim.vehicle.add("car", "north", depart="now", departPos="100", departSpeed="0")
+        sim.simulationStep()
+        seen = {}
+        for lane, pos in ((crossing, 2.0), ("SC_0", 100.0), ("CN_0", 10.0)):
+            sim.vehicle.moveTo("car", lane, pos)
+            sim.simulationStep()
+            seen[lane] = ego.safety._crossing_ahead_of("car")
+        sim.route.add("east", ["WC", "CE"])
+        sim.vehicle.add("ahead", "east", depart="now", departPos="140", departSpeed="0")
+        sim.simulationStep()
+        sim.vehicle.moveTo("ahead", mine, 2.0)
+        sim.simulationStep()
+        seen[mine] = ego.safety._crossing_ahead_of("ahead")
+    assert seen == {crossing: True, "SC_0": False, "CN_0": False, mine: False}, seen

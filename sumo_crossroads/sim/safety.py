@@ -331,7 +331,7 @@ class LongitudinalSafety:
             # (in a lane change all of them: its body is on its way over; else those it comes near)
             changing = any(s_start - _LANE_CHANGE_COMMIT_M <= s < s_end for s_start, s_end, _side in lane_changes)
             for lid, gap in vehicle.getNeighbors(ego, 2 if lateral > 0 else 3):  # mode: +1 right, +2 leaders
-                if gap >= reach or (not changing and self._clear_beside(lid, lateral, lane)):
+                if gap >= reach or (not changing and self._clear_beside(lid, lateral, lane)) or self._crossing_ahead_of(lid):
                     continue
                 v_follow = vehicle.getFollowSpeed(ego, v, gap, vehicle.getSpeed(lid), vehicle.getDecel(lid), lid)
                 if v_follow < v_next:
@@ -490,6 +490,15 @@ class LongitudinalSafety:
         if out is None:
             out = self._next_lanes[lane] = tuple(dict.fromkeys(link[4] or link[0] for link in self.sim.lane.getLinks(lane)))
         return out
+
+    def _crossing_ahead_of(self, other: str) -> bool:
+        """Whether vehicle `other` is on an internal lane the ego's lane track does not take: a car
+        crossing the junction ahead, which SUMO's neighbour query names as a leader of the lane
+        beside (its link leader there). It is the junction checks' (`_yield_speed`): taken for a
+        leader, on Fig. 1 the ego braked from 3 m/s to a stop within 0.35 s in the middle of its
+        lane change, and the car following it on the target lane drove up within its minGap."""
+        lane = self.sim.vehicle.getLaneID(other)
+        return lane[:1] == ":" and (self.lane_track is None or lane not in self.lane_track.lane_ids)
 
     def _straddling_leaders(self, lateral: float, reach: float = math.inf, ego_lane: str | None = None
                             ) -> list[tuple[str, float]]:
