@@ -981,8 +981,10 @@ def test_a_car_beside_turned_across_its_lane_with_its_back_over_the_egos_is_foll
         turned = side * 25.0  # clockwise turns its back to the left: towards the ego's lane
         _hold_car(sim, "car", car_lane, along, 0.0, turned)
         sim.simulationStep()
-        lateral_back = 5.0 * math.sin(math.radians(25.0)) + 0.9 * math.cos(math.radians(25.0))
-        assert 0.5 * (sim.lane.getWidth(ego_lane) + sim.lane.getWidth(car_lane)) - lateral_back + 0.9 > 1.0  # by its front: clear
+        # the set-up: by its front the car keeps clear of the ego's width, by its back it reaches into it
+        spacing = 0.5 * (sim.lane.getWidth(ego_lane) + sim.lane.getWidth(car_lane))  # between the lanes' centres
+        into = 5.0 * math.sin(math.radians(25.0)) + 0.9 * math.cos(math.radians(25.0))  # its back's near corner
+        assert spacing - 0.9 - 0.9 > 0.2 and spacing - into < 0.9, (spacing, into)
         gaps, held_until = [], 40.0
         while sim.simulation.getTime() < 150.0 and not ego.arrived:
             t = sim.simulation.getTime()

@@ -231,9 +231,9 @@ class EgoVehicle:
     def _turn_holds(self) -> tuple[tuple[tuple[float, float, str], float, str, float, bool], ...]:
         """(junction crossing, release progress, lane, lane position, a multi-point turn) for
         each junction the lane track enters from a road's lane where SUMO is to be shown the ego
-        standing on that lane, its front HOLD_BACK_M before the lane's end (`_place`), from where
-        its front enters the junction until its body has left the ways of that lane's other
-        links (`_release_s`):
+        standing on that lane, its front HOLD_BACK_M before the lane's end for a multi-point
+        turn, else rolling to a stop HOLD_END_M before it at the latest (`_place`), until its
+        body has left the ways of that lane's other links (`_release_s`):
         - each multi-point turn through a junction (safety.turn_crossings). SUMO's drivers see a
           vehicle on lanes only: the ego off them, or on the internal lane of another link, was
           seen by no one, and the cars following it drove on through the junction into the way

@@ -279,6 +279,7 @@ class LongitudinalSafety:
         # following the ego stop behind it there and do not pass the ego in the junction
         self.held_turns: frozenset = frozenset()
         self._dt = 0.05  # and its step [s]
+        self._track_i = 0  # the lane track's run at the last `_straddling_ahead` (index_at's hint)
         self._tls_far: tuple[float, int] | None = None  # (progress, steps) to ask getNextTLS again
         # (light, link index) -> whether the ego stops for its yellow and the red after it: decided
         # when it first sees the yellow (it can brake at its decel before the line), then held until
@@ -522,21 +523,21 @@ class LongitudinalSafety:
 
     def _straddling_ahead(self, reach: float, ego_lane: str) -> list[tuple[str, float]]:
         """The vehicles on the lanes beside the lane the ego's track takes on the next road after
-        `ego_lane` (the lanes of a junction between), where that road begins less than `reach`
-        (and the lookahead) ahead of its front, whose body reaches into that lane (the ego at its
-        centre), with the gap to their back less the ego's minGap. getNeighbors looks beside the
-        ego's own road only: on Fig. 1 the ego, coming out of a left turn, drove up within SUMO's
-        minGap of a car changing lanes at the start of the road it turned onto, its back still
-        over the ego's lane."""
+        `ego_lane` (the ego's lane of `at`; the lanes of a junction between), where that road
+        begins less than `reach` (and the lookahead) ahead of its front, whose body reaches into
+        that lane (the ego at its centre), with the gap to their back less the ego's minGap.
+        getNeighbors looks beside the ego's own road only: on Fig. 1 the ego, coming out of a
+        left turn, drove up within SUMO's minGap of a car changing lanes at the start of the road
+        it turned onto, its back still over the ego's lane."""
         track = self.lane_track
         if track is None or not ego_lane or reach <= 0.0:
             return []
         lanes, vehicle = self.sim.lane, self.sim.vehicle
-        i = track.index_at(self._s)
+        i = self._track_i = track.index_at(self._s, self._track_i)
         ids = track.lane_ids
-        if ids[i] != ego_lane:
+        if ids[i] != ego_lane or self.at[0] != ego_lane:
             return []  # off its track (SUMO has it on another lane)
-        ahead = self._lane_len(ego_lane) - vehicle.getLanePosition(self.veh_id)
+        ahead = self._lane_len(ego_lane) - self.at[1]
         edge = track.edge_ids[i]
         j = i + 1
         while j < len(ids) and (ids[j].startswith(":") or track.edge_ids[j] == edge):
