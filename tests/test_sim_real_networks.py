@@ -1275,6 +1275,83 @@ def test_a_dead_end_turnaround_is_seen_by_sumo_where_it_is(sims, tmp_path):
     assert lanes_then != "in_0", lanes_then
 
 
+def _dead_end_turn(tmp_path, followers: int, depart_s: float | None):
+    """The ego from `in` to `out` on a one-lane dead end (a three-point turn at J1, set speed
+    3 m/s), `followers` cars added behind it on `side`, one every 2 s from its 10th second, bound
+    round the dead end too, and, where depart_s is given, a car in the route file departing at the
+    start of `out` (departPos base, at its top speed) at depart_s. Returns the ego, SUMO's log
+    and whether a follower was in the dead end's junction while the ego was in its turn."""
+    import sumo_crossroads
+    from sumo_crossroads.network import build_dead_end
+
+    network = load_network(build_dead_end(tmp_path, lanes=1, length_m=60.0))
+    routes = tmp_path / "back.rou.xml"
+    car = "" if depart_s is None else f'<vehicle id="car" route="back" depart="{depart_s}" departPos="base" departSpeed="max"/>'
+    routes.write_text(f'<routes><route id="back" edges="out"/>{car}</routes>', encoding="utf-8")
+    log = tmp_path / "sumo.log"
+    with sumo_crossroads.simulation(["-n", str(network.path), "-r", str(routes), "--step-length", "0.05", "--log", str(log),
+                                     "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "in", "out", network=network)
+        assert ego.driver.path.gears == (1, -1, 1)
+        (turn,) = ego.safety.turn_crossings()
+        entry, end = turn[0], ego.safety.turn_end_s(turn)
+        sim.route.add("follow", ["side", "in", "out"])
+        added, steps, follower_inside = 0, 0, False
+        while ego.step() and steps < 4000:
+            sim.simulationStep()
+            steps += 1
+            if added < followers and steps >= 200 and steps % 40 == 0:
+                sim.vehicle.add(f"f{added}", "follow", depart="now", departLane="0", departPos="30", departSpeed="max")
+                added += 1
+            follower_inside |= entry <= ego.state.s < end and any(
+                sim.vehicle.getLaneID(f"f{k}").startswith(":J1_") for k in range(added))
+    assert ego.arrived and added == followers
+    return ego, log.read_text(), follower_inside
+
+
+def test_a_dead_end_turnarounds_followers_wait_behind_it_at_the_line(tmp_path):
+    """Three cars follow the ego into a dead end. At a dead end the three-point turn's cusp lies
+    beyond the small junction, on the road back, where the lane track has the front; it was taken
+    for a turn on the road (safety.turn_crossings), SUMO was shown the ego where it is, and its
+    followers turned round through the junction while the ego waited at its cusp (8.3 s here; on
+    fokr_bs_demo five cars in a row drove 0.6 m into it there). Now SUMO is shown it waiting at
+    the line until its turn's end: the followers stop behind it and the ego turns at once."""
+    ego, text, follower_inside = _dead_end_turn(tmp_path, 3, None)
+    assert ego.body_contacts.contacts == [] and "collision" not in text, ego.body_contacts.contacts
+    assert not follower_inside
+    assert ego.stopped_s.get("reverse", 0.0) < 1.0, ego.stopped_s
+
+
+@pytest.mark.parametrize(("depart_s", "waits"), [(23.0, True), (29.0, False)])
+def test_a_dead_end_turn_waits_for_a_car_due_to_depart_at_the_start_of_the_road_back(tmp_path, depart_s, waits):
+    """A car in the route file departs at the start of the road back while the ego's turn sweeps
+    it (at 23 s; shown waiting at the line, or off SUMO's lanes, the ego is seen on none of that
+    road's start, and SUMO inserts the car there, into the ego: on game/hiking one drove into
+    its side). The ego waits before the line for the departures SUMO has loaded that are due
+    while its body is near that road's start; one due after the turn's end (29 s) is not waited
+    for: SUMO sees the ego on the road back then and does not insert the car into it."""
+    ego, text, _inside = _dead_end_turn(tmp_path, 2, depart_s)
+    assert ego.body_contacts.contacts == [] and "collision" not in text, ego.body_contacts.contacts
+    assert ("car" in ego.stop_foes.get("yield", ())) == waits, (ego.stopped_s, ego.stop_foes)
+
+
+@pytest.mark.parametrize(("net", "origin", "destination", "seed"), [
+    ("hiking/hiking.net.xml", "CE", "CS", 71), ("fokr_bs_demo/fokr_bs.net.xml.gz", "-9", "-0.49", 29)])
+def test_a_dead_end_turnaround_among_traffic_on_sumos_examples_touches_no_one(tmp_path, net, origin, destination, seed):
+    """game/hiking and fokr_bs_demo, 80 cars: the routes turn round at a dead end (a three-point
+    turn whose cusp lies on the road back). On hiking a car departing at the start of the road
+    back (a fifth of the cars depart there) was inserted into the ego's side as it swept across;
+    on fokr_bs_demo the five cars the ego had led into the dead end turned round through it at
+    its cusp. Both now arrive clean."""
+    from sumo_crossroads.network import sumo_example_networks
+    from sumo_crossroads.sim.scenario import RunConfig, run_scenario
+
+    cfg = RunConfig(origin=origin, destination=destination, net=str(sumo_example_networks() / net),
+                    out_dir=str(tmp_path / "run"), traffic=80, seed=seed, figures=False, fcd="none")
+    m = run_scenario(cfg, progress=False).metrics
+    assert m["reached_destination"] and m["collisions_ego"] == 0, m["ego_collisions"]
+
+
 def test_a_held_turnaround_shows_sumo_the_ego_to_a_car_coming_for_the_road_it_turns_onto(tmp_path):
     """game/bs3d, 5088373#1 -> -25363135#1 among 80 cars (seed 3): the route starts with a
     three-point turn at junction 277697633, through which SUMO is shown the ego waiting at the

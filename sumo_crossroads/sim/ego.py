@@ -124,8 +124,11 @@ class EgoVehicle:
     following it stop behind it, until its body has left their ways (`_turn_holds`). So too at a
     junction where SUMO makes no one yield to the ego's link (unregulated), when a vehicle
     behind it will leave its lane by another link: SUMO's drivers see a leader on their own
-    lanes only. SUMO's outputs of the ego (fcd-output, the SSM device) show it waiting there
-    meanwhile; trajectory.csv and the body checks have it where it is.
+    lanes only; and at a dead end while a vehicle follows it in, until the turn's end. SUMO's
+    outputs of the ego (fcd-output, the SSM device) show it waiting there meanwhile;
+    trajectory.csv and the body checks have it where it is. A multi-point turn also waits
+    before the line for the departures SUMO has loaded that are due at the start of a road its
+    body sweeps while it does (SUMO sees that start free).
 
     `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap,
     reverse: a vehicle within reach behind where a multi-point turn reverses, see sim.reversing),
@@ -201,8 +204,10 @@ class EgoVehicle:
         self.reverse_watch = ReverseWatch(sim, veh_id, path, self.path_front_offset_m,
                                           body.length_m, body.width_m, lane_track)
         self.safety.reverse_s = tuple((span[0], span[1]) for span in self.reverse_watch.spans)
+        if self.safety.reverse_s:  # (what SUMO loaded in the last step, or at its start before the first)
+            self.safety.note_departures()
         self._holds = self._turn_holds()
-        self.safety.held_turns = frozenset(h[0] for h in self._holds if h[4])
+        self.safety.held_turns = {h[0]: h[1] for h in self._holds if h[4]}
         self._held = False  # the last placement was held (`_hold_at`)
         self._released: set[int] = set()  # the holds ended early (`_coming_after`) or not begun
         self._engaged: set[int] = set()  # the holds of unarbitrated junctions decided (`_hold_at`)
@@ -228,8 +233,9 @@ class EgoVehicle:
         self.t_departed = math.nan
         self._t_placed = self.t_requested  # a step() before the first simulation step does nothing
 
-    def _turn_holds(self) -> tuple[tuple[tuple[float, float, str], float, str, float, bool], ...]:
-        """(junction crossing, release progress, lane, lane position, a multi-point turn) for
+    def _turn_holds(self) -> tuple[tuple[tuple[float, float, str], float, str, float, bool, bool], ...]:
+        """(junction crossing, release progress, lane, lane position, a multi-point turn, held
+        only if followed) for
         each junction the lane track enters from a road's lane where SUMO is to be shown the ego
         standing on that lane, its front HOLD_BACK_M before the lane's end for a multi-point
         turn, else rolling to a stop HOLD_END_M before it at the latest (`_place`), until its
@@ -240,9 +246,16 @@ class EgoVehicle:
           its reverse piece sweeps. It waited at its cusp until they had passed (21-31 s at
           game/square's lit junction A1, where on the next green crossing cars drove into it).
           Held, the followers stop behind it at the line as they would behind a car turning there.
+          At a dead end (the lane's links are all the ego's own: the turn's cusp may lie beyond
+          the junction, on the road back, safety.turn_crossings) the followers turn round through
+          the ego's turn (on fokr_bs_demo five cars in a row drove 0.6 m into it at its cusp),
+          but SUMO, shown the ego at the line, sees nothing at the start of the road back either
+          and may insert a car there (the departures it has loaded are waited for before the
+          turn, safety.note_departures): held only where a vehicle comes behind the ego that
+          goes on through the junction when the ego enters it (`_coming_behind`).
         - each junction where SUMO makes no one yield to the ego's link (it has no foes: an
           unregulated junction), held only where a vehicle comes behind it that leaves its lane
-          by another link (`_diverging_behind`). Such a follower sees the ego only while its back
+          by another link (`_coming_behind`). Such a follower sees the ego only while its back
           is on their lane: on netgenerate's spider centres cars went on straight from behind a
           turning ego (or turned off behind a straight one) at 7-8 m/s into its body, their
           internal lanes beside its way for 10 m and more. Where SUMO arbitrates the ego's link,
@@ -260,10 +273,16 @@ class EgoVehicle:
             turn = crossing in turns
             if not turn and not self._unarbitrated(lane, track.lane_ids[i]):
                 continue
-            release = self._release_s(lane, *crossing[:2], soonest=crossing[1] if turn else crossing[0])
+            exit_s = self.safety.turn_end_s(crossing) if turn else crossing[1]  # (at a dead end beyond the junction)
+            dead_end = turn and all(link[4] in track.lane_ids for link in self.sim.lane.getLinks(lane))
+            if dead_end:  # released at the turn's end, its front on the road back: the followers follow it there
+                release = exit_s
+            else:
+                release = self._release_s(lane, crossing[0], exit_s, soonest=exit_s if turn else crossing[0],
+                                          off_lanes=crossing[2] if turn else None)
             if release is not None:
                 back = HOLD_BACK_M if turn else HOLD_END_M
-                holds.append((crossing, release, lane, max(self.sim.lane.getLength(lane) - back, 0.0), turn))
+                holds.append((crossing, release, lane, max(self.sim.lane.getLength(lane) - back, 0.0), turn, dead_end))
         return tuple(holds)
 
     def _unarbitrated(self, lane: str, via: str) -> bool:
@@ -273,10 +292,10 @@ class EgoVehicle:
         link = next((link for link in lanes.getLinks(lane) if link[4] == via), None)
         return link is not None and not lanes.getFoes(lane, link[0]) and not lanes.getInternalFoes(via)
 
-    def _diverging_behind(self, lane: str, next_edge: str) -> bool:
+    def _coming_behind(self, lane: str, other_than: str | None = None) -> bool:
         """Whether a vehicle behind the ego on `lane`, or on the lanes before it within
-        HOLD_LOOK_M, has a route that goes on from `lane`'s road onto another road than
-        `next_edge` (the road the ego's track takes after the junction)."""
+        HOLD_LOOK_M, has a route that goes on from `lane`'s road (onto another road than
+        `other_than`, the road the ego's track takes after the junction, where given)."""
         sim, vehicle = self.sim, self.sim.vehicle
         edge = lane.rsplit("_", 1)[0]
         for before, _offset in self.safety.lanes_before(lane, HOLD_LOOK_M):
@@ -286,21 +305,23 @@ class EgoVehicle:
                 route = vehicle.getRoute(other)[vehicle.getRouteIndex(other):]
                 if edge in route:
                     k = route.index(edge)
-                    if k + 1 < len(route) and route[k + 1] != next_edge:
+                    if k + 1 < len(route) and route[k + 1] != other_than:
                         return True
         return False
 
-    def _release_s(self, lane: str, entry_s: float, exit_s: float, soonest: float) -> float | None:
+    def _release_s(self, lane: str, entry_s: float, exit_s: float, soonest: float,
+                   off_lanes: str | None = None) -> float | None:
         """The progress, `soonest` at the soonest (a multi-point turn's exit_s, where the front
         leaves the junction), from which the ego's body keeps HOLD_CLEAR_M from the centre lines
-        of the internal lanes of `lane`'s links its lane track does not take: its followers'
-        ways (checked every _HOLD_STEP_M from entry_s up to a body length and HOLD_CLEAR_M
-        beyond exit_s). Released as its front left the junction, its back was still across them
-        and a follower set off into it. None where the
-        body keeps clear of them from entry_s on (at a dead end `lane` has no other link): its
-        followers cannot pass it there, and SUMO had the ego on lanes it does not see it on
-        while held (it inserted a car at the start of the road back, into the turning ego)."""
+        of the internal lanes of `lane`'s links its lane track does not take (`off_lanes`, a
+        junction: nor those of that junction, which a multi-point turn sweeps off its lanes):
+        its followers' ways (checked every _HOLD_STEP_M from entry_s up to a body length and
+        HOLD_CLEAR_M beyond exit_s). Released as its front left the junction, its back was
+        still across them and a follower set off into it. None where the body keeps clear of
+        them from entry_s on."""
         sim, mine = self.sim, set(self.lane_track.lane_ids)
+        if off_lanes is not None:  # the ego sweeps junction `off_lanes` off its lanes: its own links' ways are its followers' too
+            mine = {name for name in mine if name[0] != ":" or internal_lane_junction(name) != off_lanes}
         todo, seen, points = [link[4] for link in sim.lane.getLinks(lane) if link[4] and link[4] not in mine], set(), []
         while todo:
             inner = todo.pop()
@@ -330,8 +351,8 @@ class EgoVehicle:
         arbitrates is held from where SUMO's picture of the ego, on the lane before it, could no
         longer stop before its end (`_held_lane_pos`; no leap back onto a follower that came up
         behind the ego as it set off), and only where a vehicle behind leaves that lane by
-        another link then (`_diverging_behind`)."""
-        for k, ((entry, exit_, _junction), release, lane, pos, turn) in enumerate(self._holds):
+        another link then (`_coming_behind`)."""
+        for k, ((entry, exit_, _junction), release, lane, pos, turn, if_followed) in enumerate(self._holds):
             if (entry if turn else entry - HOLD_LOOK_IN_M) <= s < release:
                 if k in self._released:
                     return None
@@ -341,7 +362,12 @@ class EgoVehicle:
                     if not self._held_lane_pos(lane, pos):
                         return None  # not yet, or SUMO has it in the junction already
                     self._engaged.add(k)
-                    if not self._diverging_behind(lane, after.rsplit("_", 1)[0]):
+                    if not self._coming_behind(lane, after.rsplit("_", 1)[0]):
+                        self._released.add(k)
+                        return None
+                if if_followed and k not in self._engaged:
+                    self._engaged.add(k)
+                    if not self._coming_behind(lane):
                         self._released.add(k)
                         return None
                 if self._coming_after(after, lane):
@@ -1055,6 +1081,8 @@ class EgoVehicle:
         safe speed `v` and stuck detection. Returns step()'s result when the ego does not drive
         this step, None when the driver is to step from `state` at `v` and the ego be placed
         (`_place(state, t)`). EgoFleet calls it for all its egos, then steps their drivers at once."""
+        if self.safety.reverse_s:  # (the departures due where a multi-point turn sweeps a road's start)
+            self.safety.note_departures()
         if not self.departed:
             if self._pending_route is not None:
                 if not self._insert_in_place():
