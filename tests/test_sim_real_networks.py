@@ -1335,6 +1335,36 @@ def test_a_dead_end_turn_waits_for_a_car_due_to_depart_at_the_start_of_the_road_
     assert ("car" in ego.stop_foes.get("yield", ())) == waits, (ego.stopped_s, ego.stop_foes)
 
 
+@pytest.mark.parametrize(("green_s", "stops"), [(22.0, False), (15.0, True)])
+def test_a_dead_end_turn_at_a_light_no_one_else_crosses_needs_the_green_to_the_line_only(tmp_path, green_s, stops):
+    """A light at a dead end (netconvert's, as on game/square's fringe) controls the one link
+    there, which no one crosses. The multi-point turn, now a turn through that junction, had
+    waited before the line for a green as long as the whole turn (the rule for a junction whose
+    red gives a foe its green) and stood through the red. Now it goes while the green lasts
+    until its front is over the line (green until 22 s: it arrives there at 18.5 s); where it
+    does not (15 s), it stops before the line for the yellow and the red as before."""
+    import sumo_crossroads
+    from sumo_crossroads.network import build_dead_end
+
+    lit = tmp_path / "lit.net.xml"
+    subprocess.run([sumolib.checkBinary("netconvert"), "-s", str(build_dead_end(tmp_path, lanes=1, length_m=60.0)), "--tls.set", "J1",
+                    "-o", str(lit)], check=True, capture_output=True)
+    program = tmp_path / "short.add.xml"
+    program.write_text('<additional><tlLogic id="J1" type="static" programID="short" offset="0">'
+                       f'<phase duration="{green_s}" state="G"/><phase duration="3" state="y"/>'
+                       '<phase duration="5" state="r"/></tlLogic></additional>', encoding="utf-8")
+    network = load_network(lit)
+    with sumo_crossroads.simulation(["-n", str(lit), "-a", str(program), "--step-length", "0.05", "--no-step-log"]) as sim:
+        ego = sumo_crossroads.attach_ego(sim, "ego", "in", "out", network=network)
+        assert ego.safety.turn_crossings() and not ego.safety._light_has_foes("J1", 0)
+        steps = 0
+        while ego.step() and steps < 4000:
+            sim.simulationStep()
+            steps += 1
+    assert ego.arrived
+    assert (ego.stopped_s.get("light", 0.0) > 0.0) == stops, ego.stopped_s
+
+
 @pytest.mark.parametrize(("net", "origin", "destination", "seed"), [
     ("hiking/hiking.net.xml", "CE", "CS", 71), ("fokr_bs_demo/fokr_bs.net.xml.gz", "-9", "-0.49", 29)])
 def test_a_dead_end_turnaround_among_traffic_on_sumos_examples_touches_no_one(tmp_path, net, origin, destination, seed):

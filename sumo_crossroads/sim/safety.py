@@ -2104,7 +2104,8 @@ class LongitudinalSafety:
         """The speed for multi-point turn `turn` through a light's junction on green, `dist` m
         before its line, stopping `back` m before it (`_turn_entering`): the stop speed there while the green left (its
         programme's phases on from now, `_green_left_s`) is shorter than the turn takes to leave
-        the junction plus yield_margin_s, unless it saw the green begin within _GREEN_START_S
+        the junction plus yield_margin_s (to be over the line, where the link has no foes:
+        `_light_has_foes`), unless it saw the green begin within _GREEN_START_S
         (no later green is longer: a turn longer than the green would wait for good); inf once
         it cannot stop before the line at its decel (committed).
         A three-point turn on game/square set off from its stop 0.9 s before the light turned
@@ -2114,10 +2115,23 @@ class LongitudinalSafety:
         if dist - LINE_STOP_BACK_M < brake:
             return math.inf
         since = self.sim.simulation.getTime() - self._light_closed_at.get((tls, index), -math.inf)
-        if since <= _GREEN_START_S or self._green_left_s(tls, index) >= self._path_time(v, turn[1]) + p.yield_margin_s:
+        # (where the light's red gives no foe its green, until the front is over the line)
+        need = self._path_time(v, turn[1]) if self._light_has_foes(tls, index) else self._path_time(v, turn[0] - self.length_m)
+        if since <= _GREEN_START_S or self._green_left_s(tls, index) >= need + p.yield_margin_s:
             return math.inf  # (a turn longer than any green sets off as one begins)
         # (a little past that stop, at its decel, where it has set off from it: before the line still)
         return self.sim.vehicle.getStopSpeed(self.veh_id, v, max(dist - back, brake))
+
+    def _light_has_foes(self, tls: str, index: int) -> bool:
+        """Whether a link light `tls` controls by `index` has foes (SUMO's foe lanes or internal
+        foes): a light at a dead end (game/square's fringe) controls one link no one crosses."""
+        key = ("light foes", tls, index)
+        found = self._prio_lanes.get(key)
+        if found is None:
+            lanes, links = self.sim.lane, self.sim.trafficlight.getControlledLinks(tls)
+            found = self._prio_lanes[key] = (any(lanes.getFoes(a, b) or (via and lanes.getInternalFoes(via))
+                                                 for a, b, via in links[index]) if index < len(links) else True,)
+        return found[0]
 
     def _green_left_s(self, tls: str, index: int) -> float:
         """How long light `tls` keeps its link `index` open (neither red nor yellow) from now
