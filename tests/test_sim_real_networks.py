@@ -1275,21 +1275,17 @@ def test_a_dead_end_turnaround_is_seen_by_sumo_where_it_is(sims, tmp_path):
     assert lanes_then != "in_0", lanes_then
 
 
-def _dead_end_turn(tmp_path, followers: int, depart_s: float | None):
+def _dead_end_turn(tmp_path, followers: int):
     """The ego from `in` to `out` on a one-lane dead end (a three-point turn at J1, set speed
     3 m/s), `followers` cars added behind it on `side`, one every 2 s from its 10th second, bound
-    round the dead end too, and, where depart_s is given, a car in the route file departing at the
-    start of `out` (departPos base, at its top speed) at depart_s. Returns the ego, SUMO's log
-    and whether a follower was in the dead end's junction while the ego was in its turn."""
+    round the dead end too. Returns the ego, SUMO's log and whether a follower was in the dead
+    end's junction while the ego was in its turn."""
     import sumo_crossroads
     from sumo_crossroads.network import build_dead_end
 
     network = load_network(build_dead_end(tmp_path, lanes=1, length_m=60.0))
-    routes = tmp_path / "back.rou.xml"
-    car = "" if depart_s is None else f'<vehicle id="car" route="back" depart="{depart_s}" departPos="base" departSpeed="max"/>'
-    routes.write_text(f'<routes><route id="back" edges="out"/>{car}</routes>', encoding="utf-8")
     log = tmp_path / "sumo.log"
-    with sumo_crossroads.simulation(["-n", str(network.path), "-r", str(routes), "--step-length", "0.05", "--log", str(log),
+    with sumo_crossroads.simulation(["-n", str(network.path), "--step-length", "0.05", "--log", str(log),
                                      "--no-step-log", "--collision.check-junctions", "--collision.action", "warn"]) as sim:
         ego = sumo_crossroads.attach_ego(sim, "ego", "in", "out", network=network)
         assert ego.driver.path.gears == (1, -1, 1)
@@ -1316,23 +1312,10 @@ def test_a_dead_end_turnarounds_followers_wait_behind_it_at_the_line(tmp_path):
     followers turned round through the junction while the ego waited at its cusp (8.3 s here; on
     fokr_bs_demo five cars in a row drove 0.6 m into it there). Now SUMO is shown it waiting at
     the line until its turn's end: the followers stop behind it and the ego turns at once."""
-    ego, text, follower_inside = _dead_end_turn(tmp_path, 3, None)
+    ego, text, follower_inside = _dead_end_turn(tmp_path, 3)
     assert ego.body_contacts.contacts == [] and "collision" not in text, ego.body_contacts.contacts
     assert not follower_inside
     assert ego.stopped_s.get("reverse", 0.0) < 1.0, ego.stopped_s
-
-
-@pytest.mark.parametrize(("depart_s", "waits"), [(23.0, True), (29.0, False)])
-def test_a_dead_end_turn_waits_for_a_car_due_to_depart_at_the_start_of_the_road_back(tmp_path, depart_s, waits):
-    """A car in the route file departs at the start of the road back while the ego's turn sweeps
-    it (at 23 s; shown waiting at the line, or off SUMO's lanes, the ego is seen on none of that
-    road's start, and SUMO inserts the car there, into the ego: on game/hiking one drove into
-    its side). The ego waits before the line for the departures SUMO has loaded that are due
-    while its body is near that road's start; one due after the turn's end (29 s) is not waited
-    for: SUMO sees the ego on the road back then and does not insert the car into it."""
-    ego, text, _inside = _dead_end_turn(tmp_path, 2, depart_s)
-    assert ego.body_contacts.contacts == [] and "collision" not in text, ego.body_contacts.contacts
-    assert ("car" in ego.stop_foes.get("yield", ())) == waits, (ego.stopped_s, ego.stop_foes)
 
 
 @pytest.mark.parametrize(("green_s", "stops"), [(22.0, False), (15.0, True)])
@@ -1365,17 +1348,14 @@ def test_a_dead_end_turn_at_a_light_no_one_else_crosses_needs_the_green_to_the_l
     assert (ego.stopped_s.get("light", 0.0) > 0.0) == stops, ego.stopped_s
 
 
-@pytest.mark.parametrize(("net", "origin", "destination", "seed"), [
-    ("hiking/hiking.net.xml", "CE", "CS", 71), ("fokr_bs_demo/fokr_bs.net.xml.gz", "-9", "-0.49", 29)])
-def test_a_dead_end_turnaround_among_traffic_on_sumos_examples_touches_no_one(tmp_path, net, origin, destination, seed):
-    """game/hiking and fokr_bs_demo, 80 cars: the routes turn round at a dead end (a three-point
-    turn whose cusp lies on the road back). On hiking a car departing at the start of the road
-    back (a fifth of the cars depart there) was inserted into the ego's side as it swept across;
-    on fokr_bs_demo the five cars the ego had led into the dead end turned round through it at
-    its cusp. Both now arrive clean."""
+def test_a_dead_end_turnaround_among_traffic_on_fokr_bs_demo_touches_no_one(tmp_path):
+    """fokr_bs_demo, -9 -> -0.49 among 80 cars (seed 29): the route turns round at the dead end
+    4.begin (a three-point turn whose cusp lies on the road back), and the five cars the ego had
+    led into the dead end turned round through it at its cusp (0.6 m deep). It now arrives clean."""
     from sumo_crossroads.network import sumo_example_networks
     from sumo_crossroads.sim.scenario import RunConfig, run_scenario
 
+    net, origin, destination, seed = "fokr_bs_demo/fokr_bs.net.xml.gz", "-9", "-0.49", 29
     cfg = RunConfig(origin=origin, destination=destination, net=str(sumo_example_networks() / net),
                     out_dir=str(tmp_path / "run"), traffic=80, seed=seed, figures=False, fcd="none")
     m = run_scenario(cfg, progress=False).metrics

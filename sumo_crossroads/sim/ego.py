@@ -126,9 +126,7 @@ class EgoVehicle:
     behind it will leave its lane by another link: SUMO's drivers see a leader on their own
     lanes only; and at a dead end while a vehicle follows it in, until the turn's end. SUMO's
     outputs of the ego (fcd-output, the SSM device) show it waiting there meanwhile;
-    trajectory.csv and the body checks have it where it is. A multi-point turn also waits
-    before the line for the departures SUMO has loaded that are due at the start of a road its
-    body sweeps while it does (SUMO sees that start free).
+    trajectory.csv and the body checks have it where it is.
 
     `stopped_s` is the time spent standing by reason (insertion, light, leader, yield, gap,
     reverse: a vehicle within reach behind where a multi-point turn reverses, see sim.reversing),
@@ -204,10 +202,8 @@ class EgoVehicle:
         self.reverse_watch = ReverseWatch(sim, veh_id, path, self.path_front_offset_m,
                                           body.length_m, body.width_m, lane_track)
         self.safety.reverse_s = tuple((span[0], span[1]) for span in self.reverse_watch.spans)
-        if self.safety.reverse_s:  # (what SUMO loaded in the last step, or at its start before the first)
-            self.safety.note_departures()
         self._holds = self._turn_holds()
-        self.safety.held_turns = {h[0]: h[1] for h in self._holds if h[4]}
+        self.safety.held_turns = frozenset(h[0] for h in self._holds if h[4])
         self._held = False  # the last placement was held (`_hold_at`)
         self._released: set[int] = set()  # the holds ended early (`_coming_after`) or not begun
         self._engaged: set[int] = set()  # the holds of unarbitrated junctions decided (`_hold_at`)
@@ -250,9 +246,9 @@ class EgoVehicle:
           the junction, on the road back, safety.turn_crossings) the followers turn round through
           the ego's turn (on fokr_bs_demo five cars in a row drove 0.6 m into it at its cusp),
           but SUMO, shown the ego at the line, sees nothing at the start of the road back either
-          and may insert a car there (the departures it has loaded are waited for before the
-          turn, safety.note_departures): held only where a vehicle comes behind the ego that
-          goes on through the junction when the ego enters it (`_coming_behind`).
+          and may insert a car there (shown where it is, SUMO keeps the lane it has the ego on
+          free): held only where a vehicle comes behind the ego that goes on through the
+          junction when the ego enters it (`_coming_behind`), until the turn's end.
         - each junction where SUMO makes no one yield to the ego's link (it has no foes: an
           unregulated junction), held only where a vehicle comes behind it that leaves its lane
           by another link (`_coming_behind`). Such a follower sees the ego only while its back
@@ -1081,8 +1077,6 @@ class EgoVehicle:
         safe speed `v` and stuck detection. Returns step()'s result when the ego does not drive
         this step, None when the driver is to step from `state` at `v` and the ego be placed
         (`_place(state, t)`). EgoFleet calls it for all its egos, then steps their drivers at once."""
-        if self.safety.reverse_s:  # (the departures due where a multi-point turn sweeps a road's start)
-            self.safety.note_departures()
         if not self.departed:
             if self._pending_route is not None:
                 if not self._insert_in_place():

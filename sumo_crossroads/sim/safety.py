@@ -61,12 +61,6 @@ _FOE_WIDTH_M = 2.0  # a crossing foe's width, for the stretch of the ego's path 
 # the foes it waits for there (their half width and 0.3 m) [m], looked at every _POINT_STEP_M
 _POINT_CLEAR_M = 0.5 * _FOE_WIDTH_M + 0.3
 _POINT_STEP_M = 0.1
-# SUMO inserts a vehicle at the start of its first road (departPos "base": its back there) when it
-# sees that stretch free; a multi-point turn off SUMO's lanes is seen on none of it
-_DEPART_ZONE_M = 7.5  # the stretch of a road's lanes a departing vehicle takes (a car and its minGap) [m]
-_DEPART_CLEAR_M = 0.5  # a turn whose body comes this near that stretch waits for the departures due there [m]
-_DEPART_STEP_M = 0.25
-_DEPART_LEAVE_S = 3.0  # a car departing that long before the ego's body comes near its road's start has left it [s]
 TURN_CUSP_AFTER_M = 10.0  # a cusp this far past a junction's exit is a multi-point turn through it [m]
 # an internal lane that SUMO makes no foe of the ego's, nearer to them than this, is taken for
 # one that crosses them (two 1.8 m bodies on them, the ego up to 0.15 m nearer, touch) [m]
@@ -284,7 +278,7 @@ class LongitudinalSafety:
         self.held_at: tuple[str, float] | None = None
         # the turn crossings (`turn_crossings`) during which that picture is held: the vehicles
         # following the ego stop behind it there and do not pass the ego in the junction
-        self.held_turns: dict = {}  # (and the progress where each is released)
+        self.held_turns: frozenset = frozenset()
         self._dt = 0.05  # and its step [s]
         self._track_i = 0  # the lane track's run at the last `_straddling_ahead` (index_at's hint)
         self._tls_far: tuple[float, int] | None = None  # (progress, steps) to ask getNextTLS again
@@ -296,11 +290,6 @@ class LongitudinalSafety:
         self._light_stop: dict[tuple[str, int], bool] = {}
         self._light_closed_at: dict[tuple[str, int], float] = {}  # when each light's link was last seen red or yellow [s]
         self._stop_terms: tuple | None = None  # the ego's decel, tau, accel and max speed (SUMO's)
-        # the vehicles SUMO has loaded and not yet inserted (`note_departures`): their planned
-        # departure [s] and first road
-        self._departures: dict[str, tuple[float, str]] = {}
-        self._depart_roads: frozenset | None = None
-        self._turn_starts: dict[tuple, dict] = {}  # turn -> the roads whose starts its body sweeps (_turn_start_roads)
 
     def _lane_len(self, lane: str) -> float:
         length = self._lane_length.get(lane)
@@ -1124,10 +1113,6 @@ class LongitudinalSafety:
                                                                   self._followers_wait_s(v, dist, lane, turn))
         t_clear = max(t_clear, t_turn)
         horizon = t_clear + p.yield_margin_s
-        if turn is not None:  # a car departing at the start of a road the turn sweeps
-            departing = self._departing_into(turn, v, horizon)
-            if departing is not None:
-                return v_stop, departing
 
         def horizon_of(a: float) -> float:  # by when the ego's back has cleared a path `a` m along via
             return max(self._clear_s(v, dist + min(a, length)), t_turn) + p.yield_margin_s
@@ -2004,95 +1989,6 @@ class LongitudinalSafety:
                     turns.add(before[-1])
             self._turns = tuple(c for c in crossings if c in turns)
         return self._turns
-
-    def note_departures(self) -> None:
-        """Note the vehicles SUMO loaded in the last step whose first road leaves the junction
-        of a multi-point turn of the path (their planned departure and that road) and forget
-        those it inserted: once per step, from the ego's construction on (`_departing_into`).
-        SUMO loads route files ahead of time (--route-steps); vehicles it loaded before the ego
-        was constructed are not known (unless overdue), nor are a flow's vehicles or those TraCI
-        adds to depart at once before SUMO inserts them."""
-        sim, roads = self.sim, self._depart_roads
-        if roads is None:  # (the roads out of the turns' junctions: the departures looked at)
-            roads = self._depart_roads = frozenset(
-                edge for turn in self.turn_crossings() for edge in sim.junction.getOutgoingEdges(turn[2]))
-        if not roads:
-            return
-        loaded = sim.simulation.getLoadedIDList()
-        if loaded:
-            now, vehicle = sim.simulation.getTime(), sim.vehicle
-            for other in loaded:
-                if other != self.veh_id:
-                    route = vehicle.getRoute(other)
-                    if route and route[0] in roads:  # (getDepartDelay: now less its planned departure, while not inserted)
-                        self._departures[other] = (now - vehicle.getDepartDelay(other), route[0])
-        if self._departures:
-            for other in sim.simulation.getDepartedIDList():
-                self._departures.pop(other, None)
-
-    def _departing_into(self, turn: tuple[float, float, str], v: float, horizon: float) -> str | None:
-        """A vehicle due to depart on a road out of multi-point turn `turn`'s junction while the
-        ego's body is near that road's start (`_turn_start_roads`: from _DEPART_LEAVE_S before
-        the ego's front comes to where it is near, to yield_margin_s after it has left, or after
-        the turn's end where SUMO is shown the ego where it is from then on, its lane blocked to
-        SUMO's insertion; by the speed profile from speed v, without one within `horizon` s), or
-        overdue and still waiting to be inserted. SUMO inserts it where it sees the start free,
-        into the turning ego: on game/hiking a car departing on the road back drove into the
-        ego's side as it swept across that road's start at a dead end."""
-        if not self._departures:
-            return None
-        roads = self._turn_start_roads(turn)
-        if not roads:
-            return None
-        now, pending, margin = self.sim.simulation.getTime(), None, self.params.yield_margin_s
-        for other, (t_depart, road) in list(self._departures.items()):
-            span = roads.get(road)
-            if span is None:
-                continue
-            ahead = t_depart - now
-            if ahead <= 0.0:  # overdue: due while SUMO still waits to insert it (else removed)
-                pending = set(self.sim.simulation.getPendingVehicles()) if pending is None else pending
-                if other not in pending:
-                    del self._departures[other]
-                    continue
-                return other
-            if self.profile is None:
-                due = ahead <= horizon
-            else:  # (the time until the ego's progress reaches s: _path_time's until its back is past s less its length)
-                t_in = self._path_time(v, span[0] - self.length_m) if span[0] - self.length_m > self._s else 0.0
-                s_out = min(span[1], max(self.turn_end_s(turn), self.held_turns.get(turn, -math.inf)))
-                due = t_in - _DEPART_LEAVE_S <= ahead <= self._path_time(v, s_out - self.length_m) + margin
-            if due:
-                return other
-        return None
-
-    def _turn_start_roads(self, turn: tuple[float, float, str]) -> dict[str, tuple[float, float]]:
-        """The roads out of `turn`'s junction whose lanes' first _DEPART_ZONE_M the ego's body
-        comes within _DEPART_CLEAR_M of, from the turn's entry until it is a body length and
-        that stretch past the turn's end (`turn_end_s`): road -> the first and last progress
-        where it is that near."""
-        roads = self._turn_starts.get(turn)
-        if roads is not None:
-            return roads
-        roads = {}
-        if self.body_along is not None:
-            sim = self.sim
-            grid = np.arange(turn[0], self.turn_end_s(turn) + self.length_m + _DEPART_ZONE_M, _DEPART_STEP_M)
-            centres, headings = self.body_along(grid)
-            width = self._width(self.veh_id)
-            for edge in sim.junction.getOutgoingEdges(turn[2]):
-                if edge[:1] == ":":
-                    continue
-                near = np.zeros(len(grid), dtype=bool)
-                for i in range(sim.edge.getLaneNumber(edge)):
-                    line = densified(np.asarray(sim.lane.getShape(f"{edge}_{i}"), float)[:, :2], _DEPART_STEP_M)
-                    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
-                    near |= distance_to_bodies(line[along <= _DEPART_ZONE_M], centres, headings, self.length_m, width) < _DEPART_CLEAR_M
-                if near.any():
-                    k = np.flatnonzero(near)
-                    roads[edge] = (float(grid[k[0]]), float(grid[k[-1]]))
-        self._turn_starts[turn] = roads
-        return roads
 
     def turn_end_s(self, turn: tuple[float, float, str]) -> float:
         """The progress where multi-point turn `turn` (`turn_crossings`) ends: its junction's
