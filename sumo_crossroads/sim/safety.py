@@ -1999,8 +1999,8 @@ class LongitudinalSafety:
                           tls: str, index: int) -> float:
         """The speed for multi-point turn `turn` through a light's junction on green, `dist` m
         before its line, stopping `back` m before it (`_turn_entering`): the stop speed there while the green left (its
-        programme's phases on from now, `_green_left_s`) is shorter than the turn takes to leave
-        the junction plus yield_margin_s (to be over the line, where the link has no foes:
+        programme's phases on from now, `_green_left_s`) is shorter than the turn takes to end
+        (`turn_end_s`) plus yield_margin_s (to be over the line, where the link has no foes:
         `_light_has_foes`), unless it saw the green begin within _GREEN_START_S
         (no later green is longer: a turn longer than the green would wait for good); inf once
         it cannot stop before the line at its decel (committed).
@@ -2012,7 +2012,7 @@ class LongitudinalSafety:
             return math.inf
         since = self.sim.simulation.getTime() - self._light_closed_at.get((tls, index), -math.inf)
         # (where the light's red gives no foe its green, until the front is over the line)
-        need = self._path_time(v, turn[1]) if self._light_has_foes(tls, index) else self._path_time(v, turn[0] - self.length_m)
+        need = self._path_time(v, self.turn_end_s(turn) if self._light_has_foes(tls, index) else turn[0] - self.length_m)
         if since <= _GREEN_START_S or self._green_left_s(tls, index) >= need + p.yield_margin_s:
             return math.inf  # (a turn longer than any green sets off as one begins)
         # (a little past that stop, at its decel, where it has set off from it: before the line still)
