@@ -347,7 +347,8 @@ class EgoVehicle:
         arbitrates is held from where SUMO's picture of the ego, on the lane before it, could no
         longer stop before its end (`_held_lane_pos`; no leap back onto a follower that came up
         behind the ego as it set off), and only where a vehicle behind leaves that lane by
-        another link then (`_coming_behind`)."""
+        another link then (`_coming_behind`); a dead end's from the line, only where a vehicle
+        behind goes on through it as the ego enters it."""
         for k, ((entry, exit_, _junction), release, lane, pos, turn, if_followed) in enumerate(self._holds):
             if (entry if turn else entry - HOLD_LOOK_IN_M) <= s < release:
                 if k in self._released:
