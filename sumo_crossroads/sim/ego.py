@@ -270,7 +270,7 @@ class EgoVehicle:
             if not turn and not self._unarbitrated(lane, track.lane_ids[i]):
                 continue
             exit_s = self.safety.turn_end_s(crossing) if turn else crossing[1]  # (at a dead end beyond the junction)
-            dead_end = turn and all(link[4] in track.lane_ids for link in self.sim.lane.getLinks(lane))
+            dead_end = turn and all(link[4] in track.lanes for link in self.sim.lane.getLinks(lane))
             if dead_end:  # released at the turn's end, its front on the road back: the followers follow it there
                 release = exit_s
             else:
@@ -315,7 +315,7 @@ class EgoVehicle:
         HOLD_CLEAR_M beyond exit_s). Released as its front left the junction, its back was
         still across them and a follower set off into it. None where the body keeps clear of
         them from entry_s on."""
-        sim, mine = self.sim, set(self.lane_track.lane_ids)
+        sim, mine = self.sim, self.lane_track.lanes
         if off_lanes is not None:  # the ego sweeps junction `off_lanes` off its lanes: its own links' ways are its followers' too
             mine = {name for name in mine if name[0] != ":" or internal_lane_junction(name) != off_lanes}
         todo, seen, points = [link[4] for link in sim.lane.getLinks(lane) if link[4] and link[4] not in mine], set(), []
@@ -355,16 +355,11 @@ class EgoVehicle:
                     return None
                 track = self.lane_track
                 after = track.lane_ids[track.index_at(exit_)]
-                if not turn and k not in self._engaged:
-                    if not self._held_lane_pos(lane, pos):
+                if k not in self._engaged and (if_followed or not turn):  # decided once
+                    if not turn and not self._held_lane_pos(lane, pos):
                         return None  # not yet, or SUMO has it in the junction already
                     self._engaged.add(k)
-                    if not self._coming_behind(lane, after.rsplit("_", 1)[0]):
-                        self._released.add(k)
-                        return None
-                if if_followed and k not in self._engaged:
-                    self._engaged.add(k)
-                    if not self._coming_behind(lane):
+                    if not self._coming_behind(lane, None if turn else after.rsplit("_", 1)[0]):
                         self._released.add(k)
                         return None
                 if self._coming_after(after, lane):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -48,6 +49,11 @@ class LaneTrack:
             return float(pos[j])  # a run of one sample
         rate = (pos[k + 1] - pos[k]) / (ss[k + 1] - ss[k])
         return float(pos[k] + rate * (s - ss[k]))
+
+    @cached_property
+    def lanes(self) -> frozenset[str]:
+        """The lanes of the track, as a set (membership tests)."""
+        return frozenset(self.lane_ids)
 
     def index_at(self, s: float, hint: int = 0) -> int:
         """Index of the run that holds progress s; `hint` (the last index) makes it O(1) for a

@@ -500,7 +500,7 @@ class LongitudinalSafety:
         leader, on Fig. 1 the ego braked from 3 m/s to a stop within 0.35 s in the middle of its
         lane change, and the car following it on the target lane drove up within its minGap."""
         lane = self.sim.vehicle.getLaneID(other)
-        return lane[:1] == ":" and (self.lane_track is None or lane not in self.lane_track.lane_ids)
+        return lane[:1] == ":" and (self.lane_track is None or lane not in self.lane_track.lanes)
 
     def _straddling_leaders(self, lateral: float, reach: float = math.inf, ego_lane: str | None = None
                             ) -> list[tuple[str, float]]:
